@@ -1,0 +1,158 @@
+"""A gripper as data: a validated description loaded from YAML.
+
+The description carries what the sampler and the simulator need: opening, TCP depth, where the
+antipodal sampler places the contact midpoint, and the collision geometry as boxes in the gripper
+base frame (DESIGN.md §2, §6). The MuJoCo model is built from it in `opengraspgen.grippers.mjcf`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+BUILTIN = ("franka_panda", "robotiq_2f_140")
+
+
+class GripperError(ValueError):
+    """A gripper description is missing, malformed or inconsistent."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box in the gripper base frame."""
+
+    name: str
+    lo: tuple[float, float, float]
+    hi: tuple[float, float, float]
+
+    @property
+    def center(self) -> np.ndarray:
+        return (np.array(self.lo) + np.array(self.hi)) / 2
+
+    @property
+    def half_size(self) -> np.ndarray:
+        return (np.array(self.hi) - np.array(self.lo)) / 2
+
+    def mirrored_x(self, name: str) -> "Box":
+        return Box(name, (-self.hi[0], self.lo[1], self.lo[2]), (-self.lo[0], self.hi[1], self.hi[2]))
+
+
+@dataclass(frozen=True)
+class GripperDescription:
+    name: str
+    kind: str  # "parallel_jaw" (shake-labelled) or "suction" (analytic)
+    max_opening: float
+    depth: float
+    grasp_center: tuple[float, float, float]
+    finger_joint_z: float
+    hand_mass: float
+    finger_mass: float
+    palm: tuple[Box, ...]
+    finger: Box  # +x finger at full opening
+    pad_z: tuple[float, float]
+    extra: dict = field(default_factory=dict, compare=False, hash=False)
+    source: str = ""
+
+    def finger_boxes(self, opening: float | None = None) -> tuple[Box, Box]:
+        """(+x finger, -x finger) at the given total opening (default: fully open)."""
+        shift = 0.0 if opening is None else (opening - self.max_opening) / 2
+        f = self.finger
+        right = Box("finger_pos", (f.lo[0] + shift, f.lo[1], f.lo[2]), (f.hi[0] + shift, f.hi[1], f.hi[2]))
+        return right, right.mirrored_x("finger_neg")
+
+    def open_collision_boxes(self) -> tuple[Box, ...]:
+        """Every collision box of the fully open gripper."""
+        return self.palm + self.finger_boxes()
+
+    def closing_region(self) -> Box:
+        """The volume swept between the open pads: it must contain part of the object."""
+        f = self.finger
+        return Box("closing_region", (-f.lo[0], f.lo[1], self.pad_z[0]), (f.lo[0], f.hi[1], self.pad_z[1]))
+
+
+def _box(d: dict, where: str, name: str | None = None) -> Box:
+    try:
+        lo = tuple(float(d[a][0]) for a in "xyz")
+        hi = tuple(float(d[a][1]) for a in "xyz")
+    except (KeyError, TypeError, IndexError, ValueError) as e:
+        raise GripperError(f"{where}: a box needs x, y, z as [min, max] lists ({e!r})") from None
+    if any(h <= l for l, h in zip(lo, hi)):
+        raise GripperError(f"{where}: box has min >= max on some axis: lo={lo}, hi={hi}")
+    return Box(name or str(d.get("name", "box")), lo, hi)
+
+
+_REQUIRED = ("name", "kind", "max_opening", "depth", "grasp_center")
+_PARALLEL_REQUIRED = ("finger_joint_z", "hand_mass", "finger_mass", "palm", "finger", "pad_z")
+
+
+def parse_description(raw: dict, source: str) -> GripperDescription:
+    """Validate a description dict; errors name the file and the key."""
+    if not isinstance(raw, dict):
+        raise GripperError(f"{source}: expected a mapping at top level")
+    missing = [k for k in _REQUIRED if k not in raw]
+    if raw.get("kind") == "parallel_jaw":
+        missing += [k for k in _PARALLEL_REQUIRED if k not in raw]
+    if missing:
+        raise GripperError(f"{source}: missing key(s) {missing}")
+    if raw["kind"] not in ("parallel_jaw", "suction"):
+        raise GripperError(f"{source}: kind must be 'parallel_jaw' or 'suction', got {raw['kind']!r}")
+    if not 0 < float(raw["max_opening"]) < 1.0:
+        raise GripperError(f"{source}: max_opening {raw['max_opening']} m is not in (0, 1)")
+    gc = tuple(float(v) for v in raw["grasp_center"])
+    if len(gc) != 3:
+        raise GripperError(f"{source}: grasp_center must have 3 numbers")
+    known = set(_REQUIRED) | set(_PARALLEL_REQUIRED)
+    extra = {k: v for k, v in raw.items() if k not in known}
+    if raw["kind"] == "suction":
+        dummy = Box("none", (0, 0, 0), (1e-6, 1e-6, 1e-6))
+        return GripperDescription(
+            raw["name"], "suction", float(raw["max_opening"]), float(raw["depth"]), gc, 0.0, 0.0, 0.0,
+            (), dummy, (0.0, 0.0), extra, source,
+        )
+    palm = tuple(_box(b, f"{source}: palm[{i}]") for i, b in enumerate(raw["palm"]))
+    finger = _box(raw["finger"], f"{source}: finger", "finger_pos")
+    if finger.lo[0] <= 0:
+        raise GripperError(f"{source}: finger must be the +x finger (x min > 0), got {finger.lo}")
+    if abs(2 * finger.lo[0] - float(raw["max_opening"])) > 0.005:
+        raise GripperError(
+            f"{source}: finger inner face at x={finger.lo[0]} does not match max_opening/2="
+            f"{float(raw['max_opening']) / 2}"
+        )
+    pad = tuple(float(v) for v in raw["pad_z"])
+    return GripperDescription(
+        name=str(raw["name"]),
+        kind="parallel_jaw",
+        max_opening=float(raw["max_opening"]),
+        depth=float(raw["depth"]),
+        grasp_center=gc,
+        finger_joint_z=float(raw["finger_joint_z"]),
+        hand_mass=float(raw["hand_mass"]),
+        finger_mass=float(raw["finger_mass"]),
+        palm=palm,
+        finger=finger,
+        pad_z=(pad[0], pad[1]),
+        extra=extra,
+        source=source,
+    )
+
+
+def load_description(name_or_path: str | Path) -> GripperDescription:
+    """A built-in gripper by name (see BUILTIN) or a user's YAML description file."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        if not p.exists():
+            raise GripperError(f"{p}: gripper description file not found")
+        try:
+            raw = yaml.safe_load(p.read_text())
+        except yaml.YAMLError as e:
+            raise GripperError(f"{p}: not valid YAML ({e})") from None
+        return parse_description(raw, str(p))
+    name = str(name_or_path)
+    ref = resources.files("opengraspgen.grippers") / "data" / f"{name}.yaml"
+    if not ref.is_file():
+        raise GripperError(f"unknown gripper {name!r}: use one of {BUILTIN} or a path to a YAML file")
+    return parse_description(yaml.safe_load(ref.read_text()), f"builtin:{name}")

@@ -1,0 +1,76 @@
+"""The objects manifest: one record per object, written by the `objects` stage.
+
+File: `<objects_dir>/manifest.json` = {"schema_version": 1, "objects": [record, ...]} sorted by id.
+Mesh files live at `<objects_dir>/<record.file>` in metres, in the object mesh frame (grasps are
+expressed in this frame). Rejected objects keep a record with status "rejected" and a reason.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from opengraspgen.io import write_json
+
+MANIFEST_NAME = "manifest.json"
+MANIFEST_VERSION = 1
+
+
+class ManifestError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class ObjectRecord:
+    id: str  # unique, filesystem-safe, e.g. "procedural-mug-003", "ycb-025_mug"
+    source: str  # "procedural" | "ycb" | "folder" | "acronym" | "graspgen"
+    name: str  # family or original file stem
+    file: str  # mesh path relative to the objects dir ("" when rejected before writing)
+    scale: float  # scale applied to the source file's coordinates
+    density: float  # kg/m^3
+    mass: float  # kg, from the watertight mesh
+    volume: float  # m^3
+    com: tuple[float, float, float]  # centre of mass, mesh frame
+    inertia: tuple[tuple[float, float, float], ...]  # 3x3 about the COM, mesh-frame axes
+    extents: tuple[float, float, float]  # axis-aligned bounding-box size, m
+    split: str  # "train" | "test"
+    status: str  # "ok" | "rejected"
+    reason: str  # why rejected / what was repaired ("" when nothing to say)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def write_manifest(objects_dir: str | Path, records: list[ObjectRecord]) -> Path:
+    path = Path(objects_dir) / MANIFEST_NAME
+    ids = [r.id for r in records]
+    if len(set(ids)) != len(ids):
+        raise ManifestError(f"{path}: duplicate object ids")
+    rows = [asdict(r) for r in sorted(records, key=lambda r: r.id)]
+    write_json(path, {"schema_version": MANIFEST_VERSION, "objects": rows})
+    return path
+
+
+def read_manifest(objects_dir: str | Path) -> list[ObjectRecord]:
+    path = Path(objects_dir) / MANIFEST_NAME
+    if not path.is_file():
+        raise ManifestError(f"{path}: manifest not found (run the objects stage first)")
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ManifestError(f"{path}: not valid JSON ({e})") from None
+    if raw.get("schema_version") != MANIFEST_VERSION:
+        raise ManifestError(f"{path}: schema_version {raw.get('schema_version')} != {MANIFEST_VERSION}")
+    out = []
+    for i, row in enumerate(raw.get("objects", [])):
+        try:
+            row = dict(row)
+            row["com"] = tuple(row["com"])
+            row["extents"] = tuple(row["extents"])
+            row["inertia"] = tuple(tuple(r) for r in row["inertia"])
+            out.append(ObjectRecord(**row))
+        except (TypeError, KeyError) as e:
+            raise ManifestError(f"{path}: objects[{i}] is malformed ({e})") from None
+    return out
