@@ -1,0 +1,77 @@
+"""Run independent tasks (one per object) on local processes or on Ray, through one code path.
+
+`run_tasks(fn, tasks, ...)` yields `(task, result)` pairs as they complete. `fn` must be a
+top-level function and tasks picklable. Order of completion is not deterministic, so callers
+write each result to its own file (or sort afterwards): artefacts never depend on scheduling.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, Callable, Iterable, Iterator, Literal
+
+from tqdm import tqdm
+
+ExecutorName = Literal["local", "ray"]
+
+
+def resolve_workers(workers: int) -> int:
+    """0 means 'all cores'."""
+    return max(1, mp.cpu_count() if workers == 0 else workers)
+
+
+def _local(fn: Callable, tasks: list, workers: int) -> Iterator[tuple[Any, Any]]:
+    if workers == 1:  # in-process: easiest to debug, and what 'per core' benchmarks measure
+        for t in tasks:
+            yield t, fn(t)
+        return
+    # spawn: MuJoCo, embree and CoACD hold native threads; forking them is not safe.
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(fn, t): t for t in tasks}
+        for f in as_completed(futures):
+            yield futures[f], f.result()
+
+
+def _ray(fn: Callable, tasks: list, workers: int, ray_address: str | None) -> Iterator[tuple[Any, Any]]:
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("executor 'ray' needs the optional extra: pip install 'opengraspgen[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        kwargs = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
+        if ray_address:
+            ray.init(address=ray_address, **kwargs)
+        else:  # a local instance sized like the local executor
+            ray.init(num_cpus=workers, **kwargs)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=2)(fn)
+        pending = {remote.remote(t): t for t in tasks}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                yield pending.pop(ref), ray.get(ref)
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def run_tasks(
+    fn: Callable,
+    tasks: Iterable,
+    executor: ExecutorName = "local",
+    workers: int = 0,
+    desc: str = "tasks",
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> Iterator[tuple[Any, Any]]:
+    tasks = list(tasks)
+    workers = min(resolve_workers(workers), max(1, len(tasks)))
+    if executor == "local":
+        it = _local(fn, tasks, workers)
+    elif executor == "ray":
+        it = _ray(fn, tasks, workers, ray_address)
+    else:
+        raise ValueError(f"unknown executor {executor!r}: use 'local' or 'ray'")
+    yield from tqdm(it, total=len(tasks), desc=desc, unit="obj", disable=not progress or not tasks)

@@ -1,0 +1,64 @@
+"""Stage `label`: antipodal candidates + MuJoCo shake test -> one Parquet shard per object.
+
+Resumable: kill it and run it again; finished objects are kept (checked by a hash of their
+inputs), the rest are labelled, and the result equals an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.config import load_section
+from opengraspgen.grippers import GripperParams
+from opengraspgen.io import write_json
+from opengraspgen.label import LabelParams, run_label
+from opengraspgen.sampler import SamplerParams
+from opengraspgen.sim import SimParams
+
+app = typer.Typer(add_completion=False, help=__doc__)
+
+
+@app.command()
+def main(
+    params: ParamsOpt = Path("params.yaml"),
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path("data/objects"),
+    parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path("data/decompose"),
+    out: Annotated[Path, typer.Option(help="Shard folder this stage owns (data/label/shards).")] = Path(
+        "data/label/shards"
+    ),
+    report: Annotated[Path, typer.Option(help="Deterministic label report JSON.")] = Path("data/label/report.json"),
+    timings: Annotated[Path, typer.Option(help="Throughput metrics JSON (varies run to run).")] = Path(
+        "reports/label/timings.json"
+    ),
+    workers: Annotated[int | None, typer.Option(help="Override label.workers (0 = all cores).")] = None,
+    executor: Annotated[str | None, typer.Option(help="Override label.executor: local | ray.")] = None,
+) -> None:
+    """Label the grasps of every object of the selected splits."""
+    with user_errors():
+        gripper = load_section(params, "gripper", GripperParams).load()
+        sampler = load_section(params, "sampler", SamplerParams)
+        sim = load_section(params, "sim", SimParams)
+        lp = load_section(params, "label", LabelParams)
+        if workers is not None or executor is not None:
+            lp = LabelParams(
+                lp.seed, executor or lp.executor, lp.workers if workers is None else workers,
+                lp.ray_address, lp.splits,
+            )
+            if lp.executor not in ("local", "ray"):
+                raise ValueError(f"--executor must be 'local' or 'ray', got {lp.executor!r}")
+        rep, tim = run_label(objects, parts, out, gripper, sampler, sim, lp)
+        write_json(report, rep)
+        write_json(timings, tim)
+    typer.echo(
+        f"label: {rep['n_objects']} objects, {rep['n_grasps']} grasps, success rate {rep['success_rate']}, "
+        f"{len(rep['objects_failed'])} failed, {len(rep['objects_skipped'])} skipped; "
+        f"{tim['grasps_per_cpu_second']} grasps per CPU-second"
+    )
+
+
+if __name__ == "__main__":
+    app()
