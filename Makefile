@@ -1,0 +1,57 @@
+# opengraspgen — the front door. `make help` lists the targets.
+# Everything runs inside .venv, which `make install` creates (and the other targets create on demand).
+
+SHELL := /bin/bash
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+# The CPU build of PyTorch. Elsewhere (e.g. with a GPU) override: make install TORCH_SPEC='torch>=2.3'
+TORCH_SPEC ?= torch==2.13.0
+export DVC_NO_ANALYTICS := 1
+export PYTHONHASHSEED := 0
+
+.DEFAULT_GOAL := help
+.PHONY: help install test test-all smoke-test repro dag bench bench-label validate-labels clean
+
+help: ## list the targets
+	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
+
+$(BIN)/.installed: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q "$(TORCH_SPEC)"
+	$(BIN)/pip install -q -e ".[ray,dev]"
+	touch $@
+
+install: $(BIN)/.installed ## create .venv with the project, torch (CPU), ray and the test tools
+
+test: install ## run the fast test suite (what CI runs)
+	$(BIN)/python -m pytest -m "not slow"
+
+test-all: install ## run every test, slow ones included
+	$(BIN)/python -m pytest
+
+smoke-test: install ## run the whole DAG on tiny params in a temporary workspace
+	$(BIN)/python -m opengraspgen.smoke --repo . --overrides smoke-params.yaml
+
+repro: install ## run the default pipeline (dvc repro) on the embedded data
+	source $(BIN)/activate && dvc repro
+
+dag: install ## print the pipeline DAG
+	source $(BIN)/activate && dvc dag
+
+bench: bench-label ## all benchmarks
+
+bench-label: install ## labelling throughput + CoACD timing -> reports/bench/label.json
+	source $(BIN)/activate && dvc repro decompose && \
+	python -m opengraspgen.bench.label --params params.yaml --objects data/objects --parts data/decompose \
+	  --out reports/bench/label.json
+
+H5 ?= ../shared/reference/acronym/grasps/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5
+MESHES ?= ../shared/reference/acronym
+OUT ?= reports/validate/mug.json
+validate-labels: install ## agreement with ACRONYM labels: make validate-labels H5=<.h5> MESHES=<mesh root> OUT=<report.json>
+	$(BIN)/python -m opengraspgen.validate_labels --params params.yaml --h5 "$(H5)" --meshes "$(MESHES)" --out "$(OUT)"
+
+clean: ## remove pipeline outputs and caches (keeps .venv)
+	rm -rf data reports/bench .cache .dvc/cache .dvc/tmp

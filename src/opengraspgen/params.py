@@ -1,0 +1,39 @@
+"""The registry of params.yaml sections: section name -> typed dataclass.
+
+`load_all` parses the whole file strictly (unknown sections and keys are errors naming them);
+stages load only their own sections with `config.load_section`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from opengraspgen.config import ParamsError, from_dict, read_params
+from opengraspgen.decompose import DecomposeParams
+from opengraspgen.grippers import GripperParams
+from opengraspgen.kappa import KappaParams
+from opengraspgen.label import LabelParams
+from opengraspgen.objects.build import ObjectsParams
+from opengraspgen.sampler import SamplerParams
+from opengraspgen.sim import SimParams
+
+SECTIONS: dict[str, type] = {
+    "gripper": GripperParams,
+    "objects": ObjectsParams,
+    "decompose": DecomposeParams,
+    "sampler": SamplerParams,
+    "sim": SimParams,
+    "label": LabelParams,
+    "kappa": KappaParams,
+}
+
+
+def load_all(path: str | Path) -> dict[str, object]:
+    raw = read_params(path)
+    unknown = sorted(set(raw) - set(SECTIONS))
+    if unknown:
+        raise ParamsError(f"{path}: unknown section {unknown[0]!r} (known: {sorted(SECTIONS)})")
+    missing = sorted(set(SECTIONS) - set(raw))
+    if missing:
+        raise ParamsError(f"{path}: missing section {missing[0]!r}")
+    return {name: from_dict(cls, raw[name], f"{Path(path).name}: {name}") for name, cls in SECTIONS.items()}

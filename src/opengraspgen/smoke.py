@@ -1,0 +1,93 @@
+"""`make smoke-test`: run the real DVC pipeline on tiny params in a throw-away workspace.
+
+The workspace gets a copy of `dvc.yaml`, `stages/` and `src/` (so DVC can hash the code deps) and
+a `params.yaml` made of the repo's params with the overrides file merged on top (an override key
+that does not exist in params.yaml is an error, so the smoke params cannot drift silently).
+It runs `dvc repro`, checks that every declared metric exists, and prints the wall time.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+import yaml
+
+app = typer.Typer(add_completion=False, help=__doc__)
+
+
+def deep_merge(base: dict, over: dict, where: str = "") -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        key = f"{where}.{k}" if where else k
+        if k not in base:
+            raise KeyError(f"override {key!r} does not exist in params.yaml")
+        out[k] = deep_merge(base[k], v, key) if isinstance(v, dict) and isinstance(base[k], dict) else v
+    return out
+
+
+def make_workspace(repo: Path, overrides: Path, workdir: Path) -> Path:
+    for name in ("dvc.yaml",):
+        shutil.copy2(repo / name, workdir / name)
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
+    for d in ("stages", "src"):
+        shutil.copytree(repo / d, workdir / d, ignore=ignore)
+    params: dict[str, Any] = yaml.safe_load((repo / "params.yaml").read_text())
+    params = deep_merge(params, yaml.safe_load(overrides.read_text()) or {})
+    (workdir / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    subprocess.run(["dvc", "init", "--no-scm", "-q"], cwd=workdir, check=True)
+    subprocess.run(["dvc", "config", "core.analytics", "false"], cwd=workdir, check=True)
+    return workdir
+
+
+def declared_metrics(workdir: Path) -> list[Path]:
+    dvc = yaml.safe_load((workdir / "dvc.yaml").read_text())
+    paths = []
+    for stage in dvc["stages"].values():
+        for m in stage.get("metrics", []):
+            paths.append(workdir / (next(iter(m)) if isinstance(m, dict) else m))
+    return paths
+
+
+@app.command()
+def main(
+    repo: Annotated[Path, typer.Option(help="Repository root (holds dvc.yaml, params.yaml).")] = Path("."),
+    overrides: Annotated[Path, typer.Option(help="YAML merged over params.yaml.")] = Path("smoke-params.yaml"),
+    keep: Annotated[bool, typer.Option(help="Keep the workspace and print its path.")] = False,
+) -> None:
+    """Run `dvc repro` of the whole DAG on tiny params in a temporary workspace."""
+    repo = repo.resolve()
+    workdir = Path(tempfile.mkdtemp(prefix="opengraspgen-smoke-"))
+    try:
+        make_workspace(repo, repo / overrides if not overrides.is_absolute() else overrides, workdir)
+        env = {**os.environ, "PYTHONPATH": str(workdir), "DVC_NO_ANALYTICS": "1"}
+        t0 = time.perf_counter()
+        proc = subprocess.run(["dvc", "repro"], cwd=workdir, env=env)
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0:
+            typer.secho(f"smoke-test: dvc repro failed (workspace kept at {workdir})", fg="red", err=True)
+            keep = True
+            raise typer.Exit(1)
+        missing = [str(p.relative_to(workdir)) for p in declared_metrics(workdir) if not p.is_file()]
+        if missing:
+            keep = True
+            typer.secho(f"smoke-test: metrics not written: {missing} ({workdir})", fg="red", err=True)
+            raise typer.Exit(1)
+        subprocess.run(["dvc", "metrics", "show"], cwd=workdir, env=env, check=True)
+        typer.echo(f"smoke-test: whole DAG OK in {wall:.1f} s")
+    finally:
+        if keep:
+            typer.echo(f"workspace: {workdir}")
+        else:
+            shutil.rmtree(workdir, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(app())

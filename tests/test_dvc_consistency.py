@@ -1,0 +1,59 @@
+"""dvc.yaml <-> stages <-> params.yaml consistency (STYLE.md practice 5)."""
+
+import importlib
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from opengraspgen.params import SECTIONS, load_all
+
+ROOT = Path(__file__).resolve().parents[1]
+DVC = yaml.safe_load((ROOT / "dvc.yaml").read_text())
+STAGES = DVC["stages"]
+
+
+def _paths(entries):
+    return [next(iter(e)) if isinstance(e, dict) else e for e in entries]
+
+
+@pytest.mark.parametrize("name", sorted(STAGES))
+def test_stage_module_is_a_dep_and_its_paths_are_declared(name):
+    st = STAGES[name]
+    m = re.match(r"python -m (stages\.\w+)", st["cmd"])
+    assert m, f"{name}: cmd must run a stage module"
+    module = m.group(1)
+    assert module == f"stages.{name}", f"{name}: stage runs {module}"
+    src = module.replace(".", "/") + ".py"
+    assert (ROOT / src).is_file()
+    deps = _paths(st.get("deps", []))
+    assert src in deps, f"{name}: {src} missing from deps"
+    for d in deps:
+        assert (ROOT / d).exists() or d.startswith("data/"), f"{name}: dep {d} does not exist"
+    declared = set(deps) | set(_paths(st.get("outs", []))) | set(_paths(st.get("metrics", [])))
+    declared |= set(_paths(st.get("plots", [])))
+    for path in re.findall(r"(?:data|reports)/[\w./-]+", st["cmd"]):
+        assert path in declared, f"{name}: {path} is in cmd but not in deps/outs/metrics"
+    app = importlib.import_module(module).app
+    res = CliRunner().invoke(app, ["--help"])
+    assert res.exit_code == 0 and "--params" in res.output
+
+
+def test_every_params_section_parses_and_is_used():
+    sections = load_all(ROOT / "params.yaml")
+    used = {p for st in STAGES.values() for p in st.get("params", [])}
+    assert set(sections) == set(SECTIONS)
+    assert used <= set(SECTIONS), f"dvc.yaml uses unknown sections {used - set(SECTIONS)}"
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    unused = set(raw) - used - {"gripper"}
+    assert not unused, f"params.yaml sections no stage declares: {unused}"
+
+
+def test_outputs_have_one_owner():
+    owners = {}
+    for name, st in STAGES.items():
+        for o in _paths(st.get("outs", [])) + _paths(st.get("metrics", [])):
+            top = "/".join(o.split("/")[:2])
+            assert owners.setdefault(top, name) == name, f"{top} written by {owners[top]} and {name}"
