@@ -1,0 +1,251 @@
+"""The shake test (DESIGN §9): one compiled model per object, one trial per grasp pose.
+
+Trial: place the object at inv(grasp) in the gripper frame; if the open gripper penetrates it
+beyond a tolerance, stop (initial collision). Otherwise close the fingers (ramped position
+targets, limited force), hold, shake along the approach axis, rotate about the x line through the
+pad centre, settle, and call the grasp held iff both fingers still touch the object (and,
+optionally, the object turned in the hand by less than `max_shake_rotation` during the shake).
+A trial stops as soon as its outcome is decided: fingers shut on nothing, object out of touch for
+`lost_time`, or a NaN / runaway velocity (=> unstable, never an exception).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from opengraspgen import se3
+from opengraspgen.config import stable_hash, to_dict
+from opengraspgen.grippers.description import GripperDescription
+from opengraspgen.outcomes import Outcome
+from opengraspgen.sim.model import ModelIndex, SimObject, build_model
+from opengraspgen.sim.params import SimParams
+
+# Contact roles, chosen so the sum of a contact's two roles names the pair (gripper geoms only
+# ever touch object geoms, see model._GRIPPER_BITS).
+_FPOS, _FNEG, _PALM, _OBJ = 1, 2, 4, 8
+
+# A finger within this of its closed stop is "shut" (m): it cannot be pressing on anything.
+_SHUT_EPS = 0.0005
+
+
+@dataclass
+class TrialBatch:
+    """Results of `ShakeSimulator.run`, one entry per pose."""
+
+    outcome: np.ndarray  # (N,) int8 Outcome codes
+    closing_linear: np.ndarray  # (N,) m, mesh-origin motion relative to the hand while closing
+    closing_angular: np.ndarray  # (N,) rad
+    shaking_linear: np.ndarray  # (N,) m, NaN if the trial never reached the shake
+    shaking_angular: np.ndarray  # (N,) rad, NaN likewise
+    initial_penetration: np.ndarray  # (N,) m, deepest open-gripper penetration at t=0 (0 if none)
+    steps: np.ndarray  # (N,) int32 physics steps simulated
+
+    @property
+    def label(self) -> np.ndarray:
+        return self.outcome == int(Outcome.HELD)
+
+    @staticmethod
+    def empty(n: int) -> "TrialBatch":
+        nan = lambda: np.full(n, np.nan)  # noqa: E731
+        return TrialBatch(np.zeros(n, np.int8), nan(), nan(), nan(), nan(), np.zeros(n), np.zeros(n, np.int32))
+
+
+def sim_params_hash(gripper: GripperDescription, params: SimParams) -> str:
+    """Identity of the labelling protocol: gripper geometry + every simulator parameter."""
+    g = {k: v for k, v in to_dict(gripper).items() if k not in ("source", "extra")}
+    return stable_hash({"gripper": g, "sim": to_dict(params), "version": 1})
+
+
+@dataclass(frozen=True)
+class _Schedule:
+    """Step counts of each phase and the shake waveform, precomputed from the params."""
+
+    n_close: int
+    n_hold: int
+    n_trans: int
+    n_rot: int
+    n_settle: int
+
+    @property
+    def n_total(self) -> int:
+        return self.n_close + self.n_hold + self.n_trans + self.n_rot + self.n_settle
+
+
+def _schedule(p: SimParams) -> _Schedule:
+    n = lambda t: int(round(t / p.timestep))  # noqa: E731
+    return _Schedule(
+        n(p.close_time),
+        n(p.hold_time),
+        n(p.shake_translation_cycles / p.shake_translation_frequency) if p.shake_translation_cycles else 0,
+        n(p.shake_rotation_cycles / p.shake_rotation_frequency) if p.shake_rotation_cycles else 0,
+        n(p.settle_time),
+    )
+
+
+def _relative_pose(d: mujoco.MjData, ix: ModelIndex) -> np.ndarray:
+    """Object frame in the hand frame (4, 4)."""
+    H = se3.make_pose(d.xmat[ix.hand_body].reshape(3, 3), d.xpos[ix.hand_body])
+    O = se3.make_pose(d.xmat[ix.object_body].reshape(3, 3), d.xpos[ix.object_body])
+    return se3.invert_pose(H) @ O
+
+
+def _motion(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Translation of the mesh origin and rotation angle between two relative poses."""
+    lin = float(np.linalg.norm(b[:3, 3] - a[:3, 3]))
+    ang = float(se3.rotation_angle(a[:3, :3].T @ b[:3, :3]))
+    return lin, ang
+
+
+class ShakeSimulator:
+    """Shake-tests grasps of one object; the model is compiled once, in the constructor."""
+
+    def __init__(self, gripper: GripperDescription, params: SimParams, obj: SimObject):
+        self.gripper, self.params, self.obj = gripper, params, obj
+        self.model, self.ix = build_model(gripper, params, obj)
+        self.data = mujoco.MjData(self.model)
+        self.sched = _schedule(params)
+        self._roles = np.zeros(self.model.ngeom, np.int32)
+        self._roles[self.ix.finger_geoms[0]] = _FPOS
+        self._roles[self.ix.finger_geoms[1]] = _FNEG
+        self._roles[self.ix.palm_geoms] = _PALM
+        self._roles[self.ix.object_geoms] = _OBJ
+        self._shut = gripper.max_opening / 2 - _SHUT_EPS
+        # Aim past the closed stop so a blocked finger pushes with the full force limit.
+        self._ctrl_max = gripper.max_opening / 2 + params.finger_force_limit / params.finger_kp
+        self._pad_centre = np.array([0.0, 0.0, gripper.depth])
+        self._mocap = self._mocap_track()
+
+    # --- the hand's scripted motion -------------------------------------------------------
+    def _mocap_track(self) -> tuple[np.ndarray, np.ndarray]:
+        """Mocap position (T, 3) and quaternion (T, 4) for every step after the hold."""
+        p, s = self.params, self.sched
+        dt = p.timestep
+        t_tr = np.arange(1, s.n_trans + 1) * dt
+        pos_tr = np.zeros((s.n_trans, 3))
+        pos_tr[:, 2] = p.shake_translation_amplitude * np.sin(2 * np.pi * p.shake_translation_frequency * t_tr)
+        t_rot = np.arange(1, s.n_rot + 1) * dt
+        ang = p.shake_rotation_amplitude * np.sin(2 * np.pi * p.shake_rotation_frequency * t_rot)
+        R = se3.so3_exp(ang[:, None] * np.array([1.0, 0.0, 0.0]))
+        # rotate about the x line through the pad centre c: x -> R (x - c) + c
+        pos_rot = self._pad_centre - R @ self._pad_centre
+        pos = np.concatenate([pos_tr, pos_rot, np.zeros((s.n_settle, 3))])
+        quat = np.concatenate([np.tile([1.0, 0, 0, 0], (s.n_trans, 1)), se3.mat_to_quat(R), np.tile([1.0, 0, 0, 0], (s.n_settle, 1))])
+        return pos, quat
+
+    # --- per-trial helpers --------------------------------------------------------------
+    def _reset(self, pose: np.ndarray) -> None:
+        m, d, ix = self.model, self.data, self.ix
+        mujoco.mj_resetData(m, d)
+        inv = se3.invert_pose(pose)
+        d.qpos[ix.object_qpos : ix.object_qpos + 3] = inv[:3, 3]
+        d.qpos[ix.object_qpos + 3 : ix.object_qpos + 7] = se3.mat_to_quat(inv[:3, :3])
+        d.mocap_pos[0] = 0.0
+        d.mocap_quat[0] = (1.0, 0.0, 0.0, 0.0)
+        d.ctrl[:] = 0.0
+        mujoco.mj_forward(m, d)
+
+    def _touch(self) -> tuple[bool, bool, float]:
+        """(+x finger touches, -x finger touches, deepest gripper penetration in m)."""
+        d = self.data
+        if d.ncon == 0:
+            return False, False, 0.0
+        pair = self._roles[d.contact.geom].sum(axis=1)
+        touching = pair > _OBJ
+        depth = float(np.max(-d.contact.dist[touching], initial=0.0))
+        return bool(np.any(pair == _OBJ + _FPOS)), bool(np.any(pair == _OBJ + _FNEG)), depth
+
+    def _depenetrate(self) -> None:
+        """Resolve a shallow overlap of the open gripper with the convex parts (CoACD hulls bulge
+        a few mm past the exact surface that the candidates were checked against): step with the
+        fingers open and take the object's velocity away after every step, so the overlap moves
+        the object to a touching pose instead of launching it (a 13 g mug leaves at ~1 m/s)."""
+        d, ix = self.data, self.ix
+        for _ in range(self.params.depenetration_steps):
+            mujoco.mj_step(self.model, d)
+            d.qvel[ix.object_dof : ix.object_dof + 6] = 0.0
+            d.qvel[ix.finger_dof[0]] = d.qvel[ix.finger_dof[1]] = 0.0
+
+    def _unstable(self) -> bool:
+        d = self.data
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            return True
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            return True
+        return bool(np.max(np.abs(d.qvel)) > self.params.max_speed)
+
+    def _fingers_shut(self) -> bool:
+        q = self.data.qpos
+        return q[self.ix.finger_qpos[0]] > self._shut and q[self.ix.finger_qpos[1]] > self._shut
+
+    # --- one trial ----------------------------------------------------------------------
+    def _trial(self, pose: np.ndarray) -> tuple[int, float, float, float, float, float, int]:
+        p, s, d, m = self.params, self.sched, self.data, self.model
+        self._reset(pose)
+        _, _, pen = self._touch()
+        if pen > p.penetration_tolerance:
+            return int(Outcome.INITIAL_COLLISION), np.nan, np.nan, np.nan, np.nan, pen, 0
+        self._depenetrate()
+        rel0 = self._relative_pose(d)
+        lost_checks = max(1, int(round(p.lost_time / (p.timestep * p.check_every))))
+        closed_at = s.n_close + s.n_hold
+        ever_touched, untouched, rel_shake0 = False, 0, None
+        cl = (np.nan, np.nan)
+        track_pos, track_quat = self._mocap
+        step = 0
+        while step < s.n_total:
+            d.ctrl[:] = min(p.closing_speed * (step + 1) * p.timestep, self._ctrl_max)
+            if step >= closed_at:
+                k = step - closed_at
+                d.mocap_pos[0] = track_pos[k]
+                d.mocap_quat[0] = track_quat[k]
+            mujoco.mj_step(m, d)
+            step += 1
+            if step == closed_at:
+                cl = _motion(rel0, self._relative_pose(d))
+                rel_shake0 = self._relative_pose(d)
+            if step % p.check_every and step not in (closed_at, s.n_total):
+                continue
+            if self._unstable():
+                return int(Outcome.UNSTABLE), np.nan, np.nan, np.nan, np.nan, pen, step
+            tpos, tneg, _ = self._touch()
+            ever_touched |= tpos or tneg
+            if step <= closed_at:
+                if self._fingers_shut() or (step == closed_at and not (tpos and tneg)):
+                    out = Outcome.LOST_DURING_CLOSING if ever_touched else Outcome.NO_CONTACT
+                    lin, ang = _motion(rel0, self._relative_pose(d))
+                    return int(out), lin, ang, np.nan, np.nan, pen, step
+                continue
+            untouched = 0 if (tpos or tneg) else untouched + 1
+            if untouched >= lost_checks or self._fingers_shut() or step == s.n_total:
+                held = tpos and tneg and not self._fingers_shut()
+                sl, sa = _motion(rel_shake0, self._relative_pose(d))
+                if held and p.max_shake_rotation is not None:
+                    held = sa < p.max_shake_rotation
+                out = Outcome.HELD if held and step == s.n_total else Outcome.DROPPED_DURING_SHAKE
+                return int(out), cl[0], cl[1], sl, sa, pen, step
+        raise AssertionError("unreachable: the loop returns at the last step")
+
+    def _relative_pose(self, d: mujoco.MjData) -> np.ndarray:
+        return _relative_pose(d, self.ix)
+
+    def run(self, poses: np.ndarray) -> TrialBatch:
+        """Shake-test poses (N, 4, 4) of the gripper base in the object mesh frame."""
+        poses = np.asarray(poses, dtype=np.float64)
+        if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+            raise ValueError(f"poses must have shape (N, 4, 4), got {poses.shape}")
+        out = TrialBatch.empty(len(poses))
+        for i, pose in enumerate(poses):
+            if not np.all(np.isfinite(pose)):
+                out.outcome[i] = int(Outcome.UNSTABLE)
+                continue
+            r = self._trial(pose)
+            out.outcome[i] = r[0]
+            out.closing_linear[i], out.closing_angular[i] = r[1], r[2]
+            out.shaking_linear[i], out.shaking_angular[i] = r[3], r[4]
+            out.initial_penetration[i] = r[5]
+            simulated = r[0] != int(Outcome.INITIAL_COLLISION)
+            out.steps[i] = r[6] + (self.params.depenetration_steps if simulated else 0)
+        return out

@@ -1,0 +1,197 @@
+"""Agreement of our shake-test labels with ACRONYM's FleX labels on one ACRONYM grasp file.
+
+    python -m opengraspgen.validate_labels --params params.yaml --h5 <file.h5> --meshes <root> \
+        --out report.json [--limit N --subset-seed S --workers W --parts-cache DIR]
+
+Loads the object's mesh (resolved under the mesh root), scales it, takes mass/COM/inertia from
+the watertight mesh at the file's density (as the objects stage does; checked against the file's
+stored values), decomposes it with the `decompose:` section, simulates the reference grasps with
+the `sim:` and `gripper:` sections, and writes a deterministic JSON report: n, accuracy,
+cohen_kappa, success rates, the breakdown by initial open-gripper clearance, outcome counts, the
+confusion matrix and the simulator parameter hash. Calibration notes: docs/calibration.md.
+"""
+
+from __future__ import annotations
+
+import pickle
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import trimesh
+import typer
+
+from opengraspgen.acronym import AcronymError, AcronymGrasps, read_acronym, resolve_mesh
+from opengraspgen.config import ParamsError, load_section
+from opengraspgen.decompose import DecomposeParams, cache_key, decompose_mesh
+from opengraspgen.grippers import GripperDescription, GripperParams
+from opengraspgen.io import atomic_path, file_sha256, write_json
+from opengraspgen.outcomes import OUTCOME_NAMES
+from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, TrialBatch, sim_params_hash
+
+# Initial-clearance buckets of the report, mm: [lo, hi)
+CLEARANCE_BINS_MM = (("<2", -np.inf, 2.0), ("2-5", 2.0, 5.0), ("5-10", 5.0, 10.0), (">=10", 10.0, np.inf))
+
+
+def cohen_kappa(reference: np.ndarray, predicted: np.ndarray) -> float:
+    """Cohen's kappa of two binary labelings; 0 when chance agreement is total (one class only)."""
+    y, p = np.asarray(reference, bool), np.asarray(predicted, bool)
+    po = float(np.mean(y == p))
+    pe = float(y.mean() * p.mean() + (1 - y.mean()) * (1 - p.mean()))
+    return 0.0 if pe >= 1.0 else (po - pe) / (1.0 - pe)
+
+
+def _rates(y: np.ndarray, p: np.ndarray) -> dict:
+    n = int(len(y))
+    if n == 0:
+        return {"n": 0, "accuracy": None, "success_rate": None, "reference_success_rate": None}
+    return {
+        "n": n,
+        "accuracy": round(float(np.mean(y == p)), 6),
+        "success_rate": round(float(p.mean()), 6),
+        "reference_success_rate": round(float(y.mean()), 6),
+    }
+
+
+def agreement_report(reference: np.ndarray, batch: TrialBatch, clearance: np.ndarray, simhash: str) -> dict:
+    """The report dict (without file metadata) from reference labels, our trials and clearances (m)."""
+    y, p = np.asarray(reference, bool), batch.label
+    report = _rates(y, p)
+    report["cohen_kappa"] = round(cohen_kappa(y, p), 6)
+    report["success_rate_difference"] = round(float(p.mean() - y.mean()), 6)
+    mm = np.asarray(clearance) * 1000.0
+    report["by_clearance_mm"] = {name: _rates(y[(mm >= lo) & (mm < hi)], p[(mm >= lo) & (mm < hi)])
+                                 for name, lo, hi in CLEARANCE_BINS_MM}
+    report["outcomes"] = {name: int(np.sum(batch.outcome == code)) for code, name in OUTCOME_NAMES.items()}
+    report["confusion"] = {
+        "reference_held": {"sim_held": int(np.sum(y & p)), "sim_not_held": int(np.sum(y & ~p))},
+        "reference_not_held": {"sim_held": int(np.sum(~y & p)), "sim_not_held": int(np.sum(~y & ~p))},
+    }
+    report["sim_params_hash"] = simhash
+    return report
+
+
+@dataclass(frozen=True)
+class LoadedObject:
+    mesh: trimesh.Trimesh  # scaled, metres
+    sim_object: SimObject
+    mass_check: dict  # ours vs the file's stored mass properties
+
+
+def load_acronym_object(grasps: AcronymGrasps, mesh_root: Path, decompose: DecomposeParams,
+                        parts_cache: Path | None) -> LoadedObject:
+    """Mesh (scaled), mass properties at the file's density, and convex parts (cached if asked)."""
+    path = resolve_mesh(grasps.object_file, mesh_root)
+    mesh = trimesh.load(path, force="mesh")
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise AcronymError(f"{path}: not a single non-empty triangle mesh")
+    mesh.apply_scale(grasps.scale)
+    if not mesh.is_watertight:
+        raise AcronymError(f"{path}: mesh is not watertight, mass properties would be wrong")
+    mesh.density = grasps.density
+    parts = _parts(mesh, path, grasps.scale, decompose, parts_cache)
+    obj = SimObject(Path(path).stem, parts, float(mesh.mass), np.asarray(mesh.center_mass), np.asarray(mesh.moment_inertia))
+    check = {
+        "mass": round(float(mesh.mass), 9),
+        "reference_mass": round(grasps.mass, 9),
+        "mass_relative_error": round(abs(mesh.mass - grasps.mass) / grasps.mass, 6),
+        "com_error_m": round(float(np.linalg.norm(mesh.center_mass - grasps.com)), 9),
+        "inertia_relative_error": round(float(np.abs(mesh.moment_inertia - grasps.inertia).max()
+                                              / np.abs(grasps.inertia).max()), 6),
+    }
+    return LoadedObject(mesh, obj, check)
+
+
+def _parts(mesh: trimesh.Trimesh, path: Path, scale: float, params: DecomposeParams, cache: Path | None) -> list:
+    if cache is None:
+        return decompose_mesh(mesh, params).parts
+    key = cache_key(file_sha256(path, 64), params) + f"-s{scale:.12g}"
+    f = cache / f"{key}.pkl"
+    if f.is_file():
+        return pickle.loads(f.read_bytes())
+    parts = decompose_mesh(mesh, params).parts
+    with atomic_path(f) as tmp:
+        tmp.write_bytes(pickle.dumps(parts))
+    return parts
+
+
+def _run_chunk(args: tuple[GripperDescription, SimParams, SimObject, np.ndarray]) -> TrialBatch:
+    gripper, params, obj, poses = args
+    return ShakeSimulator(gripper, params, obj).run(poses)
+
+
+def simulate(gripper: GripperDescription, params: SimParams, obj: SimObject, poses: np.ndarray, workers: int) -> TrialBatch:
+    """Run the trials, split into contiguous chunks over `workers` processes (same result for any
+    worker count: each trial starts from a reset state)."""
+    if workers <= 1 or len(poses) < 2:
+        return ShakeSimulator(gripper, params, obj).run(poses)
+    chunks = np.array_split(poses, workers)
+    with ProcessPoolExecutor(workers) as ex:
+        parts = list(ex.map(_run_chunk, [(gripper, params, obj, c) for c in chunks]))
+    return TrialBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in TrialBatch.__dataclass_fields__))
+
+
+def subset(n_total: int, limit: int | None, seed: int) -> np.ndarray:
+    """Sorted indices of a fixed random subset of size `limit` (all when None)."""
+    if limit is None or limit >= n_total:
+        return np.arange(n_total)
+    return np.sort(np.random.default_rng(seed).permutation(n_total)[:limit])
+
+
+def validate(h5: Path, meshes: Path, params_path: Path, limit: int | None = None, subset_seed: int = 0,
+             workers: int = 1, parts_cache: Path | None = None) -> dict:
+    """Label an ACRONYM file's reference grasps with our simulator; return the agreement report."""
+    from opengraspgen.gripper_geometry import open_gripper_clearance
+
+    sim_p = load_section(params_path, "sim", SimParams)
+    gripper = load_section(params_path, "gripper", GripperParams).load()
+    dec_p = load_section(params_path, "decompose", DecomposeParams)
+    grasps = read_acronym(h5)
+    if grasps.gripper != "panda" or gripper.name != "franka_panda":
+        raise AcronymError(f"{h5}: grasps are for gripper {grasps.gripper!r}; params use {gripper.name!r} (need panda/franka_panda)")
+    obj = load_acronym_object(grasps, meshes, dec_p, parts_cache)
+    idx = subset(len(grasps), limit, subset_seed)
+    poses = grasps.transforms[idx]
+    t0 = time.perf_counter()
+    batch = simulate(gripper, sim_p, obj.sim_object, poses, workers)
+    wall = time.perf_counter() - t0
+    # timing goes to stderr, never into the (deterministic) report
+    print(f"simulated {len(idx)} grasps in {wall:.1f} s ({int(batch.steps.sum())} steps, {workers} worker(s))", file=sys.stderr)
+    clearance = open_gripper_clearance(obj.mesh, poses, gripper)
+    report = agreement_report(grasps.labels[idx], batch, clearance, sim_params_hash(gripper, sim_p))
+    report["object"] = {"file": grasps.object_file, "scale": grasps.scale, "density": grasps.density,
+                        "n_parts": len(obj.sim_object.parts), **obj.mass_check}
+    report["subset"] = {"limit": limit, "seed": subset_seed, "n_total": len(grasps)}
+    return report
+
+
+app = typer.Typer(add_completion=False, help=__doc__)
+
+
+@app.command()
+def main(
+    h5: Annotated[Path, typer.Option(help="ACRONYM grasp file (.h5)")],
+    meshes: Annotated[Path, typer.Option(help="ACRONYM mesh root (the folder that holds meshes/<Category>/... or <Category>/...)")],
+    out: Annotated[Path, typer.Option(help="report JSON to write")],
+    params: Annotated[Path, typer.Option(help="params.yaml with sim, gripper and decompose sections")] = Path("params.yaml"),
+    limit: Annotated[int | None, typer.Option(help="simulate a fixed random subset of this many grasps")] = None,
+    subset_seed: Annotated[int, typer.Option(help="seed of that subset")] = 0,
+    workers: Annotated[int, typer.Option(help="simulation processes")] = 1,
+    parts_cache: Annotated[Path | None, typer.Option(help="folder caching the convex parts between runs")] = None,
+) -> None:
+    try:
+        report = validate(h5, meshes, params, limit, subset_seed, workers, parts_cache)
+    except (AcronymError, ParamsError) as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from None
+    write_json(out, report)
+    typer.echo(f"n={report['n']} accuracy={report['accuracy']:.3f} kappa={report['cohen_kappa']:.3f} "
+               f"success={report['success_rate']:.3f} reference={report['reference_success_rate']:.3f} -> {out}")
+
+
+if __name__ == "__main__":
+    app()

@@ -1,0 +1,116 @@
+"""Behaviour of the shake-test simulator (DESIGN §9): held, air, initial collision, unstable."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import trimesh
+
+from opengraspgen.config import ParamsError, from_dict
+from opengraspgen.grippers import GripperParams
+from opengraspgen.outcomes import Outcome
+from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, sim_params_hash
+
+# The calibrated protocol (docs/calibration.md), as merged into params.yaml `sim:`.
+SIM = {
+    "timestep": 0.002, "integrator": "implicitfast", "solver": "Newton", "iterations": 50,
+    "ls_iterations": 20, "tolerance": 1.0e-8, "cone": "elliptic", "impratio": 10.0,
+    "multiccd": True, "condim": 3, "friction": 1.0, "torsional_friction": 0.02,
+    "solref_timeconst": 0.004, "solref_dampratio": 1.0, "solimp": [0.95, 0.99, 0.001],
+    "contact_margin": 0.0, "weld_timeconst": 0.004, "fingertip_radius": 0.0,
+    "finger_recess": 0.0, "finger_kp": 2000.0, "finger_force_limit": 2.0, "finger_damping": 2.0,
+    "closing_speed": 0.1, "penetration_tolerance": 0.005, "depenetration_steps": 10,
+    "close_time": 0.55, "hold_time": 0.2, "shake_translation_amplitude": 0.05,
+    "shake_translation_frequency": 2.0, "shake_translation_cycles": 2,
+    "shake_rotation_amplitude": 0.25, "shake_rotation_frequency": 3.0, "shake_rotation_cycles": 2,
+    "settle_time": 0.1, "max_shake_rotation": 0.149, "lost_time": 0.05, "check_every": 5,
+    "max_speed": 1000.0,
+}
+
+
+def params(**over) -> SimParams:
+    return from_dict(SimParams, {**SIM, **over}, "test.sim")
+
+
+@pytest.fixture(scope="module")
+def gripper():
+    return GripperParams("franka_panda").load()
+
+
+def box_object(size: float = 0.04, density: float = 500.0, mass: float | None = None) -> SimObject:
+    b = trimesh.creation.box([size] * 3)
+    b.density = density
+    m = b.mass if mass is None else mass
+    inertia = b.moment_inertia * (m / b.mass)
+    return SimObject("box", [(b.vertices, b.faces.astype(np.int32))], m, b.center_mass, inertia)
+
+
+def centred_at_pads(gripper, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Gripper base pose (object frame) putting the object origin at the pad centre + offset."""
+    T = np.eye(4)
+    T[:3, 3] = -(np.array([0.0, 0.0, gripper.depth]) + np.asarray(offset))
+    return T
+
+
+@pytest.fixture(scope="module")
+def box_sim(gripper):
+    return ShakeSimulator(gripper, params(), box_object())
+
+
+def test_box_grasped_centrally_is_held(box_sim, gripper):
+    r = box_sim.run(centred_at_pads(gripper)[None])
+    assert r.outcome[0] == Outcome.HELD and r.label[0]
+    assert r.shaking_angular[0] < 0.05 and r.shaking_linear[0] < 0.005  # firmly held, not sliding
+    assert r.initial_penetration[0] == 0.0
+    assert r.steps[0] > 1000  # the whole protocol ran
+
+
+def test_closing_on_air_is_no_contact_and_stops_early(box_sim, gripper):
+    r = box_sim.run(centred_at_pads(gripper, (0.0, 0.0, -0.3))[None])  # box 30 cm beyond the fingers
+    assert r.outcome[0] == Outcome.NO_CONTACT and not r.label[0]
+    assert np.isnan(r.shaking_angular[0])
+    assert r.steps[0] < box_sim.sched.n_close  # stopped once the fingers shut
+
+
+def test_grasp_starting_inside_the_object_is_initial_collision(box_sim, gripper):
+    # pads centred on the box but pushed 3 cm in: the palm is deep inside the box
+    r = box_sim.run(centred_at_pads(gripper, (0.0, 0.0, -0.045))[None])
+    assert r.outcome[0] == Outcome.INITIAL_COLLISION
+    assert r.initial_penetration[0] > 0.005 and r.steps[0] == 0
+
+
+def test_box_off_the_pads_slips(box_sim, gripper):
+    # a 4 cm box touched only by the last 2 mm of the fingertips is lost, not held
+    r = box_sim.run(centred_at_pads(gripper, (0.0, 0.0, 0.0088 + 0.018))[None])
+    assert r.outcome[0] != Outcome.HELD
+
+
+def test_exploding_simulation_is_unstable_not_a_crash(gripper):
+    # explicit Euler with an unlimited 1e9 N/m finger servo diverges within a few steps
+    sim = ShakeSimulator(gripper, params(integrator="Euler", finger_kp=1e9, finger_force_limit=1e9), box_object())
+    r = sim.run(np.stack([centred_at_pads(gripper), np.full((4, 4), np.nan)]))
+    assert list(r.outcome) == [Outcome.UNSTABLE, Outcome.UNSTABLE]
+
+
+def test_run_is_deterministic(box_sim, gripper):
+    rng = np.random.default_rng(1)
+    poses = np.stack([centred_at_pads(gripper, rng.uniform(-0.01, 0.01, 3)) for _ in range(3)])
+    a, b = box_sim.run(poses), box_sim.run(poses)
+    for f in dataclasses.fields(a):
+        np.testing.assert_array_equal(getattr(a, f.name), getattr(b, f.name))
+
+
+def test_params_are_strict_and_hashed(gripper):
+    with pytest.raises(ParamsError, match="finger_kp: missing key"):
+        from_dict(SimParams, {k: v for k, v in SIM.items() if k != "finger_kp"}, "p.sim")
+    with pytest.raises(ParamsError, match="solref_timeconst"):
+        params(solref_timeconst=0.002)  # < 2 * timestep
+    assert sim_params_hash(gripper, params()) == sim_params_hash(gripper, params())
+    assert sim_params_hash(gripper, params()) != sim_params_hash(gripper, params(friction=0.9))
+
+
+def test_bad_pose_shape_is_a_clear_error(box_sim):
+    with pytest.raises(ValueError, match=r"\(N, 4, 4\)"):
+        box_sim.run(np.eye(4))
