@@ -66,18 +66,19 @@ sampler:                      # ACRONYM's antipodal sampler (DESIGN §7), checke
   batch_points: 1000          # surface points drawn per round (one ray each)
   max_rounds: 20              # rounds before giving up and returning fewer than n_grasps
 
-sim:                          # the shake test (DESIGN §9), calibrated on ACRONYM: docs/calibration.md
-  timestep: 0.002             # s, physics step
+sim:                          # the shake test (DESIGN §9), calibrated on ACRONYM (round 2): docs/calibration.md
+  timestep: 0.002             # s, physics step (0.004 breaks the labels, see the doc)
   integrator: implicitfast
   solver: Newton
   iterations: 50              # max constraint-solver iterations per step
   ls_iterations: 20           # max line-search iterations
-  tolerance: 1.0e-8           # solver tolerance
+  tolerance: 1.0e-8           # solver tolerance (1e-6 throws objects: keep)
   cone: elliptic              # friction cone
   impratio: 10.0              # frictional/normal impedance ratio (less slip)
   multiccd: true              # multi-point convex contacts (contact patches)
   condim: 3                   # 3 = sliding friction only
-  friction: 1.0               # sliding friction (ACRONYM: 1.0)
+  friction: 1.0               # sliding friction of the object and the finger pads (ACRONYM: 1.0)
+  finger_friction: 0.3        # sliding friction of the finger outside its rubber pad (body below it, tip band)
   torsional_friction: 0.02    # m, used when condim >= 4
   solref_timeconst: 0.004     # s, contact stiffness time constant (>= 2 * timestep)
   solref_dampratio: 1.0       # contact damping ratio
@@ -85,22 +86,24 @@ sim:                          # the shake test (DESIGN §9), calibrated on ACRON
   contact_margin: 0.0         # m, contact skin
   weld_timeconst: 0.004       # s, hand-to-mocap weld stiffness
   fingertip_radius: 0.0       # m, rounding of the fingers' inner tip edge
+  pad_edge: 0.005             # m, band at each end of the pad that is finger body (finger_friction), not rubber
   finger_recess: 0.0          # m, set-back of the inner finger face below the pad
   finger_kp: 2000.0           # N/m, finger position-actuator gain
-  finger_force_limit: 2.0     # N, per-finger force limit
+  finger_force_limit: 20.0    # N, per-finger force limit (a plausible Panda grip; the real hand does 70 N continuous)
   finger_damping: 2.0         # N s/m, finger slide-joint damping
   closing_speed: 0.1          # m/s, finger target ramp speed
+  stall_speed: 0.002          # m/s; closing ends once both fingers touch, push at the force limit and move slower than this; 0 = always close_time
   penetration_tolerance: 0.005  # m, open-gripper penetration at t=0 beyond this => initial collision
   depenetration_steps: 10     # steps resolving shallow convex-part overlap (object velocity zeroed)
-  close_time: 0.55            # s
-  hold_time: 0.2              # s
-  shake_translation_amplitude: 0.05  # m, along the approach axis
-  shake_translation_frequency: 2.0   # Hz
+  close_time: 0.55            # s, longest closing phase (ends early once gripping, see stall_speed)
+  hold_time: 0.1              # s, hold after closing
+  shake_translation_amplitude: 0.0125  # m, along the approach axis (peak 7.9 m/s^2 at 4 Hz)
+  shake_translation_frequency: 4.0     # Hz
   shake_translation_cycles: 2
-  shake_rotation_amplitude: 0.25     # rad, about the x line through the pad centre
-  shake_rotation_frequency: 3.0      # Hz
+  shake_rotation_amplitude: 0.5        # rad, about the x line through the pad centre (peak 178 rad/s^2 at 3 Hz)
+  shake_rotation_frequency: 3.0        # Hz
   shake_rotation_cycles: 2
-  settle_time: 0.1            # s
+  settle_time: 0.05           # s, still hand after the shake
   max_shake_rotation: 0.149   # rad; held also needs object rotation in the hand during the shake < this; null = off
   lost_time: 0.05             # s without finger contact after closing => lost, stop the trial
   check_every: 5              # steps between outcome checks

@@ -13,19 +13,19 @@ from opengraspgen.grippers import GripperParams
 from opengraspgen.outcomes import Outcome
 from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, sim_params_hash
 
-# The calibrated protocol (docs/calibration.md), as merged into params.yaml `sim:`.
+# The calibrated protocol (docs/calibration.md, round 2), as merged into params.yaml `sim:`.
 SIM = {
     "timestep": 0.002, "integrator": "implicitfast", "solver": "Newton", "iterations": 50,
     "ls_iterations": 20, "tolerance": 1.0e-8, "cone": "elliptic", "impratio": 10.0,
-    "multiccd": True, "condim": 3, "friction": 1.0, "torsional_friction": 0.02,
+    "multiccd": True, "condim": 3, "friction": 1.0, "finger_friction": 0.3, "torsional_friction": 0.02,
     "solref_timeconst": 0.004, "solref_dampratio": 1.0, "solimp": [0.95, 0.99, 0.001],
-    "contact_margin": 0.0, "weld_timeconst": 0.004, "fingertip_radius": 0.0,
-    "finger_recess": 0.0, "finger_kp": 2000.0, "finger_force_limit": 2.0, "finger_damping": 2.0,
-    "closing_speed": 0.1, "penetration_tolerance": 0.005, "depenetration_steps": 10,
-    "close_time": 0.55, "hold_time": 0.2, "shake_translation_amplitude": 0.05,
-    "shake_translation_frequency": 2.0, "shake_translation_cycles": 2,
-    "shake_rotation_amplitude": 0.25, "shake_rotation_frequency": 3.0, "shake_rotation_cycles": 2,
-    "settle_time": 0.1, "max_shake_rotation": 0.149, "lost_time": 0.05, "check_every": 5,
+    "contact_margin": 0.0, "weld_timeconst": 0.004, "fingertip_radius": 0.0, "pad_edge": 0.005,
+    "finger_recess": 0.0, "finger_kp": 2000.0, "finger_force_limit": 20.0, "finger_damping": 2.0,
+    "closing_speed": 0.1, "stall_speed": 0.002, "penetration_tolerance": 0.005, "depenetration_steps": 10,
+    "close_time": 0.55, "hold_time": 0.1, "shake_translation_amplitude": 0.0125,
+    "shake_translation_frequency": 4.0, "shake_translation_cycles": 2,
+    "shake_rotation_amplitude": 0.5, "shake_rotation_frequency": 3.0, "shake_rotation_cycles": 2,
+    "settle_time": 0.05, "max_shake_rotation": 0.149, "lost_time": 0.05, "check_every": 5,
     "max_speed": 1000.0,
 }
 
@@ -64,7 +64,30 @@ def test_box_grasped_centrally_is_held(box_sim, gripper):
     assert r.outcome[0] == Outcome.HELD and r.label[0]
     assert r.shaking_angular[0] < 0.05 and r.shaking_linear[0] < 0.005  # firmly held, not sliding
     assert r.initial_penetration[0] == 0.0
-    assert r.steps[0] > 1000  # the whole protocol ran
+    after_closing = box_sim.sched.n_hold + box_sim.sched.n_trans + box_sim.sched.n_rot + box_sim.sched.n_settle
+    assert r.steps[0] > after_closing  # the whole protocol ran
+
+
+def test_closing_ends_once_the_fingers_grip(gripper):
+    # the 4 cm box is gripped after ~0.2 s of the 0.55 s closing phase: stopping there saves
+    # steps and changes nothing (same outcome, same in-hand motion within numerical noise)
+    full = ShakeSimulator(gripper, params(stall_speed=0.0), box_object()).run(centred_at_pads(gripper)[None])
+    early = ShakeSimulator(gripper, params(), box_object()).run(centred_at_pads(gripper)[None])
+    assert full.outcome[0] == early.outcome[0] == Outcome.HELD
+    assert early.steps[0] < full.steps[0] - 50
+    assert abs(early.shaking_angular[0] - full.shaking_angular[0]) < 0.01
+
+
+def test_finger_contacts_carry_pad_and_body_friction(box_sim):
+    # MuJoCo would take the max of the two geoms' friction (the object's 1.0): the fingers
+    # touch the object only through explicit pairs, rubber pad 1.0, the rest of the finger 0.3
+    m = box_sim.model
+    names = [m.geom(int(g)).name for g in m.pair_geom1]
+    assert len(names) == 2 * 3 * len(box_sim.ix.object_geoms)  # base, pad, tip per finger
+    for name, mu in zip(names, m.pair_friction[:, 0]):
+        assert mu == (1.0 if name.endswith("_pad") else 0.3), name
+    fingers = np.concatenate(box_sim.ix.finger_geoms)
+    assert not np.any(m.geom_contype[fingers]) and not np.any(m.geom_conaffinity[fingers])
 
 
 def test_closing_on_air_is_no_contact_and_stops_early(box_sim, gripper):
@@ -82,7 +105,7 @@ def test_grasp_starting_inside_the_object_is_initial_collision(box_sim, gripper)
 
 
 def test_box_off_the_pads_slips(box_sim, gripper):
-    # a 4 cm box touched only by the last 2 mm of the fingertips is lost, not held
+    # a 4 cm box touched only by the last 2 mm of the fingertips (low-friction tip band) is lost
     r = box_sim.run(centred_at_pads(gripper, (0.0, 0.0, 0.0088 + 0.018))[None])
     assert r.outcome[0] != Outcome.HELD
 

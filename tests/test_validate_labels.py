@@ -22,15 +22,15 @@ H5 = REF / "grasps/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5
 DECOMPOSE = {
     "coacd": {"threshold": 0.08, "max_convex_hull": 12, "preprocess_mode": "auto", "preprocess_resolution": 40,
               "resolution": 2000, "mcts_iterations": 60, "mcts_nodes": 15, "mcts_max_depth": 2, "merge": True,
-              "max_ch_vertex": 256, "seed": 0},
+              "decimate": False, "max_ch_vertex": 256, "seed": 0},
     "coarse": {"threshold": 0.2, "max_convex_hull": 6, "preprocess_mode": "auto", "preprocess_resolution": 30,
                "resolution": 1000, "mcts_iterations": 30, "mcts_nodes": 10, "mcts_max_depth": 2, "merge": True,
-               "max_ch_vertex": 128, "seed": 0},
+               "decimate": False, "max_ch_vertex": 128, "seed": 0},
     "time_limit_s": 120.0, "coarse_time_limit_s": 60.0, "min_part_volume": 1.0e-9, "quality_samples": 2000,
     "workers": 1,
 }
-ACCURACY_BAR = 0.74  # measured 0.775 on this subset (calibrated); the uncalibrated protocol gives ~0.69
-KAPPA_BAR = 0.42  # measured 0.497; uncalibrated ~0.30
+ACCURACY_BAR = 0.77  # measured 0.800 on this subset (round-2 protocol, 20 N); round 1 (2 N) 0.775
+KAPPA_BAR = 0.48  # measured 0.532; round 1 0.497, uncalibrated ~0.30
 REPORT_KEYS = {"n", "accuracy", "cohen_kappa", "success_rate", "reference_success_rate", "by_clearance_mm",
                "outcomes", "sim_params_hash", "confusion"}
 
@@ -73,6 +73,9 @@ def test_report_keys_and_consistency(report):
     agree = c["reference_held"]["sim_held"] + c["reference_not_held"]["sim_not_held"]
     assert agree / report["n"] == pytest.approx(report["accuracy"], abs=1e-6)
     assert report["object"]["mass_relative_error"] < 1e-3  # our mass matches ACRONYM's stored mass
+    cr = report["closing_rotation_rad"]
+    assert len(cr["sim"]) == len(cr["reference"]) == len(cr["quantiles"])
+    assert cr["sim"] == sorted(cr["sim"]) and cr["reference"] == sorted(cr["reference"])
 
 
 def test_acronym_reader_matches_the_readme():

@@ -8,7 +8,7 @@ the watertight mesh at the file's density (as the objects stage does; checked ag
 stored values), decomposes it with the `decompose:` section, simulates the reference grasps with
 the `sim:` and `gripper:` sections, and writes a deterministic JSON report: n, accuracy,
 cohen_kappa, success rates, the breakdown by initial open-gripper clearance, outcome counts, the
-confusion matrix and the simulator parameter hash. Calibration notes: docs/calibration.md.
+confusion matrix, the closing-rotation distribution (ours vs FleX) and the simulator parameter hash. Calibration notes: docs/calibration.md.
 """
 
 from __future__ import annotations
@@ -57,8 +57,25 @@ def _rates(y: np.ndarray, p: np.ndarray) -> dict:
     }
 
 
-def agreement_report(reference: np.ndarray, batch: TrialBatch, clearance: np.ndarray, simhash: str) -> dict:
-    """The report dict (without file metadata) from reference labels, our trials and clearances (m)."""
+# Quantiles of the closing-rotation comparison in the report.
+CLOSING_QUANTILES = (0.25, 0.5, 0.75, 0.9)
+
+
+def _closing_rotation(reference: np.ndarray, ours: np.ndarray) -> dict:
+    """Quantiles of the object's rotation in the hand while closing, FleX vs ours (rad): matching
+    this distribution is evidence of the right closing mechanism, beyond matching labels. Our
+    trials that stopped before closing ended (initial collision, unstable) have NaN and are left out."""
+    ok = np.isfinite(ours)
+    q = lambda v: [round(float(x), 6) for x in np.quantile(v, CLOSING_QUANTILES)] if len(v) else None  # noqa: E731
+    return {"quantiles": list(CLOSING_QUANTILES), "sim": q(ours[ok]), "reference": q(reference[ok]),
+            "share_above_0.16_sim": round(float(np.mean(ours[ok] > 0.16)), 6) if ok.any() else None,
+            "share_above_0.16_reference": round(float(np.mean(reference[ok] > 0.16)), 6) if ok.any() else None}
+
+
+def agreement_report(reference: np.ndarray, batch: TrialBatch, clearance: np.ndarray, simhash: str,
+                     reference_closing_angular: np.ndarray | None = None) -> dict:
+    """The report dict (without file metadata) from reference labels, our trials and clearances (m);
+    with the reference's closing rotations (rad) it also compares the closing motion."""
     y, p = np.asarray(reference, bool), batch.label
     report = _rates(y, p)
     report["cohen_kappa"] = round(cohen_kappa(y, p), 6)
@@ -71,6 +88,9 @@ def agreement_report(reference: np.ndarray, batch: TrialBatch, clearance: np.nda
         "reference_held": {"sim_held": int(np.sum(y & p)), "sim_not_held": int(np.sum(y & ~p))},
         "reference_not_held": {"sim_held": int(np.sum(~y & p)), "sim_not_held": int(np.sum(~y & ~p))},
     }
+    if reference_closing_angular is not None:
+        report["closing_rotation_rad"] = _closing_rotation(np.asarray(reference_closing_angular, float),
+                                                          np.asarray(batch.closing_angular, float))
     report["sim_params_hash"] = simhash
     return report
 
@@ -162,7 +182,8 @@ def validate(h5: Path, meshes: Path, params_path: Path, limit: int | None = None
     # timing goes to stderr, never into the (deterministic) report
     print(f"simulated {len(idx)} grasps in {wall:.1f} s ({int(batch.steps.sum())} steps, {workers} worker(s))", file=sys.stderr)
     clearance = open_gripper_clearance(obj.mesh, poses, gripper)
-    report = agreement_report(grasps.labels[idx], batch, clearance, sim_params_hash(gripper, sim_p))
+    report = agreement_report(grasps.labels[idx], batch, clearance, sim_params_hash(gripper, sim_p),
+                              grasps.closing_angular[idx])
     report["object"] = {"file": grasps.object_file, "scale": grasps.scale, "density": grasps.density,
                         "n_parts": len(obj.sim_object.parts), **obj.mass_check}
     report["subset"] = {"limit": limit, "seed": subset_seed, "n_total": len(grasps)}

@@ -72,39 +72,67 @@ def _box_geom(body: mujoco.MjsBody, box: Box, p: SimParams, frame_offset: np.nda
 
 
 def _finger_geoms(body: mujoco.MjsBody, spec: mujoco.MjSpec, g: GripperDescription, box: Box, p: SimParams, frame_offset: np.ndarray) -> None:
-    """One finger as two collision geoms: the pad (z in `g.pad_z`) with its inner tip edge
-    rounded by `p.fingertip_radius`, and the rest of the finger below it, its inner face set back
-    by `p.finger_recess` (the description says only the pad is a contact surface; on the Panda
-    the inner face steps back below the pad).
+    """One finger as up to three collision geoms along z: the body below the pad (inner face set
+    back by `p.finger_recess`), the rubber pad (z in `g.pad_z`, minus `p.pad_edge` at each end),
+    and the fingertip band (the last `p.pad_edge` of the finger, its inner tip edge rounded by
+    `p.fingertip_radius`). Geoms named `*_pad` get the pad friction, the others the finger's
+    (see `_add_finger_pairs`): only the pad is a rubber contact surface on a real hand.
 
     Real fingertips are rounded, not knife edges: an object touched in the last millimetres of
-    the pad meets an inclined surface and is squeezed out along +z instead of being pinched."""
+    the finger meets an inclined surface and is squeezed out along +z instead of being pinched."""
     sign = 1.0 if box.lo[0] > 0 else -1.0  # +1: inner face at box.lo[0]; -1: at box.hi[0]
     inner = box.lo[0] if sign > 0 else box.hi[0]
     outer = box.hi[0] if sign > 0 else box.lo[0]
     z0, z1 = max(g.pad_z[0], box.lo[2]), box.hi[2]
-    if z0 > box.lo[2] + 1e-6:
+    edge = min(p.pad_edge, (z1 - z0) / 3)
+    zb = z0 + edge  # pad from zb to zt; body below zb, tip band above zt
+    zt = z1 - edge
+    if zb > box.lo[2] + 1e-6:
         lower_inner = inner + sign * min(p.finger_recess, abs(outer - inner) - 1e-3)
         xs = sorted((lower_inner, outer))
-        lower = Box(f"{box.name}_base", (xs[0], box.lo[1], box.lo[2]), (xs[1], box.hi[1], z0))
+        lower = Box(f"{box.name}_base", (xs[0], box.lo[1], box.lo[2]), (xs[1], box.hi[1], zb))
         _box_geom(body, lower, p, frame_offset)
-    r = min(p.fingertip_radius, abs(outer - inner), z1 - z0)
+    if edge > 0:
+        xs = sorted((inner, outer))
+        _box_geom(body, Box(f"{box.name}_pad", (xs[0], box.lo[1], zb), (xs[1], box.hi[1], zt)), p, frame_offset)
+    top = f"{box.name}_tip" if edge > 0 else f"{box.name}_pad"
+    z_lo = zt if edge > 0 else z0
+    r = min(p.fingertip_radius, abs(outer - inner), z1 - z_lo)
     a = np.linspace(0.0, np.pi / 2, 7) if r > 0 else np.zeros(1)
     arc_x = inner + sign * r * (1 - np.cos(a))  # from the inner face (z = tip - r) ...
     arc_z = z1 - r + r * np.sin(a)  # ... round to the tip face (x = inner + r)
     pts = []
     for y in (box.lo[1], box.hi[1]):
-        pts += [(inner, y, z0), (outer, y, z0), (outer, y, z1)]
+        pts += [(inner, y, z_lo), (outer, y, z_lo), (outer, y, z1)]
         pts += [(x, y, z) for x, z in zip(arc_x, arc_z)]
     mesh = spec.add_mesh()
-    mesh.name = f"{box.name}_pad_mesh"
+    mesh.name = f"{top}_mesh"
     mesh.uservert = (np.asarray(pts) - frame_offset).ravel()  # no faces: MuJoCo takes the hull
     mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
-    pad = body.add_geom()
-    pad.name = f"{box.name}_pad"
-    pad.type = mujoco.mjtGeom.mjGEOM_MESH
-    pad.meshname = mesh.name
-    _contact(pad, p, _GRIPPER_BITS)
+    geom = body.add_geom()
+    geom.name = top
+    geom.type = mujoco.mjtGeom.mjGEOM_MESH
+    geom.meshname = mesh.name
+    _contact(geom, p, _GRIPPER_BITS)
+
+
+def _add_finger_pairs(spec: mujoco.MjSpec, p: SimParams, n_parts: int) -> None:
+    """Finger contacts as explicit pairs, each with its own friction: MuJoCo combines two geoms'
+    friction by the max, so the object's mu = 1 would otherwise win over a low-friction finger.
+    The finger geoms' own contype/conaffinity are cleared so no second, implicit contact exists."""
+    for geom in spec.geoms:
+        if not geom.name.startswith("finger_"):
+            continue
+        geom.contype = geom.conaffinity = 0
+        mu = p.friction if geom.name.endswith("_pad") else p.finger_friction
+        for k in range(n_parts):
+            pair = spec.add_pair()
+            pair.geomname1, pair.geomname2 = geom.name, f"part{k}"
+            pair.condim = p.condim
+            pair.friction = [mu, mu, p.torsional_friction, 0.0001, 0.0001]
+            pair.solref = [p.solref_timeconst, p.solref_dampratio]
+            pair.solimp = [p.solimp[0], p.solimp[1], p.solimp[2], 0.5, 2.0]
+            pair.margin = p.contact_margin
 
 
 def _box_inertia(mass: float, half: np.ndarray) -> np.ndarray:
@@ -210,6 +238,7 @@ def build_model(gripper: GripperDescription, params: SimParams, obj: SimObject) 
     _set_options(spec, params)
     _add_hand(spec, gripper, params)
     _add_object(spec, obj, params)
+    _add_finger_pairs(spec, params, len(obj.parts))
     model = spec.compile()
     return model, _index(model)
 

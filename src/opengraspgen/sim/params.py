@@ -24,7 +24,8 @@ class SimParams:
     multiccd: bool  # several contact points per convex-convex pair (pads as patches, not points)
     # --- contact (every geom, gripper and object alike) ---
     condim: int  # 3 = sliding only, 4 = + torsional, 6 = + rolling
-    friction: float  # sliding friction coefficient (ACRONYM: 1.0)
+    friction: float  # sliding friction coefficient of the object and the finger pads (ACRONYM: 1.0)
+    finger_friction: float  # sliding friction of the finger outside its pad (body, tip band)
     torsional_friction: float  # m, torsional friction ~ contact patch diameter
     solref_timeconst: float  # s, contact stiffness time constant (>= 2 * timestep)
     solref_dampratio: float  # contact damping ratio (1 = critical)
@@ -34,16 +35,19 @@ class SimParams:
     weld_timeconst: float  # s, stiffness time constant of the hand-to-mocap weld
     # --- fingers ---
     fingertip_radius: float  # m, rounding of each finger's inner tip edge (0 = sharp box)
+    pad_edge: float  # m, band at each end of the pad that is finger body, not rubber (0 = whole pad)
     finger_recess: float  # m, how far the finger's inner face below the pad is set back
     finger_kp: float  # N/m, position-actuator gain per finger
     finger_force_limit: float  # N, actuator force limit per finger
     finger_damping: float  # N*s/m, finger slide-joint damping
     closing_speed: float  # m/s, speed of each finger's ramped target
+    stall_speed: float  # m/s; closing ends early once both fingers touch, push at the force
+    #   limit and move slower than this (two checks in a row); 0 = always run close_time
     # --- protocol timeline (DESIGN §9.6-9.9) ---
     penetration_tolerance: float  # m, open-gripper penetration at t=0 beyond this => initial collision
     depenetration_steps: int  # steps at t=0, fingers open, object velocity zeroed after each: lets
     #   the solver push the object out of a shallow hull overlap without launching it
-    close_time: float  # s, closing phase
+    close_time: float  # s, longest closing phase (ends early once gripping, see stall_speed)
     hold_time: float  # s, hold after closing
     shake_translation_amplitude: float  # m, along the approach axis (z)
     shake_translation_frequency: float  # Hz
@@ -68,10 +72,10 @@ class SimParams:
             )
         if self.condim not in (1, 3, 4, 6):
             raise ValueError(f"condim must be 1, 3, 4 or 6, got {self.condim}")
-        if self.friction <= 0 or self.finger_kp <= 0 or self.finger_force_limit <= 0:
-            raise ValueError("friction, finger_kp and finger_force_limit must be > 0")
-        if min(self.finger_damping, self.contact_margin, self.fingertip_radius, self.finger_recess) < 0:
-            raise ValueError("finger_damping, contact_margin, fingertip_radius, finger_recess must be >= 0")
+        if self.friction <= 0 or self.finger_friction <= 0 or self.finger_kp <= 0 or self.finger_force_limit <= 0:
+            raise ValueError("friction, finger_friction, finger_kp and finger_force_limit must be > 0")
+        if min(self.finger_damping, self.contact_margin, self.stall_speed, self.pad_edge, self.fingertip_radius, self.finger_recess) < 0:
+            raise ValueError("finger_damping, contact_margin, stall_speed, pad_edge, fingertip_radius, finger_recess must be >= 0")
         if self.closing_speed <= 0 or self.close_time <= 0 or self.check_every < 1:
             raise ValueError("closing_speed, close_time must be > 0 and check_every >= 1")
         if min(self.shake_translation_cycles, self.shake_rotation_cycles) < 0:

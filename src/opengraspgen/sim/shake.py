@@ -2,8 +2,9 @@
 
 Trial: place the object at inv(grasp) in the gripper frame; if the open gripper penetrates it
 beyond a tolerance, stop (initial collision). Otherwise close the fingers (ramped position
-targets, limited force), hold, shake along the approach axis, rotate about the x line through the
-pad centre, settle, and call the grasp held iff both fingers still touch the object (and,
+targets, limited force) until both grip the object (touching, at rest, at the force limit; at most
+`close_time`), hold, shake along the approach axis, rotate about the x line through the pad
+centre, settle, and call the grasp held iff both fingers still touch the object (and,
 optionally, the object turned in the hand by less than `max_shake_rotation` during the shake).
 A trial stops as soon as its outcome is decided: fingers shut on nothing, object out of touch for
 `lost_time`, or a NaN / runaway velocity (=> unstable, never an exception).
@@ -181,6 +182,36 @@ class ShakeSimulator:
         return q[self.ix.finger_qpos[0]] > self._shut and q[self.ix.finger_qpos[1]] > self._shut
 
     # --- one trial ----------------------------------------------------------------------
+    def _gripping(self) -> bool:
+        """Both fingers at rest and pushing with the full force limit: closing can change
+        nothing more (except through the slow creep the hold phase still lets happen)."""
+        d, ix, p = self.data, self.ix, self.params
+        v = max(abs(d.qvel[ix.finger_dof[0]]), abs(d.qvel[ix.finger_dof[1]]))
+        return v < p.stall_speed and bool(np.all(np.abs(d.actuator_force) >= 0.999 * p.finger_force_limit))
+
+    def _close(self, step: int) -> tuple[int | None, int, bool]:
+        """Closing phase, from `step`: ramp the finger targets until both fingers grip the
+        object (at rest, full force, both touching) for two checks in a row, or `close_time`.
+        Returns (outcome if the trial ended here, step, object ever touched)."""
+        p, s, d, m = self.params, self.sched, self.data, self.model
+        ever, still = False, 0
+        while step < s.n_close:
+            d.ctrl[:] = min(p.closing_speed * (step + 1) * p.timestep, self._ctrl_max)
+            mujoco.mj_step(m, d)
+            step += 1
+            if step % p.check_every and step != s.n_close:
+                continue
+            if self._unstable():
+                return int(Outcome.UNSTABLE), step, ever
+            tpos, tneg, _ = self._touch()
+            ever |= tpos or tneg
+            if self._fingers_shut():
+                return int(Outcome.LOST_DURING_CLOSING if ever else Outcome.NO_CONTACT), step, ever
+            still = still + 1 if (tpos and tneg and self._gripping()) else 0
+            if still >= 2:
+                break
+        return None, step, ever
+
     def _trial(self, pose: np.ndarray) -> tuple[int, float, float, float, float, float, int]:
         p, s, d, m = self.params, self.sched, self.data, self.model
         self._reset(pose)
@@ -189,13 +220,16 @@ class ShakeSimulator:
             return int(Outcome.INITIAL_COLLISION), np.nan, np.nan, np.nan, np.nan, pen, 0
         self._depenetrate()
         rel0 = self._relative_pose(d)
+        out, step, ever_touched = self._close(0)
+        if out is not None:
+            lin, ang = _motion(rel0, self._relative_pose(d)) if out != int(Outcome.UNSTABLE) else (np.nan, np.nan)
+            return out, lin, ang, np.nan, np.nan, pen, step
         lost_checks = max(1, int(round(p.lost_time / (p.timestep * p.check_every))))
-        closed_at = s.n_close + s.n_hold
-        ever_touched, untouched, rel_shake0 = False, 0, None
-        cl = (np.nan, np.nan)
         track_pos, track_quat = self._mocap
-        step = 0
-        while step < s.n_total:
+        closed_at = step + s.n_hold  # closing (ended early once gripping) + hold
+        n_total = closed_at + len(track_pos)
+        untouched, rel_shake0, cl = 0, None, (np.nan, np.nan)
+        while step < n_total:
             d.ctrl[:] = min(p.closing_speed * (step + 1) * p.timestep, self._ctrl_max)
             if step >= closed_at:
                 k = step - closed_at
@@ -204,9 +238,9 @@ class ShakeSimulator:
             mujoco.mj_step(m, d)
             step += 1
             if step == closed_at:
-                cl = _motion(rel0, self._relative_pose(d))
                 rel_shake0 = self._relative_pose(d)
-            if step % p.check_every and step not in (closed_at, s.n_total):
+                cl = _motion(rel0, rel_shake0)
+            if (step - closed_at) % p.check_every and step not in (closed_at, n_total):
                 continue
             if self._unstable():
                 return int(Outcome.UNSTABLE), np.nan, np.nan, np.nan, np.nan, pen, step
@@ -219,12 +253,12 @@ class ShakeSimulator:
                     return int(out), lin, ang, np.nan, np.nan, pen, step
                 continue
             untouched = 0 if (tpos or tneg) else untouched + 1
-            if untouched >= lost_checks or self._fingers_shut() or step == s.n_total:
+            if untouched >= lost_checks or self._fingers_shut() or step == n_total:
                 held = tpos and tneg and not self._fingers_shut()
                 sl, sa = _motion(rel_shake0, self._relative_pose(d))
                 if held and p.max_shake_rotation is not None:
                     held = sa < p.max_shake_rotation
-                out = Outcome.HELD if held and step == s.n_total else Outcome.DROPPED_DURING_SHAKE
+                out = Outcome.HELD if held and step == n_total else Outcome.DROPPED_DURING_SHAKE
                 return int(out), cl[0], cl[1], sl, sa, pen, step
         raise AssertionError("unreachable: the loop returns at the last step")
 
