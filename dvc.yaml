@@ -19,6 +19,8 @@ stages:
     deps:
       - stages/decompose.py
       - src/opengraspgen/decompose.py
+      - src/opengraspgen/parts.py
+      - src/opengraspgen/executors.py
       - data/objects
     params:
       - decompose
@@ -40,6 +42,7 @@ stages:
       - src/opengraspgen/sim
       - src/opengraspgen/grippers
       - src/opengraspgen/shards.py
+      - src/opengraspgen/executors.py
       - data/objects
       - data/decompose
     params:

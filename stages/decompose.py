@@ -1,0 +1,56 @@
+"""Stage `decompose`: convex parts (CoACD) for every "ok" object of the objects stage.
+
+Writes `<out>/parts/<id>.npz` and `<out>/report.json` (method, parts, quality per object), both
+deterministic, and `--timings` (seconds and cache hits, which vary run to run). Decompositions are
+cached in `--cache-dir` by mesh bytes + params, so a rerun only decomposes new or changed meshes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.config import load_section
+from opengraspgen.decompose import DecomposeParams, run_decompose
+from opengraspgen.io import write_json
+
+app = typer.Typer(add_completion=False, help=__doc__)
+
+
+@app.command()
+def main(
+    params: ParamsOpt = Path("params.yaml"),
+    objects: Annotated[
+        Path, typer.Option(help="Output folder of the `objects` stage (holds manifest.json).")
+    ] = Path("data/objects"),
+    out: Annotated[
+        Path, typer.Option(help="Output folder this stage owns: parts/ and report.json.")
+    ] = Path("data/decompose"),
+    timings: Annotated[
+        Path, typer.Option(help="Wall seconds and cache hits per object (varies run to run).")
+    ] = Path("reports/decompose/timings.json"),
+    cache_dir: Annotated[
+        Path, typer.Option(help="Decomposition cache (mesh hash + params); delete it to recompute.")
+    ] = Path(".cache/decompose"),
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Decompose every object mesh into convex parts for MuJoCo."""
+    with user_errors():
+        p = load_section(params, "decompose", DecomposeParams)
+        report, tim = run_decompose(objects, out, cache_dir, p, progress=progress)
+        write_json(timings, tim)
+    s = report["summary"]
+    typer.echo(
+        f"decomposed {s['n_decomposed']}/{s['n_objects']} objects (methods {s['methods']}, "
+        f"median {s['median_parts']} parts, median hull-volume ratio "
+        f"{s['median_hull_volume_ratio']}, {tim['summary']['cache_hits']} cached) -> {out}"
+    )
+    if s["n_errors"]:
+        typer.echo(f"warning: {s['n_errors']} objects failed; see {out / 'report.json'}", err=True)
+
+
+if __name__ == "__main__":
+    app()
