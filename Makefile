@@ -45,7 +45,7 @@ bench: bench-label ## all benchmarks
 bench-label: install ## labelling throughput + CoACD timing -> reports/bench/label.json
 	source $(BIN)/activate && dvc repro decompose && \
 	python -m opengraspgen.bench.label --params params.yaml --objects data/objects --parts data/decompose \
-	  --out reports/bench/label.json
+	  --max-objects 12 --out reports/bench/label.json
 
 H5 ?= ../shared/reference/acronym/grasps/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5
 MESHES ?= ../shared/reference/acronym

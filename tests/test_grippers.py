@@ -131,3 +131,12 @@ def test_broken_mjcf_file_named(tmp_path):
     (tmp_path / "g.xml").write_text("<mujoco><worldbody><body></mujoco>")
     with pytest.raises(GripperError, match="g.xml: MuJoCo cannot compile"):
         load_user_mjcf(load_description(p))
+
+
+def test_gripper_params_validate_the_user_model_at_load(tmp_path):
+    from opengraspgen.grippers import GripperParams
+
+    p = _write(tmp_path, base_body="nobody")
+    with pytest.raises(GripperError, match="no body named 'nobody'"):
+        GripperParams(str(p)).load()
+    assert GripperParams(str(_write(tmp_path))).load().name == "mine"

@@ -19,7 +19,9 @@ import mujoco
 import numpy as np
 
 from opengraspgen.grippers.description import Box, GripperDescription
+from opengraspgen.grippers.user_mjcf import load_user_mjcf
 from opengraspgen.sim.params import SimParams
+from opengraspgen.sim.user_hand import attach_user_fingers
 
 # contype/conaffinity bits: gripper geoms only collide with object geoms (never with each other).
 _GRIPPER_BITS = (1, 2)
@@ -156,6 +158,30 @@ def _set_options(spec: mujoco.MjSpec, p: SimParams) -> None:
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
 
 
+def _add_box_finger(
+    spec: mujoco.MjSpec, hand: mujoco.MjsBody, g: GripperDescription, p: SimParams, box: Box, axis: float
+) -> str:
+    """One finger of a described gripper: a body on a slide joint, positive q closing."""
+    finger = hand.add_body()
+    finger.name = box.name
+    finger.pos = [box.center[0], 0.0, g.finger_joint_z]
+    finger.mass = g.finger_mass
+    finger.ipos = box.center - np.asarray(finger.pos)
+    finger.inertia = _box_inertia(g.finger_mass, box.half_size)
+    j = finger.add_joint()
+    j.name = f"{box.name}_slide"
+    j.type = mujoco.mjtJoint.mjJNT_SLIDE
+    j.axis = [axis, 0.0, 0.0]  # positive q closes the finger
+    j.range = [0.0, g.max_opening / 2]
+    j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    j.damping = [p.finger_damping, 0.0, 0.0]  # MuJoCo 4: linear term first
+    # as stiff as the contacts: the default (0.02 s) lets a finger pushed at the force limit
+    # overshoot its stop by ~8 mm, which would fake a "closed on nothing"
+    j.solref_limit = [p.solref_timeconst, 1.0]
+    _finger_geoms(finger, spec, g, box, p, np.asarray(finger.pos))
+    return j.name
+
+
 def _add_hand(spec: mujoco.MjSpec, g: GripperDescription, p: SimParams) -> None:
     target = spec.worldbody.add_body()
     target.name = "target"
@@ -167,29 +193,25 @@ def _add_hand(spec: mujoco.MjSpec, g: GripperDescription, p: SimParams) -> None:
     hand.mass = g.hand_mass
     hand.ipos = palm_box.center
     hand.inertia = _box_inertia(g.hand_mass, palm_box.half_size)
-    for box in g.palm:
-        _box_geom(hand, box, p, np.zeros(3))
-    for box, axis in zip(g.finger_boxes(), (-1.0, 1.0)):
-        finger = hand.add_body()
-        finger.name = box.name
-        finger.pos = [box.center[0], 0.0, g.finger_joint_z]
-        finger.mass = g.finger_mass
-        finger.ipos = box.center - np.asarray(finger.pos)
-        finger.inertia = _box_inertia(g.finger_mass, box.half_size)
-        j = finger.add_joint()
-        j.name = f"{box.name}_slide"
-        j.type = mujoco.mjtJoint.mjJNT_SLIDE
-        j.axis = [axis, 0.0, 0.0]  # positive q closes the finger
-        j.range = [0.0, g.max_opening / 2]
-        j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        j.damping = [p.finger_damping, 0.0, 0.0]  # MuJoCo 4: linear term first
-        # as stiff as the contacts: the default (0.02 s) lets a finger pushed at the force limit
-        # overshoot its stop by ~8 mm, which would fake a "closed on nothing"
-        j.solref_limit = [p.solref_timeconst, 1.0]
-        _finger_geoms(finger, spec, g, box, p, np.asarray(finger.pos))
+    if "mjcf" in g.extra:  # a user's MJCF gripper (validated at load), see sim/user_hand.py
+        # the attached model carries its own masses: the hand body itself stays (nearly) massless
+        hand.mass, hand.inertia = 1e-4, [1e-8] * 3
+        joints, palm = attach_user_fingers(spec, hand, g, load_user_mjcf(g))
+        for geom in palm:
+            _contact(geom, p, _GRIPPER_BITS)
+        for name in joints:  # same joint dynamics as the built-in fingers
+            spec.joint(name).damping = [p.finger_damping, 0.0, 0.0]
+            spec.joint(name).solref_limit = [p.solref_timeconst, 1.0]
+    else:
+        joints = []
+        for box in g.palm:
+            _box_geom(hand, box, p, np.zeros(3))
+        for box, axis in zip(g.finger_boxes(), (-1.0, 1.0)):
+            joints.append(_add_box_finger(spec, hand, g, p, box, axis))
+    for name in joints:
         a = spec.add_actuator()
-        a.name = f"{box.name}_act"
-        a.target = j.name
+        a.name = name.replace("_slide", "_act")
+        a.target = name
         a.trntype = mujoco.mjtTrn.mjTRN_JOINT
         a.set_to_position(kp=p.finger_kp)
         a.forcerange = [-p.finger_force_limit, p.finger_force_limit]
@@ -243,8 +265,12 @@ def build_model(gripper: GripperDescription, params: SimParams, obj: SimObject) 
     return model, _index(model)
 
 
-def _geoms_of(model: mujoco.MjModel, body: int) -> np.ndarray:
-    return np.flatnonzero(model.geom_bodyid == body).astype(np.int32)
+def _geoms_of(model: mujoco.MjModel, body: int, exclude: tuple[int, ...] = ()) -> np.ndarray:
+    """Geoms of `body` and its descendants, minus the subtrees rooted at `exclude`."""
+    keep = np.zeros(model.nbody, bool)
+    for b in range(model.nbody):  # parents come before children in MuJoCo's body order
+        keep[b] = b not in exclude and (b == body or (b > 0 and keep[model.body_parentid[b]]))
+    return np.flatnonzero(keep[model.geom_bodyid]).astype(np.int32)
 
 
 def _index(model: mujoco.MjModel) -> ModelIndex:
@@ -260,6 +286,6 @@ def _index(model: mujoco.MjModel) -> ModelIndex:
         finger_qpos=(int(model.jnt_qposadr[jid("finger_pos_slide")]), int(model.jnt_qposadr[jid("finger_neg_slide")])),
         finger_dof=(int(model.jnt_dofadr[jid("finger_pos_slide")]), int(model.jnt_dofadr[jid("finger_neg_slide")])),
         finger_geoms=(_geoms_of(model, bid("finger_pos")), _geoms_of(model, bid("finger_neg"))),
-        palm_geoms=_geoms_of(model, bid("hand")),
+        palm_geoms=_geoms_of(model, bid("hand"), exclude=(bid("finger_pos"), bid("finger_neg"))),
         object_geoms=_geoms_of(model, bid("object")),
     )
