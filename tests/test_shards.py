@@ -51,6 +51,13 @@ def test_readable_without_the_package(tmp_path):
     assert len(df) == 20 and np.allclose(np.stack(df["pose"].to_numpy()).reshape(-1, 4, 4), poses)
     kv = pq.read_metadata(p).metadata
     assert kv[b"opengraspgen.schema_version"] == b"1"
+    import duckdb
+    import polars as pl
+
+    pf = pl.read_parquet(p)
+    assert pf.height == 20 and np.allclose(np.stack(pf["pose"].to_numpy()).reshape(-1, 4, 4), poses)
+    ((n_pos,),) = duckdb.sql(f"select sum(label::int) from '{p}'").fetchall()
+    assert n_pos == int(np.sum(df["outcome"] == 0))
 
 
 def test_truncated_and_corrupt_shards_name_the_file(tmp_path):
