@@ -98,3 +98,16 @@ def test_cohen_kappa_golden():
     p = np.array([1, 1, 0, 0, 0, 1, 1, 0], bool)
     assert cohen_kappa(y, p) == pytest.approx(0.5)  # po 0.75, pe 0.5
     assert cohen_kappa(y, y) == pytest.approx(1.0)
+
+
+def test_sim_overrides_are_strict(tmp_path):
+    from opengraspgen.config import ParamsError
+    from opengraspgen.validate_labels import sim_with_overrides
+
+    root = Path(__file__).resolve().parents[1]
+    p = sim_with_overrides(root / "params.yaml", ["finger_force_limit=35", "max_shake_rotation=null"])
+    assert p.finger_force_limit == 35.0 and p.max_shake_rotation is None
+    with pytest.raises(ParamsError, match="unknown sim key"):
+        sim_with_overrides(root / "params.yaml", ["finger_forse=1"])
+    with pytest.raises(ParamsError, match="expected key=value"):
+        sim_with_overrides(root / "params.yaml", ["finger_force_limit"])

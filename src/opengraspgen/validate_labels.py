@@ -24,9 +24,10 @@ from typing import Annotated
 import numpy as np
 import trimesh
 import typer
+import yaml
 
 from opengraspgen.acronym import AcronymError, AcronymGrasps, read_acronym, resolve_mesh
-from opengraspgen.config import ParamsError, load_section
+from opengraspgen.config import ParamsError, from_dict, load_section, read_params
 from opengraspgen.decompose import DecomposeParams, cache_key, decompose_mesh
 from opengraspgen.grippers import GripperDescription, GripperParams
 from opengraspgen.io import atomic_path, file_sha256, write_json
@@ -162,12 +163,26 @@ def subset(n_total: int, limit: int | None, seed: int) -> np.ndarray:
     return np.sort(np.random.default_rng(seed).permutation(n_total)[:limit])
 
 
+def sim_with_overrides(params_path: Path, overrides: list[str]) -> SimParams:
+    """The `sim` section with `key=value` overrides (values parsed as YAML), strictly checked:
+    how every row of docs/calibration.md's sweep tables is reproduced."""
+    raw = dict(read_params(params_path).get("sim") or {})
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ParamsError(f"--set {item!r}: expected key=value, e.g. --set finger_force_limit=20")
+        if key not in raw:
+            raise ParamsError(f"--set {key}: unknown sim key (known: {sorted(raw)})")
+        raw[key] = yaml.safe_load(value)
+    return from_dict(SimParams, raw, f"{params_path.name}: sim")
+
+
 def validate(h5: Path, meshes: Path, params_path: Path, limit: int | None = None, subset_seed: int = 0,
-             workers: int = 1, parts_cache: Path | None = None) -> dict:
+             workers: int = 1, parts_cache: Path | None = None, overrides: list[str] | None = None) -> dict:
     """Label an ACRONYM file's reference grasps with our simulator; return the agreement report."""
     from opengraspgen.gripper_geometry import open_gripper_clearance
 
-    sim_p = load_section(params_path, "sim", SimParams)
+    sim_p = sim_with_overrides(params_path, overrides or [])
     gripper = load_section(params_path, "gripper", GripperParams).load()
     dec_p = load_section(params_path, "decompose", DecomposeParams)
     grasps = read_acronym(h5)
@@ -203,9 +218,10 @@ def main(
     subset_seed: Annotated[int, typer.Option(help="seed of that subset")] = 0,
     workers: Annotated[int, typer.Option(help="simulation processes")] = 1,
     parts_cache: Annotated[Path | None, typer.Option(help="folder caching the convex parts between runs")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="override a sim key, e.g. --set finger_force_limit=20 (repeatable)")] = None,
 ) -> None:
     try:
-        report = validate(h5, meshes, params, limit, subset_seed, workers, parts_cache)
+        report = validate(h5, meshes, params, limit, subset_seed, workers, parts_cache, set_)
     except (AcronymError, ParamsError) as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from None
