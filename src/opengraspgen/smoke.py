@@ -42,9 +42,24 @@ def make_workspace(repo: Path, overrides: Path, workdir: Path) -> Path:
     params: dict[str, Any] = yaml.safe_load((repo / "params.yaml").read_text())
     params = deep_merge(params, yaml.safe_load(overrides.read_text()) or {})
     (workdir / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    subprocess.run(["dvc", "init", "--no-scm", "-q"], cwd=workdir, check=True)
-    subprocess.run(["dvc", "config", "core.analytics", "false"], cwd=workdir, check=True)
+    subprocess.run([*DVC, "init", "--no-scm", "-q"], cwd=workdir, check=True, env=_env(workdir))
+    subprocess.run([*DVC, "config", "core.analytics", "false"], cwd=workdir, check=True, env=_env(workdir))
     return workdir
+
+
+# DVC of this interpreter, and this interpreter's bin/ first on PATH so that the stages' `python`
+# is the one with the project installed, even when the venv is not activated (as under make/CI).
+DVC = [sys.executable, "-m", "dvc"]
+
+
+def _env(workdir: Path) -> dict[str, str]:
+    bindir = str(Path(sys.executable).parent)
+    return {
+        **os.environ,
+        "PATH": bindir + os.pathsep + os.environ.get("PATH", ""),
+        "PYTHONPATH": str(workdir),
+        "DVC_NO_ANALYTICS": "1",
+    }
 
 
 def declared_metrics(workdir: Path) -> list[Path]:
@@ -67,9 +82,9 @@ def main(
     workdir = Path(tempfile.mkdtemp(prefix="opengraspgen-smoke-"))
     try:
         make_workspace(repo, repo / overrides if not overrides.is_absolute() else overrides, workdir)
-        env = {**os.environ, "PYTHONPATH": str(workdir), "DVC_NO_ANALYTICS": "1"}
+        env = _env(workdir)
         t0 = time.perf_counter()
-        proc = subprocess.run(["dvc", "repro"], cwd=workdir, env=env)
+        proc = subprocess.run([*DVC, "repro"], cwd=workdir, env=env)
         wall = time.perf_counter() - t0
         if proc.returncode != 0:
             typer.secho(f"smoke-test: dvc repro failed (workspace kept at {workdir})", fg="red", err=True)
@@ -80,7 +95,7 @@ def main(
             keep = True
             typer.secho(f"smoke-test: metrics not written: {missing} ({workdir})", fg="red", err=True)
             raise typer.Exit(1)
-        subprocess.run(["dvc", "metrics", "show"], cwd=workdir, env=env, check=True)
+        subprocess.run([*DVC, "metrics", "show"], cwd=workdir, env=env, check=True)
         typer.echo(f"smoke-test: whole DAG OK in {wall:.1f} s")
     finally:
         if keep:
