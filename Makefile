@@ -42,10 +42,10 @@ dag: install ## print the pipeline DAG
 
 bench: bench-label ## all benchmarks
 
-bench-label: install ## labelling throughput + CoACD timing -> reports/bench/label.json
+bench-label: install ## labelling throughput + CoACD timing on all default YCB objects (~12 min) -> reports/bench/label.json
 	source $(BIN)/activate && dvc repro decompose && \
 	python -m opengraspgen.bench.label --params params.yaml --objects data/objects --parts data/decompose \
-	  --max-objects 12 --out reports/bench/label.json
+	  --out reports/bench/label.json
 
 H5 ?= ../shared/reference/acronym/grasps/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5
 MESHES ?= ../shared/reference/acronym

@@ -67,7 +67,7 @@ def main(
     grasps: Annotated[int, typer.Option(help="candidates per object")] = 300,
     max_objects: Annotated[int, typer.Option(help="YCB objects to time (0 = all default ones)")] = 0,
     parallel_objects: Annotated[int, typer.Option(help="objects in the 1-vs-2-process run")] = 8,
-    coacd_objects: Annotated[int, typer.Option(help="YCB meshes decomposed fresh for timing")] = 10,
+    coacd_objects: Annotated[int, typer.Option(help="YCB meshes decomposed fresh for timing (0 = all timed objects)")] = 0,
 ) -> None:
     """Measure labelling throughput and CoACD time; write reports/bench/label.json."""
     gripper = load_section(params, "gripper", GripperParams).load()
@@ -106,7 +106,7 @@ def main(
         shutil.rmtree(tmp, ignore_errors=True)
 
     coacd = []
-    for rec in recs[:coacd_objects]:
+    for rec in recs[: coacd_objects or len(recs)]:
         d = decompose_mesh(load_object_mesh(objects, rec), dec)
         coacd.append({"id": rec.id, "seconds": round(d.seconds, 2), "method": d.method, "n_parts": len(d.parts),
                       "hull_volume_ratio": round(d.hull_volume_ratio, 3)})
