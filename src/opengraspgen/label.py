@@ -69,10 +69,7 @@ class LabelTask:
 @dataclass(frozen=True)
 class LabelResult:
     object_id: str
-    n: int
-    positives: int
-    outcomes: dict[str, int]
-    sampler_stats: dict
+    n: int  # grasps labelled (counts per outcome are read back from the shards)
     steps: int
     seconds: float
     error: str = ""
@@ -120,17 +117,9 @@ def label_object(task: LabelTask) -> LabelResult:
             source="offline",
         )
         write_shard(task.out_path, table, task.meta)
-        return LabelResult(
-            rec.id,
-            len(sample.poses),
-            int(np.sum(batch.outcome == Outcome.HELD)),
-            _outcome_counts(batch.outcome),
-            {k: int(v) for k, v in sample.stats.items()},
-            int(np.sum(batch.steps)),
-            time.perf_counter() - t0,
-        )
+        return LabelResult(rec.id, len(sample.poses), int(np.sum(batch.steps)), time.perf_counter() - t0)
     except Exception as e:  # noqa: BLE001 - reported per object, the run goes on
-        return LabelResult(rec.id, 0, 0, {}, {}, 0, time.perf_counter() - t0, f"{type(e).__name__}: {e}")
+        return LabelResult(rec.id, 0, 0, time.perf_counter() - t0, f"{type(e).__name__}: {e}")
 
 
 def _parts_digest(parts: list[tuple[np.ndarray, np.ndarray]]) -> str:
@@ -139,10 +128,6 @@ def _parts_digest(parts: list[tuple[np.ndarray, np.ndarray]]) -> str:
         h.update(np.ascontiguousarray(v, np.float64).tobytes())
         h.update(np.ascontiguousarray(f, np.int64).tobytes())
     return h.hexdigest()[:16]
-
-
-def resume_key(task_inputs: dict) -> str:
-    return stable_hash(task_inputs)
 
 
 def plan_tasks(
@@ -166,7 +151,7 @@ def plan_tasks(
             skipped[rec.id] = f"no convex parts: {e}"
             continue
         seed = derive_seed(params.seed, rec.id)
-        key = resume_key(
+        key = stable_hash(  # everything that determines this object's shard bytes
             {
                 "mesh": file_sha256(Path(objects_dir) / rec.file),
                 "parts": _parts_digest(parts),
