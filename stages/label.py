@@ -37,7 +37,13 @@ def main(
     workers: Annotated[int | None, typer.Option(help="Override label.workers (0 = all cores).")] = None,
     executor: Annotated[str | None, typer.Option(help="Override label.executor: local | ray.")] = None,
 ) -> None:
-    """Label the grasps of every object of the selected splits."""
+    """Label the grasps of every object of the selected splits: sample antipodal candidates,
+    shake each in MuJoCo, write one Parquet shard per object.
+
+    Resumable: interrupt it and run it again; finished shards whose inputs are unchanged are
+    kept, the rest are (re)labelled, and the result equals an uninterrupted run.
+    Example: python -m stages.label --workers 2 --executor ray
+    """
     with user_errors():
         gripper = load_section(params, "gripper", GripperParams).load()
         sampler = load_section(params, "sampler", SamplerParams)
