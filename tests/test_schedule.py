@@ -1,0 +1,66 @@
+"""DDPM schedules: golden values, config round trip, and the reverse loop with an oracle."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from opengraspgen.model.schedule import NoiseSchedule, ScheduleConfig
+
+OFFICIAL = ScheduleConfig("scaled_linear", 10, 1e-4, 0.02, 0.008, 0.999)
+COSINE = ScheduleConfig("cosine", 10, 1e-4, 0.02, 0.008, 0.999)
+
+
+def test_official_translation_schedule_never_reaches_noise():
+    s = NoiseSchedule(OFFICIAL)
+    betas = np.linspace(0.01, math.sqrt(0.02), 10) ** 2
+    assert s.alphas_cumprod[0].item() == pytest.approx(0.9999, abs=1e-12)
+    assert s.alphas_cumprod[-1].item() == pytest.approx(np.prod(1 - betas), rel=1e-12)
+    assert s.alphas_cumprod[-1].item() == pytest.approx(0.9274, abs=1e-4)  # DESIGN §12: ~0.93
+
+
+def test_cosine_schedule_golden_values_and_final_noise():
+    s = NoiseSchedule(COSINE)
+    f = lambda t: math.cos((t / 10 + 0.008) / 1.008 * math.pi / 2) ** 2  # noqa: E731
+    assert s.alphas_cumprod[0].item() == pytest.approx(f(1) / f(0), rel=1e-12)
+    assert s.alphas_cumprod[8].item() == pytest.approx(f(9) / f(0), rel=1e-12)
+    # the last beta would be 1; capped at max_beta
+    assert s.alphas_cumprod[9].item() == pytest.approx(0.001 * f(9) / f(0), rel=1e-9)
+    assert s.alphas_cumprod[9].item() < 1e-4
+    t = 1
+    ab = s.alphas_cumprod
+    expected = s.betas[t] * (1 - ab[t - 1]) / (1 - ab[t])
+    assert s.posterior_variance[t].item() == pytest.approx(expected.item(), rel=1e-12)
+    assert s.posterior_variance[0].item() == 0.0
+
+
+def test_add_noise_at_t0_is_nearly_x0_and_config_round_trips():
+    s = NoiseSchedule(OFFICIAL)
+    x0 = torch.rand(64, 6) * 2 - 1
+    xt = s.add_noise(x0, torch.randn(64, 6, generator=torch.Generator().manual_seed(0)), torch.zeros(64, dtype=torch.long))
+    assert torch.allclose(xt, x0, atol=0.05)
+    back = NoiseSchedule.from_dict(s.to_dict())
+    assert back.config == s.config and torch.equal(back.alphas_cumprod, s.alphas_cumprod)
+
+
+@pytest.mark.parametrize("cfg", [OFFICIAL, COSINE])
+def test_reverse_loop_with_an_oracle_recovers_x0(cfg):
+    s = NoiseSchedule(cfg)
+    g = torch.Generator().manual_seed(1)
+    x0 = torch.rand(32, 6, generator=g) * 1.8 - 0.9  # inside the clipping range
+    x = torch.randn(32, 6, generator=g, dtype=torch.float64)
+    x0 = x0.to(torch.float64)
+    for t in reversed(range(s.num_steps)):
+        ab = s.alphas_cumprod[t]
+        eps = (x - ab.sqrt() * x0) / (1 - ab).sqrt()  # the exact noise of x given x0
+        x = s.step(eps, t, x, generator=g)
+    assert torch.allclose(x, x0, atol=1e-9)
+
+
+def test_x0_prediction_is_clipped_and_bad_config_rejected():
+    s = NoiseSchedule(COSINE)
+    x0 = s.predict_x0(torch.full((2, 6), 50.0), torch.zeros(2, 6), torch.tensor([3, 3]))
+    assert x0.abs().max().item() == 1.0
+    with pytest.raises(ValueError, match="beta_start < beta_end"):
+        NoiseSchedule(ScheduleConfig("linear", 10, 0.02, 1e-4, 0.008, 0.999))
