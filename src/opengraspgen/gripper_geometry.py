@@ -210,6 +210,16 @@ class MeshGeometry:
         region = (gripper.closing_region(),)
         return self.boxes_clearance(poses, region, floor=0.0, cap=0.0) >= 0.0
 
+    def _roots(self, n_pairs: int) -> tuple[np.ndarray, np.ndarray]:
+        """Start of a hierarchy walk: every (pose-box pair, top-level cell) item, sorted by pair."""
+        n0 = len(self.rep[0])
+        return np.repeat(np.arange(n_pairs), n0), np.tile(np.arange(n0), n_pairs)
+
+    def _children(self, lvl: int, pb: np.ndarray, node: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Replace each surviving cell of level `lvl` by its children (pairs stay sorted)."""
+        cnt = self.count[lvl][node]
+        return np.repeat(pb, cnt), _expand(self.first[lvl][node], cnt)
+
     def _min_distance(
         self, poses: np.ndarray, boxes: tuple[Box, ...], floor: float, cap: float
     ) -> np.ndarray:
@@ -220,9 +230,7 @@ class MeshGeometry:
         n_pose, n_box = len(poses), len(boxes)
         frames = _box_frames(poses, boxes)  # (P*B, 3, 5)
         best = np.full(n_pose, float(cap))
-        n0 = len(self.rep[0])
-        pb = np.repeat(np.arange(n_pose * n_box), n0)
-        node = np.tile(np.arange(n0), n_pose * n_box)
+        pb, node = self._roots(n_pose * n_box)
         for lvl in range(len(self.rep) + 1):
             leaf = lvl == len(self.rep)
             f = _box_sdf(frames[pb], self.points[node] if leaf else self.rep_points[lvl][node])
@@ -238,8 +246,7 @@ class MeshGeometry:
             beat[best < floor] = -np.inf
             keep = f - self.radius[lvl][node] < beat[pose]
             pb, node = pb[keep], node[keep]
-            cnt = self.count[lvl][node]
-            pb, node = np.repeat(pb, cnt), _expand(self.first[lvl][node], cnt)
+            pb, node = self._children(lvl, pb, node)
         return best
 
     def _count_inside(self, poses: np.ndarray, boxes: tuple[Box, ...]) -> np.ndarray:
@@ -247,9 +254,7 @@ class MeshGeometry:
         n_pose, n_box = len(poses), len(boxes)
         frames = _box_frames(poses, boxes)
         total = np.zeros(n_pose, dtype=np.int64)
-        n0 = len(self.rep[0])
-        pb = np.repeat(np.arange(n_pose * n_box), n0)
-        node = np.tile(np.arange(n0), n_pose * n_box)
+        pb, node = self._roots(n_pose * n_box)
         for lvl in range(len(self.rep) + 1):
             leaf = lvl == len(self.rep)
             f = _box_sdf(frames[pb], self.points[node] if leaf else self.rep_points[lvl][node])
@@ -262,8 +267,7 @@ class MeshGeometry:
             total += inside.astype(np.int64)
             split = (f - r <= 0) & ~whole
             pb, node = pb[split], node[split]
-            cnt = self.count[lvl][node]
-            pb, node = np.repeat(pb, cnt), _expand(self.first[lvl][node], cnt)
+            pb, node = self._children(lvl, pb, node)
         return total
 
     def _inside_correction(
