@@ -11,7 +11,7 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install test test-all smoke-test repro dag bench bench-label bench-infer infer validate-labels clean
+.PHONY: help install test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer infer validate-labels clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
@@ -33,6 +33,9 @@ test-all: install ## run every test, slow ones included
 
 smoke-test: install ## run the whole DAG on tiny params in a temporary workspace
 	$(BIN)/python -m opengraspgen.smoke --repo . --overrides smoke-params.yaml
+
+smoke-test-suction: install ## the same tiny DAG with the suction cup (gripper switch + analytic seal labels)
+	$(BIN)/python -m opengraspgen.smoke --repo . --overrides smoke-params.yaml --overrides smoke-suction.yaml
 
 repro: install ## run the default pipeline (dvc repro) on the embedded data
 	source $(BIN)/activate && dvc repro

@@ -38,6 +38,7 @@ stages:
       - stages/label.py
       - src/opengraspgen/label.py
       - src/opengraspgen/sampler.py
+      - src/opengraspgen/suction.py
       - src/opengraspgen/gripper_geometry.py
       - src/opengraspgen/sim
       - src/opengraspgen/grippers
@@ -142,6 +143,7 @@ stages:
       - src/opengraspgen/resimulate.py
       - src/opengraspgen/label.py
       - src/opengraspgen/sim
+      - src/opengraspgen/suction.py
       - src/opengraspgen/gripper_geometry.py
       - ${data.objects}
       - ${data.parts}
@@ -232,6 +234,9 @@ stages:
       - src/opengraspgen/metrics.py
       - src/opengraspgen/sample_on_generator.py
       - src/opengraspgen/resimulate.py
+      - src/opengraspgen/label.py
+      - src/opengraspgen/sim
+      - src/opengraspgen/suction.py
       - ${data.objects}
       - ${data.parts}
       - ${data.offline_shards}

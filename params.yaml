@@ -67,6 +67,7 @@ sampler:                      # ACRONYM's antipodal sampler (DESIGN §7), checke
   surface_spacing: 0.0007     # m, surface-sample spacing for clearance; error <= spacing/sqrt(2) = 0.5 mm
   batch_points: 1000          # surface points drawn per round (one ray each)
   max_rounds: 20              # rounds before giving up and returning fewer than n_grasps
+  suction_cone_half_angle: 0.3  # rad, suction grippers only: approach uniform within this angle of the inward normal
 
 sim:                          # the shake test (DESIGN §9), calibrated on ACRONYM (round 2): docs/calibration.md
   timestep: 0.002             # s, physics step (0.004 breaks the labels, see the doc)

@@ -22,6 +22,7 @@ PARAMS = SamplerParams(
     surface_spacing=0.0007,
     batch_points=200,
     max_rounds=20,
+    suction_cone_half_angle=0.3,
 )
 
 
@@ -155,6 +156,7 @@ def test_params_are_strict():
     raw = {
         "n_grasps": 10, "cone_half_angle": 0.5, "second_contact": "farthest_hit", "n_rolls": 12,
         "collision_tolerance": 0.0, "surface_spacing": 0.0007, "batch_points": 100, "max_rounds": 5,
+        "suction_cone_half_angle": 0.3,
     }
     assert from_dict(SamplerParams, raw, "params.yaml: sampler").second_contact == "farthest_hit"
     with pytest.raises(ParamsError, match="sampler.n_rolls: missing"):

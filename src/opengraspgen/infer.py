@@ -32,7 +32,8 @@ from opengraspgen.se3 import mat_to_quat
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
-FINGER_JOINT = {"franka_panda": "panda_finger_joint1", "robotiq_2f_140": "finger_joint"}
+# The finger joint the pre-grasp opening is written for; None: a gripper without one (suction).
+FINGER_JOINT = {"franka_panda": "panda_finger_joint1", "robotiq_2f_140": "finger_joint", "suction_30mm": None}
 
 
 def isaac_grasp_yaml(pred: Prediction, object_file: str, gripper_name: str, max_opening: float) -> str:
@@ -44,7 +45,7 @@ def isaac_grasp_yaml(pred: Prediction, object_file: str, gripper_name: str, max_
             "confidence": float(s),
             "position": [float(v) for v in T[:3, 3]],
             "orientation": {"w": float(q[0]), "xyz": [float(v) for v in q[1:]]},
-            "pregrasp_cspace_position": {joint: float(max_opening / 2)},
+            "pregrasp_cspace_position": {} if joint is None else {joint: float(max_opening / 2)},
         }
     doc = {"format": "isaac_grasp", "format_version": "1.0", "created_with": "opengraspgen",
            "object_file": object_file, "object_scale": 1.0, "gripper": gripper_name, "grasps": grasps}

@@ -55,6 +55,12 @@ def compute_kappa(objects_dir: Path, shards_dir: Path, params: KappaParams) -> d
             continue
         per_object.append(poses_of(pos)[:, :3, 3])
         used.append(oid)
+    if not per_object and left_out:
+        raise KappaError(
+            f"{shards_dir}: no training object has kappa.min_positives = {params.min_positives} positive grasps "
+            f"(positives per object: {dict(sorted(left_out.items()))}); label more grasps per object "
+            "(sampler.n_grasps) or lower kappa.min_positives"
+        )
     kappa = kappa_from_translations(per_object)
     return {
         "kappa": round(kappa, 6),

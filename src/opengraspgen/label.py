@@ -1,5 +1,5 @@
-"""The offline labelling job: sample antipodal candidates per object, shake them in MuJoCo, write
-one Parquet shard per object.
+"""The offline labelling job: sample candidates per object, label them (the MuJoCo shake test for a
+parallel jaw, the analytic seal test for a suction cup), write one Parquet shard per object.
 
 Resumable by construction: every shard carries a `resume_key` (hash of the object's mesh and
 parts, the gripper, the sampler and simulator parameters and the seed). On start, shards whose
@@ -27,8 +27,9 @@ from opengraspgen.io import derive_seed, file_sha256
 from opengraspgen.objects.build import load_object_mesh
 from opengraspgen.objects.manifest import ObjectRecord, read_manifest
 from opengraspgen.outcomes import OUTCOME_NAMES, Outcome
-from opengraspgen.sampler import SamplerParams, sample_antipodal
+from opengraspgen.sampler import SamplerParams, sample_grasps
 from opengraspgen.shards import (
+    MOTION_COLUMNS,
     SHARD_SUFFIX,
     ShardError,
     ShardMeta,
@@ -95,13 +96,33 @@ def simulate_poses(
     gripper: GripperDescription,
     sim: SimParams,
     poses: np.ndarray,
-    clearance: np.ndarray,
+    clearance: np.ndarray | None,
     source: str,
     score: np.ndarray | None = None,
     grasp_index: np.ndarray | None = None,
+    mesh=None,
 ):
-    """Shake-test given poses of one object -> (shard table, simulator steps). The one path from
-    poses to labels, shared by `label`, `resimulate` and `evaluate`."""
+    """Label given poses of one object -> (shard table, simulator steps). The one path from
+    poses to labels, shared by `label`, `resimulate` and `evaluate`.
+
+    Parallel jaw: the MuJoCo shake test on the convex parts; `clearance` is the open-gripper
+    clearance to record. Suction: the analytic seal test on the exact `mesh`
+    (`opengraspgen.suction`); clearance is the seal test's lip gap, 0 simulator steps."""
+    if gripper.kind == "suction":
+        if mesh is None:
+            raise ValueError("the suction seal test needs the object's mesh")
+        from opengraspgen.suction import seal_test
+
+        seal = seal_test(mesh, gripper, poses)
+        nan = np.full(len(poses), np.nan)
+        table = make_table(
+            record.id, poses, seal.outcome, dict.fromkeys(MOTION_COLUMNS, nan),
+            np.where(np.isfinite(seal.delta), np.maximum(0.0, -seal.delta), np.nan), seal.delta,
+            source=source, score=score, grasp_index=grasp_index,
+        )
+        return table, 0
+    if clearance is None:
+        raise ValueError("the shake test records the open-gripper clearance: pass it")
     batch = ShakeSimulator(gripper, sim, sim_object(record, parts)).run(poses)
     table = make_table(
         record.id,
@@ -132,8 +153,9 @@ def label_object(task: LabelTask) -> LabelResult:
         mesh = load_object_mesh(task.objects_dir, rec)
         parts = load_parts(task.parts_dir, rec.id)
         rng = np.random.default_rng(task.seed)
-        sample = sample_antipodal(mesh, task.gripper, task.sampler, rng)
-        table, steps = simulate_poses(rec, parts, task.gripper, task.sim, sample.poses, sample.clearance, "offline")
+        sample = sample_grasps(mesh, task.gripper, task.sampler, rng)
+        table, steps = simulate_poses(rec, parts, task.gripper, task.sim, sample.poses, sample.clearance, "offline",
+                                      mesh=mesh)
         write_shard(task.out_path, table, task.meta)
         return LabelResult(rec.id, len(sample.poses), steps, time.perf_counter() - t0)
     except Exception as e:  # noqa: BLE001 - reported per object, the run goes on

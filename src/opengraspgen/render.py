@@ -55,6 +55,7 @@ OUTCOME_RGBA: dict[int, tuple[float, float, float, float]] = {
     3: (0.85, 0.05, 0.10, 1.0),  # initial collision: red
     4: (0.80, 0.10, 0.55, 1.0),  # no contact: magenta-red
     5: (0.50, 0.05, 0.05, 1.0),  # unstable: dark red
+    6: (0.95, 0.75, 0.10, 1.0),  # no seal (suction): amber
 }
 MESH_GREY = 0.78  # light translucent surface
 POINT_RGBA = (0.30, 0.30, 0.30, 0.6)
@@ -71,17 +72,15 @@ def gripper_segments(gripper: GripperDescription) -> np.ndarray:
 
     Parallel jaw: stem (origin -> finger base), crossbar (between the inner finger faces at the
     bottom of the finger box), and the two fingers (inner face, finger bottom -> finger top).
-    Suction: a stem to the TCP depth and a small cross of diameter `max_opening` at its tip."""
+    Suction: a stem to the top of the cup, the cup's outline, and its lip as a 12-gon."""
     if gripper.kind == "suction":
         d, r = gripper.depth, gripper.max_opening / 2
-        return np.array(
-            [
-                [[0, 0, 0], [0, 0, d]],
-                [[-r, 0, d], [r, 0, d]],
-                [[0, -r, d], [0, r, d]],
-            ],
-            dtype=np.float64,
-        )
+        h = gripper.cup.height if gripper.cup is not None else 0.0
+        ang = 2 * np.pi * np.arange(13) / 12
+        lip = np.stack([r * np.cos(ang), r * np.sin(ang), np.full(13, d)], 1)
+        ring = np.stack([lip[:-1], lip[1:]], 1)  # the lip as a 12-gon
+        stem = np.array([[[0, 0, 0], [0, 0, d - h]], [[-r, 0, d], [0, 0, d - h]], [[r, 0, d], [0, 0, d - h]]])
+        return np.concatenate([stem, ring]).astype(np.float64)
     pos, neg = gripper.finger_boxes()
     x_pos, x_neg = pos.lo[0], neg.hi[0]  # inner faces of the +x and -x fingers
     y = float(pos.center[1])

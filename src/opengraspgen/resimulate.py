@@ -101,14 +101,17 @@ def resimulate_object(task: ResimTask) -> ResimResult:
         table, _ = read_shard(task.in_path)
         poses = poses_of(table)
         mesh = load_object_mesh(task.objects_dir, rec)
-        clearance = MeshGeometry(mesh, task.spacing).clearance(poses, task.gripper) if len(poses) else np.zeros(0)
+        if task.gripper.kind == "suction":
+            clearance = None  # the seal test measures the lip gap itself
+        else:
+            clearance = MeshGeometry(mesh, task.spacing).clearance(poses, task.gripper) if len(poses) else np.zeros(0)
         parts = load_parts(task.parts_dir, rec.id)
         score = table.column("score").to_numpy(zero_copy_only=False)
         out, steps = simulate_poses(
             rec, parts, task.gripper, task.sim, poses, clearance,
             source=table.column("source")[0].as_py() if len(table) else "on_generator",
             score=None if table.column("score").null_count == len(table) else score,
-            grasp_index=table.column("grasp_index").to_numpy(),
+            grasp_index=table.column("grasp_index").to_numpy(), mesh=mesh,
         )
         write_shard(task.out_path, out, task.meta)
         return ResimResult(rec.id, len(poses), steps, time.perf_counter() - t0)

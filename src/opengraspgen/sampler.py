@@ -54,6 +54,7 @@ class SamplerParams:
     surface_spacing: float  # m, surface sample spacing for clearance (error <= spacing/sqrt 2)
     batch_points: int  # surface points drawn per round
     max_rounds: int  # rounds before giving up and returning fewer than n_grasps
+    suction_cone_half_angle: float  # rad, suction grippers: approach within this angle of the inward normal
 
     def validate(self) -> None:
         if self.n_grasps < 1:
@@ -72,6 +73,10 @@ class SamplerParams:
             raise ValueError(
                 f"surface_spacing must be in (0, 0.01] m, got {self.surface_spacing}"
             )
+        if not 0 < self.suction_cone_half_angle < np.pi / 2:
+            raise ValueError(
+                f"suction_cone_half_angle must be in (0, pi/2) rad, got {self.suction_cone_half_angle}"
+            )
         if self.batch_points < 1 or self.max_rounds < 1:
             raise ValueError("batch_points and max_rounds must be >= 1")
 
@@ -82,6 +87,21 @@ class SampleResult:
     clearance: np.ndarray  # (n,) open-gripper signed distance to the mesh, m
     width: np.ndarray  # (n,) distance between the two contacts, m
     stats: dict[str, int]  # draw counts and why candidates were dropped
+
+
+def sample_grasps(
+    mesh: trimesh.Trimesh,
+    gripper: GripperDescription,
+    params: SamplerParams,
+    rng: np.random.Generator,
+) -> SampleResult:
+    """The candidates of the gripper's kind: antipodal pairs for a parallel jaw, approaches along
+    the surface normal for a suction cup (`opengraspgen.suction.sample_suction`)."""
+    if gripper.kind == "suction":
+        from opengraspgen.suction import sample_suction
+
+        return sample_suction(mesh, gripper, params.n_grasps, params.suction_cone_half_angle, rng)
+    return sample_antipodal(mesh, gripper, params, rng)
 
 
 def sample_antipodal(

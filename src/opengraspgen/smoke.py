@@ -34,17 +34,30 @@ def deep_merge(base: dict, over: dict, where: str = "") -> dict:
     return out
 
 
-def make_workspace(repo: Path, overrides: Path, workdir: Path) -> Path:
+def make_workspace(repo: Path, overrides: Path | list[Path], workdir: Path, scm: bool = False) -> Path:
+    """Copy the pipeline into workdir with merged params and initialise DVC there; with `scm`,
+    as a git repository with one commit (what `dvc exp` needs), else with `dvc init --no-scm`."""
     for name in ("dvc.yaml",):
         shutil.copy2(repo / name, workdir / name)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
     for d in ("stages", "src"):
         shutil.copytree(repo / d, workdir / d, ignore=ignore)
     params: dict[str, Any] = yaml.safe_load((repo / "params.yaml").read_text())
-    params = deep_merge(params, yaml.safe_load(overrides.read_text()) or {})
+    for o in [overrides] if isinstance(overrides, Path) else overrides:  # later files win
+        params = deep_merge(params, yaml.safe_load(o.read_text()) or {})
     (workdir / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    subprocess.run([*DVC, "init", "--no-scm", "-q"], cwd=workdir, check=True, env=_env(workdir))
-    subprocess.run([*DVC, "config", "core.analytics", "false"], cwd=workdir, check=True, env=_env(workdir))
+    env = _env(workdir)
+    if scm:
+        subprocess.run(["git", "init", "-q"], cwd=workdir, check=True, env=env)
+        (workdir / ".gitignore").write_text("__pycache__/\n*.pyc\n")
+        subprocess.run([*DVC, "init", "-q"], cwd=workdir, check=True, env=env)
+    else:
+        subprocess.run([*DVC, "init", "--no-scm", "-q"], cwd=workdir, check=True, env=env)
+    subprocess.run([*DVC, "config", "core.analytics", "false"], cwd=workdir, check=True, env=env)
+    if scm:
+        git = ["git", "-c", "user.name=opengraspgen", "-c", "user.email=opengraspgen@localhost"]
+        subprocess.run(["git", "add", "-A"], cwd=workdir, check=True, env=env)
+        subprocess.run([*git, "commit", "-q", "-m", "pipeline"], cwd=workdir, check=True, env=env)
     return workdir
 
 
@@ -75,14 +88,19 @@ def declared_metrics(workdir: Path) -> list[Path]:
 @app.command()
 def main(
     repo: Annotated[Path, typer.Option(help="Repository root (holds dvc.yaml, params.yaml).")] = Path("."),
-    overrides: Annotated[Path, typer.Option(help="YAML merged over params.yaml.")] = Path("smoke-params.yaml"),
+    overrides: Annotated[
+        list[Path], typer.Option(help="YAML merged over params.yaml; repeat it to merge several, later ones win.")
+    ] = [Path("smoke-params.yaml")],  # noqa: B006 - typer reads the default, never mutates it
     keep: Annotated[bool, typer.Option(help="Keep the workspace and print its path.")] = False,
 ) -> None:
-    """Run `dvc repro` of the whole DAG on tiny params in a temporary workspace."""
+    """Run `dvc repro` of the whole DAG on tiny params in a temporary workspace.
+
+    Example, the suction gripper: python -m opengraspgen.smoke --overrides smoke-params.yaml
+    --overrides smoke-suction.yaml"""
     repo = repo.resolve()
     workdir = Path(tempfile.mkdtemp(prefix="opengraspgen-smoke-"))
     try:
-        make_workspace(repo, repo / overrides if not overrides.is_absolute() else overrides, workdir)
+        make_workspace(repo, [o if o.is_absolute() else repo / o for o in overrides], workdir)
         env = _env(workdir)
         t0 = time.perf_counter()
         proc = subprocess.run([*DVC, "repro"], cwd=workdir, env=env)

@@ -9,6 +9,7 @@ from opengraspgen.grippers.description import (
     Box,
     GripperDescription,
     GripperError,
+    SuctionCup,
     load_description,
 )
 
@@ -30,4 +31,4 @@ class GripperParams:
         return desc
 
 
-__all__ = ["BUILTIN", "Box", "GripperDescription", "GripperError", "GripperParams", "load_description"]
+__all__ = ["BUILTIN", "Box", "GripperDescription", "GripperError", "GripperParams", "SuctionCup", "load_description"]

@@ -7,14 +7,14 @@ base frame (DESIGN.md §2, §6). The MuJoCo model is built from it in `opengrasp
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-BUILTIN = ("franka_panda", "robotiq_2f_140")
+BUILTIN = ("franka_panda", "robotiq_2f_140", "suction_30mm")
 
 
 class GripperError(ValueError):
@@ -42,6 +42,26 @@ class Box:
 
 
 @dataclass(frozen=True)
+class SuctionCup:
+    """A suction cup for the analytic seal test (`opengraspgen.suction`, DESIGN.md §6).
+
+    The cup's lip is a ring of `radius` in the plane z = `depth` of the gripper base frame; the
+    cup is a hollow cylinder (`wall` thick, `height` tall) on a shaft of `shaft_radius` that
+    runs back to the base origin. The seal model is Dex-Net 3.0's spring ring: `ring_vertices`
+    vertices on the lip joined by perimeter springs, and flexion springs from each vertex to the
+    cup's apex `height` above the lip centre."""
+
+    radius: float  # m, lip ring radius
+    wall: float  # m, cup wall thickness outside the ring
+    height: float  # m, cup height = the flexion springs' apex above the lip plane
+    shaft_radius: float  # m, the shaft from the cup back to the base origin
+    ring_vertices: int  # vertices of the spring ring (Dex-Net 3.0: 15)
+    spring_tolerance: float  # every spring within this fraction of its rest length (0.1 = +-10 %)
+    contact_tolerance: float  # m, the lip may meet the surface this far before/after the pose
+    collision_tolerance: float  # m, surface this close in front of the lip is lip contact, not collision
+
+
+@dataclass(frozen=True)
 class GripperDescription:
     name: str
     kind: str  # "parallel_jaw" (shake-labelled) or "suction" (analytic)
@@ -56,6 +76,13 @@ class GripperDescription:
     pad_z: tuple[float, float]
     extra: dict = field(default_factory=dict, compare=False, hash=False)
     source: str = ""
+    cup: SuctionCup | None = None  # suction grippers only
+
+    @property
+    def object_width(self) -> float:
+        """Width the `objects` stage sizes procedural objects for and rejects wider objects
+        above: `object_width` of the description, else the opening (what a parallel jaw spans)."""
+        return float(self.extra.get("object_width", self.max_opening))
 
     def finger_boxes(self, opening: float | None = None) -> tuple[Box, Box]:
         """(+x finger, -x finger) at the given total opening (default: fully open)."""
@@ -107,11 +134,15 @@ def parse_description(raw: dict, source: str) -> GripperDescription:
         raise GripperError(f"{source}: grasp_center must have 3 numbers")
     known = set(_REQUIRED) | set(_PARALLEL_REQUIRED)
     extra = {k: v for k, v in raw.items() if k not in known}
+    if "object_width" in raw and not 0 < float(raw["object_width"]) < 1.0:
+        raise GripperError(f"{source}: object_width {raw['object_width']} m is not in (0, 1)")
     if raw["kind"] == "suction":
+        cup = _cup(raw, source)
+        extra.pop("cup")
         dummy = Box("none", (0, 0, 0), (1e-6, 1e-6, 1e-6))
         return GripperDescription(
-            raw["name"], "suction", float(raw["max_opening"]), float(raw["depth"]), gc, 0.0, 0.0, 0.0,
-            (), dummy, (0.0, 0.0), extra, source,
+            str(raw["name"]), "suction", float(raw["max_opening"]), float(raw["depth"]), gc, 0.0, 0.0, 0.0,
+            (), dummy, (0.0, 0.0), extra, source, cup,
         )
     palm = tuple(_box(b, f"{source}: palm[{i}]") for i, b in enumerate(raw["palm"]))
     finger = _box(raw["finger"], f"{source}: finger", "finger_pos")
@@ -138,6 +169,36 @@ def parse_description(raw: dict, source: str) -> GripperDescription:
         extra=extra,
         source=source,
     )
+
+
+def _cup(raw: dict, source: str) -> SuctionCup:
+    """The `cup:` mapping of a suction description, checked for plausibility."""
+    d = raw.get("cup")
+    names = [f.name for f in fields(SuctionCup)]
+    if not isinstance(d, dict):
+        raise GripperError(f"{source}: a suction gripper needs a `cup:` mapping with keys {names}")
+    missing, unknown = sorted(set(names) - set(d)), sorted(set(d) - set(names))
+    if missing or unknown:
+        raise GripperError(f"{source}: cup: missing key(s) {missing}, unknown key(s) {unknown}")
+    try:
+        cup = SuctionCup(**{k: (int if k == "ring_vertices" else float)(d[k]) for k in names})
+    except (TypeError, ValueError) as e:
+        raise GripperError(f"{source}: cup: every value must be a number ({e})") from None
+    if not 0.001 <= cup.radius <= 0.1:
+        raise GripperError(f"{source}: cup.radius {cup.radius} m is not in [0.001, 0.1]")
+    if abs(2 * cup.radius - float(raw["max_opening"])) > 1e-6:
+        raise GripperError(f"{source}: max_opening must be the cup diameter 2 * cup.radius = {2 * cup.radius}")
+    if not 0 < cup.height < float(raw["depth"]):
+        raise GripperError(f"{source}: cup.height {cup.height} m must be in (0, depth = {raw['depth']})")
+    if not 0 < cup.shaft_radius <= cup.radius + cup.wall or cup.wall < 0:
+        raise GripperError(f"{source}: need 0 < cup.shaft_radius <= cup.radius + cup.wall and cup.wall >= 0")
+    if cup.ring_vertices < 3:
+        raise GripperError(f"{source}: cup.ring_vertices must be >= 3, got {cup.ring_vertices}")
+    if not 0 < cup.spring_tolerance < 1:
+        raise GripperError(f"{source}: cup.spring_tolerance must be a fraction in (0, 1), got {cup.spring_tolerance}")
+    if cup.contact_tolerance < 0 or cup.collision_tolerance < 0:
+        raise GripperError(f"{source}: cup.contact_tolerance and cup.collision_tolerance must be >= 0")
+    return cup
 
 
 def load_description(name_or_path: str | Path) -> GripperDescription:

@@ -120,7 +120,7 @@ class _Context:
     max_faces: int
     min_size: float
     max_size: float
-    max_opening: float
+    max_opening: float  # the gripper's object_width (a parallel jaw: its opening)
 
 
 @dataclass(frozen=True)
@@ -277,7 +277,7 @@ def build_objects(
         dup = next(i for i, n in Counter(ids).items() if n > 1)
         raise ParamsError(f"objects: two objects get the id {dup!r}; rename one of the files")
     ctx = _Context(
-        params.density, params.max_faces, params.min_size, params.max_size, gripper.max_opening
+        params.density, params.max_faces, params.min_size, params.max_size, gripper.object_width
     )
     out_dir = reset_dir(out_dir)
     with tqdm(total=len(jobs), desc="objects", unit="obj", disable=not progress) as bar:

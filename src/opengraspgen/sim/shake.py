@@ -56,7 +56,9 @@ class TrialBatch:
 
 def sim_params_hash(gripper: GripperDescription, params: SimParams) -> str:
     """Identity of the labelling protocol: gripper geometry + every simulator parameter."""
-    g = {k: v for k, v in to_dict(gripper).items() if k not in ("source", "extra")}
+    # fields that are None (`cup` of a parallel jaw) are left out: adding an optional field to the
+    # description does not change the identity of the protocols that do not use it
+    g = {k: v for k, v in to_dict(gripper).items() if k not in ("source", "extra") and v is not None}
     return stable_hash({"gripper": g, "sim": to_dict(params), "version": 1})
 
 
