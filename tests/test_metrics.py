@@ -366,3 +366,22 @@ def test_summarize_nan_only_where_documented():
     assert out["precision_top1/r"] == 1.0 and out["success_rate"] == pytest.approx(2 / 3)
     with pytest.raises(ValueError):
         json.dumps(out, allow_nan=False)
+
+
+def test_axial_symmetry_ignores_the_roll_and_measures_the_tilt():
+    """A round suction cup: any roll about z is the same grasp; the angle is the approach tilt."""
+    from opengraspgen.metrics import coverage_matrix, nearest_errors
+    from opengraspgen.se3 import so3_exp
+
+    base = np.eye(4)
+    rolled = np.eye(4)
+    rolled[:3, :3] = so3_exp(np.array([0.0, 0.0, 2.0]))  # 2 rad roll
+    tilted = rolled.copy()
+    tilted[:3, :3] = so3_exp(np.array([0.3, 0.0, 0.0])) @ rolled[:3, :3]  # + 0.3 rad tilt
+    gen, gt = np.stack([rolled, tilted]), base[None]
+    _, rot = nearest_errors(gen, gt, "axial")
+    assert rot == pytest.approx([0.0, 0.3], abs=1e-9)
+    _, rot_flip = nearest_errors(gen, gt, True)
+    assert rot_flip[0] == pytest.approx(np.pi - 2.0)  # the half-turn symmetry alone keeps the roll
+    cov = coverage_matrix(gen, gt, 0.01, 0.2, "axial")
+    assert cov[:, 0].tolist() == [True, False]

@@ -142,7 +142,8 @@ def run_evaluate(
             continue
         objs = [o for o, m in zip(objects, mask) if m]
         rk = {n: [s for s, m in zip(v, mask) if m] for n, v in rankings.items()}
-        summary = metrics.summarize(objs, rk, trans_radius=p.trans_radius, rot_radius=p.rot_radius, rng=p.seed)
+        summary = metrics.summarize(objs, rk, trans_radius=p.trans_radius, rot_radius=p.rot_radius,
+                                    symmetric=gripper.symmetry, rng=p.seed)
         out.update({prefix + k: v for k, v in summary.items()})
     for name in RANKINGS:
         iv = _auc_interval(objects, rankings[name], p.bootstrap, p.seed, p.trans_radius)

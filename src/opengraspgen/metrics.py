@@ -13,7 +13,9 @@ Grasp distance.
     Translation distance ``||t_i - t_j||`` (metres) and geodesic rotation angle
     ``angle(R_i^T R_j)`` in [0, pi] (radians). With ``symmetric=True`` (the default) the angle is
     ``min(angle(R_i^T R_j), angle(R_i^T R_j Rz(pi)))``: a parallel-jaw gripper is unchanged by a
-    180 degree turn about its own z (approach) axis, so R and R Rz(pi) are the same grasp.
+    180 degree turn about its own z (approach) axis, so R and R Rz(pi) are the same grasp. With
+    ``symmetric="axial"`` (a round suction cup, unchanged by any roll about z) it is the angle
+    between the two approach axes, ``min over phi of angle(R_i^T R_j Rz(phi))``.
 
 Coverage matrix.
     ``C[i, j]`` is True iff generated grasp i covers ground-truth grasp j:
@@ -85,13 +87,17 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from opengraspgen.se3 import rotation_angle
+
+# Rotational symmetry of the gripper about its approach axis (module doc, "Grasp distance"):
+# False none, True a 180 degree flip (parallel jaw), "axial" any roll (round suction cup).
+Symmetry = bool | Literal["axial"]
 
 # Pairs evaluated per chunk of the (G, P) matrices: bounds the float temporaries to ~25 MB.
 _CHUNK_PAIRS = 1 << 20
@@ -147,12 +153,15 @@ class ObjectEval:
 # ---------------------------------------------------------------------------------------------
 
 
-def _pair_traces(Ra: np.ndarray, Rb: np.ndarray, symmetric: bool) -> np.ndarray:
+def _pair_traces(Ra: np.ndarray, Rb: np.ndarray, symmetric: Symmetry) -> np.ndarray:
     """tr(Ra_i^T Rb_j) for all pairs (A, B); with symmetric, the larger of it and the flipped one.
 
     tr(Ra^T Rb) = sum_k <Ra[:, k], Rb[:, k]>, and Rb Rz(pi) negates Rb's x and y columns, so the
     flipped trace is 2 <Ra[:, 2], Rb[:, 2]> - tr. The smaller angle has the larger trace.
+    "axial": the trace of the smallest rotation between the z axes, 1 + 2 <Ra[:, 2], Rb[:, 2]>.
     """
+    if symmetric == "axial":
+        return 1.0 + 2.0 * (Ra[:, :, 2] @ Rb[:, :, 2].T)
     tr = Ra.reshape(len(Ra), 9) @ Rb.reshape(len(Rb), 9).T
     if symmetric:
         cz = Ra[:, :, 2] @ Rb[:, :, 2].T
@@ -160,13 +169,16 @@ def _pair_traces(Ra: np.ndarray, Rb: np.ndarray, symmetric: bool) -> np.ndarray:
     return tr
 
 
-def _pair_angles(Ra: np.ndarray, Rb: np.ndarray, symmetric: bool) -> np.ndarray:
+def _pair_angles(Ra: np.ndarray, Rb: np.ndarray, symmetric: Symmetry) -> np.ndarray:
     """Angles (A, B) from traces: accurate to ~1e-8 rad near 0, which is fine for matching."""
     return np.arccos(np.clip((_pair_traces(Ra, Rb, symmetric) - 1.0) / 2.0, -1.0, 1.0))
 
 
-def _matched_angles(Ra: np.ndarray, Rb: np.ndarray, symmetric: bool) -> np.ndarray:
+def _matched_angles(Ra: np.ndarray, Rb: np.ndarray, symmetric: Symmetry) -> np.ndarray:
     """Accurate angle between Ra[k] and Rb[k] (via the SO(3) log), shape (K,)."""
+    if symmetric == "axial":  # angle between the z axes, accurate near 0 and pi
+        za, zb = Ra[..., :, 2], Rb[..., :, 2]
+        return np.arctan2(np.linalg.norm(np.cross(za, zb), axis=-1), np.einsum("...i,...i->...", za, zb))
     rel = np.swapaxes(Ra, -1, -2) @ Rb
     ang = rotation_angle(rel)
     if symmetric:
@@ -179,7 +191,7 @@ def coverage_matrix(
     gt_poses: np.ndarray,
     trans_radius: float = 0.01,
     rot_radius: float | None = None,
-    symmetric: bool = True,
+    symmetric: Symmetry = True,
 ) -> np.ndarray:
     """(G, P) bool: C[i, j] iff ||t_i - t_j|| < trans_radius (and angle < rot_radius if given)."""
     gen = _as_poses(gen_poses, "gen_poses")
@@ -208,7 +220,7 @@ def object_coverage_matrices(
     objects: Sequence[ObjectEval],
     trans_radius: float = 0.01,
     rot_radius: float | None = None,
-    symmetric: bool = True,
+    symmetric: Symmetry = True,
 ) -> list[np.ndarray]:
     """:func:`coverage_matrix` of every object (compute once, reuse across rankings)."""
     return [
@@ -307,7 +319,7 @@ def curve_table(
     coverage_matrices: Sequence[np.ndarray] | None = None,
     trans_radius: float = 0.01,
     rot_radius: float | None = None,
-    symmetric: bool = True,
+    symmetric: Symmetry = True,
     max_thresholds: int = 200,
 ) -> CurveTable:
     """Build the :class:`CurveTable` of one ranking (coverage matrices computed if not given)."""
@@ -345,7 +357,7 @@ def precision_coverage_curve(
     trans_radius: float = 0.01,
     rot_radius: float | None = None,
     *,
-    symmetric: bool = True,
+    symmetric: Symmetry = True,
     max_thresholds: int = 200,
     coverage_matrices: Sequence[np.ndarray] | None = None,
 ) -> Curve:
@@ -405,7 +417,7 @@ def emd(
     n: int = 500,
     repeats: int = 5,
     rng: np.random.Generator | int | None = 0,
-    symmetric: bool = True,
+    symmetric: Symmetry = True,
 ) -> float:
     """Mean optimally-matched cost ||dt|| + angle between size-m subsamples (module doc)."""
     gen = _as_poses(gen_poses, "gen_poses")
@@ -432,7 +444,7 @@ def emd(
 
 
 def nearest_errors(
-    gen_poses: np.ndarray, gt_poses: np.ndarray, symmetric: bool = True
+    gen_poses: np.ndarray, gt_poses: np.ndarray, symmetric: Symmetry = True
 ) -> tuple[np.ndarray, np.ndarray]:
     """(trans_err, rot_err) (G,): distance to the translation-nearest gt and the angle to it."""
     gen = _as_poses(gen_poses, "gen_poses")
@@ -447,7 +459,7 @@ def nearest_errors(
 
 
 def nearest_error_summary(
-    gen_poses: np.ndarray, gt_poses: np.ndarray, symmetric: bool = True
+    gen_poses: np.ndarray, gt_poses: np.ndarray, symmetric: Symmetry = True
 ) -> dict[str, float]:
     """{"trans_err_mean", "rot_err_mean"} of :func:`nearest_errors` (NaN if either set empty)."""
     t, r = nearest_errors(gen_poses, gt_poses, symmetric)
@@ -512,7 +524,7 @@ def bootstrap_auc_difference(
     ci: float = 0.95,
     trans_radius: float = 0.01,
     rot_radius: float | None = None,
-    symmetric: bool = True,
+    symmetric: Symmetry = True,
     max_thresholds: int = 200,
     coverage_matrices: Sequence[np.ndarray] | None = None,
 ) -> dict[str, float]:
@@ -565,7 +577,7 @@ def ranking_curves(
     *,
     trans_radius: float = 0.01,
     rot_radius: float | None = None,
-    symmetric: bool = True,
+    symmetric: Symmetry = True,
     max_thresholds: int = 200,
     coverage_matrices: Sequence[np.ndarray] | None = None,
 ) -> dict[str, Curve]:
@@ -605,7 +617,7 @@ def summarize(
     *,
     trans_radius: float = 0.01,
     rot_radius: float = 0.5,
-    symmetric: bool = True,
+    symmetric: Symmetry = True,
     max_thresholds: int = 200,
     top_ks: Sequence[int] = (1, 10, 100),
     emd_n: int = 500,

@@ -141,7 +141,7 @@ def generate(
 
 def validate(
     model: GraspGenerator, val: list[ObjectGrasps], clouds: CloudParams, kappa: float, n: int, seed: int,
-    device: torch.device,
+    device: torch.device, symmetry: metrics.Symmetry = True,
 ) -> dict:
     trans, rot, cov = [], [], []
     for o in val:
@@ -150,7 +150,7 @@ def validate(
             continue
         ex = validation_example(o.mesh, o.id, clouds, kappa, seed)
         poses = generate(model, ex.points, n, kappa, ex.to_cloud, derive_seed(seed, "val-sample", o.id), device)
-        te, re = metrics.nearest_errors(poses, gt)
+        te, re = metrics.nearest_errors(poses, gt, symmetry)
         trans.append(float(np.mean(te)))
         rot.append(float(np.mean(re)))
         cov.append(float(metrics.coverage_matrix(poses, gt).any(0).mean()))
@@ -208,7 +208,7 @@ def train_generator(
             bar.set_postfix(loss=f"{row['loss']:.4f}")
         if d.main and val and due(step, p.val_every, p.steps):
             model.eval()
-            val_rows.append({"step": step + 1, **validate(model, val, clouds, kappa, p.val_grasps, p.seed, d.device)})
+            val_rows.append({"step": step + 1, **validate(model, val, clouds, kappa, p.val_grasps, p.seed, d.device, gripper.symmetry)})
     t_train = time.perf_counter() - t0 - t_prep
     result = {
         "final_loss": curve.rows[-1]["loss"],

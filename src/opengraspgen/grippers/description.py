@@ -79,6 +79,12 @@ class GripperDescription:
     cup: SuctionCup | None = None  # suction grippers only
 
     @property
+    def symmetry(self) -> bool | str:
+        """Roll symmetry for the evaluation's rotation distances (`metrics.Symmetry`): a round
+        suction cup is unchanged by any roll ("axial"), a parallel jaw by a half turn (True)."""
+        return "axial" if self.kind == "suction" else True
+
+    @property
     def object_width(self) -> float:
         """Width the `objects` stage sizes procedural objects for and rejects wider objects
         above: `object_width` of the description, else the opening (what a parallel jaw spans)."""
