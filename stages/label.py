@@ -1,4 +1,7 @@
-"""Stage `label`: antipodal candidates + MuJoCo shake test -> one Parquet shard per object.
+"""Stage `label`: grasp candidates + their labels -> one Parquet shard per object.
+
+Parallel-jaw grippers: ACRONYM's antipodal candidates, each shaken in MuJoCo. Suction cups
+(`kind: suction`): approaches along the surface normal, each given the analytic seal test.
 
 Resumable: kill it and run it again; finished objects are kept (checked by a hash of their
 inputs), the rest are labelled, and the result equals an uninterrupted run.
@@ -37,8 +40,9 @@ def main(
     workers: Annotated[int | None, typer.Option(help="Override label.workers (0 = all cores).")] = None,
     executor: Annotated[str | None, typer.Option(help="Override label.executor: local | ray.")] = None,
 ) -> None:
-    """Label the grasps of every object of the selected splits: sample antipodal candidates,
-    shake each in MuJoCo, write one Parquet shard per object.
+    """Label the grasps of every object of the selected splits: sample candidates (antipodal
+    for a parallel jaw, along the normal for a suction cup), label each (MuJoCo shake test, or
+    the analytic seal test for suction), write one Parquet shard per object.
 
     Resumable: interrupt it and run it again; finished shards whose inputs are unchanged are
     kept, the rest are (re)labelled, and the result equals an uninterrupted run.
