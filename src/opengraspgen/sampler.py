@@ -160,7 +160,7 @@ def _contact_pairs(
 ) -> tuple[np.ndarray, np.ndarray]:
     """One round of draws -> contact pairs (K, 3), (K, 3) passing the width test, draw order."""
     n = params.batch_points
-    p, normal = _surface_points(mesh, n, rng)
+    p, normal = surface_points(mesh, n, rng)
     d = cone_directions(-normal, params.cone_half_angle, rng)
     ray, dist = _second_contacts(mesh, p, d, params.second_contact)
     ok = dist <= max_opening
@@ -195,7 +195,7 @@ def _valid_candidates(
     return poses[keep], width[keep]
 
 
-def _surface_points(
+def surface_points(
     mesh: trimesh.Trimesh, n: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
     """n area-weighted uniform surface points (n, 3) and their faces' outward normals (n, 3)."""

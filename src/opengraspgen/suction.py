@@ -94,14 +94,14 @@ def sample_suction(mesh: trimesh.Trimesh, gripper: GripperDescription, n: int, c
                    rng: np.random.Generator):
     """`n` suction candidates (see the module doc) -> sampler.SampleResult (clearance NaN: the
     seal test measures the lip gap itself; width = the cup diameter)."""
-    from opengraspgen.sampler import SampleResult, _surface_points, cone_directions
+    from opengraspgen.sampler import SampleResult, surface_points, cone_directions
 
     _check_suction(gripper)
     if not 0 < cone_half_angle < np.pi / 2:
         raise ValueError(f"suction_cone_half_angle must be in (0, pi/2) rad, got {cone_half_angle}")
     if len(mesh.faces) == 0 or not mesh.volume > 0:
         raise ValueError("mesh has no faces or a non-positive volume (inverted normals?)")
-    p, normal = _surface_points(mesh, n, rng)
+    p, normal = surface_points(mesh, n, rng)
     a = cone_directions(-normal, cone_half_angle, rng)
     roll = rng.random(n) * 2 * np.pi
     poses = suction_poses(p, a, roll, gripper.depth)
