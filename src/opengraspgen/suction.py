@@ -52,6 +52,7 @@ from scipy.spatial import cKDTree
 from opengraspgen.gripper_geometry import surface_grid
 from opengraspgen.grippers.description import GripperDescription, SuctionCup
 from opengraspgen.outcomes import Outcome
+from opengraspgen.sampler import SampleResult, cone_directions, surface_points
 from opengraspgen.se3 import rotation_from_z
 
 # Surface-sample spacing of the collision check (m): every surface point lies within 0.7 mm
@@ -91,11 +92,9 @@ def suction_poses(points: np.ndarray, approach: np.ndarray, roll: np.ndarray, de
 
 
 def sample_suction(mesh: trimesh.Trimesh, gripper: GripperDescription, n: int, cone_half_angle: float,
-                   rng: np.random.Generator):
+                   rng: np.random.Generator) -> SampleResult:
     """`n` suction candidates (see the module doc) -> sampler.SampleResult (clearance NaN: the
     seal test measures the lip gap itself; width = the cup diameter)."""
-    from opengraspgen.sampler import SampleResult, surface_points, cone_directions
-
     _check_suction(gripper)
     if not 0 < cone_half_angle < np.pi / 2:
         raise ValueError(f"suction_cone_half_angle must be in (0, pi/2) rad, got {cone_half_angle}")
