@@ -41,6 +41,7 @@ from opengraspgen.shards import (
     write_shard,
 )
 from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, sim_params_hash
+from opengraspgen.suction import seal_test
 
 
 @dataclass(frozen=True)
@@ -111,8 +112,6 @@ def simulate_poses(
     if gripper.kind == "suction":
         if mesh is None:
             raise ValueError("the suction seal test needs the object's mesh")
-        from opengraspgen.suction import seal_test
-
         seal = seal_test(mesh, gripper, poses)
         nan = np.full(len(poses), np.nan)
         table = make_table(

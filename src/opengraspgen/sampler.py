@@ -104,6 +104,15 @@ def sample_grasps(
     return sample_antipodal(mesh, gripper, params, rng)
 
 
+def check_sampling_mesh(mesh: trimesh.Trimesh) -> None:
+    """Every sampler's precondition: a mesh with faces and a positive (outward-normal) volume."""
+    if len(mesh.faces) == 0 or not mesh.volume > 0:
+        raise ValueError(
+            "mesh has no faces or a non-positive volume (inverted normals?): "
+            "repair it (trimesh.repair.fix_normals) before sampling"
+        )
+
+
 def sample_antipodal(
     mesh: trimesh.Trimesh,
     gripper: GripperDescription,
@@ -119,11 +128,7 @@ def sample_antipodal(
         raise ValueError(
             f"gripper {gripper.name!r}: the antipodal sampler needs a parallel-jaw gripper"
         )
-    if len(mesh.faces) == 0 or not mesh.volume > 0:
-        raise ValueError(
-            "mesh has no faces or a non-positive volume (inverted normals?): "
-            "repair it (trimesh.repair.fix_normals) before sampling"
-        )
+    check_sampling_mesh(mesh)
     geo = MeshGeometry(mesh, params.surface_spacing)
     keys = ("rounds", "points", "no_hit", "too_wide", "pairs", "candidates", "collision",
             "empty_closing_region", "valid")

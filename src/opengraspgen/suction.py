@@ -52,7 +52,7 @@ from scipy.spatial import cKDTree
 from opengraspgen.gripper_geometry import surface_grid
 from opengraspgen.grippers.description import GripperDescription, SuctionCup
 from opengraspgen.outcomes import Outcome
-from opengraspgen.sampler import SampleResult, cone_directions, surface_points
+from opengraspgen.sampler import SampleResult, check_sampling_mesh, cone_directions, surface_points
 from opengraspgen.se3 import rotation_from_z
 
 # Surface-sample spacing of the collision check (m): every surface point lies within 0.7 mm
@@ -98,8 +98,7 @@ def sample_suction(mesh: trimesh.Trimesh, gripper: GripperDescription, n: int, c
     _check_suction(gripper)
     if not 0 < cone_half_angle < np.pi / 2:
         raise ValueError(f"suction_cone_half_angle must be in (0, pi/2) rad, got {cone_half_angle}")
-    if len(mesh.faces) == 0 or not mesh.volume > 0:
-        raise ValueError("mesh has no faces or a non-positive volume (inverted normals?)")
+    check_sampling_mesh(mesh)
     p, normal = surface_points(mesh, n, rng)
     a = cone_directions(-normal, cone_half_angle, rng)
     roll = rng.random(n) * 2 * np.pi

@@ -120,7 +120,7 @@ class _Context:
     max_faces: int
     min_size: float
     max_size: float
-    max_opening: float  # the gripper's object_width (a parallel jaw: its opening)
+    object_width: float  # the gripper's object_width (a parallel jaw: its opening)
 
 
 @dataclass(frozen=True)
@@ -158,7 +158,7 @@ def _source_mesh(job: _Job, ctx: _Context) -> trimesh.Trimesh:
     if job.source == "procedural":
         rng = np.random.default_rng(job.seed)
         try:
-            return procedural.sample_object(job.name, rng, ctx.max_opening, ctx.max_faces)
+            return procedural.sample_object(job.name, rng, ctx.object_width, ctx.max_faces)
         except RuntimeError as e:
             raise MeshRejected(str(e)) from None
     return read_mesh(Path(job.path), job.scale)
@@ -178,9 +178,9 @@ def process_job(job: _Job, ctx: _Context) -> _Result:
         mesh, note = simplify(mesh, ctx.max_faces)
         validate_mesh(mesh, ctx.min_size, ctx.max_size)
         width = min_width(mesh)
-        if width >= ctx.max_opening:
+        if width >= ctx.object_width:
             raise MeshRejected(
-                f"too wide for gripper: min extent {width:.3f} m > {ctx.max_opening} m"
+                f"too wide for gripper: min extent {width:.3f} m > {ctx.object_width} m"
             )
     except MeshRejected as e:
         return _Result(_record(job, "rejected", e.reason), None, None)
