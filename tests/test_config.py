@@ -3,7 +3,7 @@ from typing import Literal
 
 import pytest
 
-from opengraspgen.config import ParamsError, from_dict, load_section, stable_hash
+from opengraspgen.config import ParamsError, from_dict, load_section, load_yaml, stable_hash
 
 
 @dataclass(frozen=True)
@@ -60,3 +60,12 @@ def test_stable_hash_is_order_independent_and_sensitive():
     b = from_dict(Outer, dict(reversed(list(GOOD.items()))), "s")
     c = from_dict(Outer, {**GOOD, "flag": False}, "s")
     assert stable_hash(a) == stable_hash(b) != stable_hash(c)
+
+
+def test_exponent_without_a_dot_is_a_number(tmp_path):
+    # PyYAML alone reads `1e-7` as a string; DVC (YAML 1.2) reads it as a float: so must we
+    p = tmp_path / "params.yaml"
+    p.write_text("s: {name: x, mode: a, inner: {dt: 2e-3, steps: 3}, sizes: [1e-7, -5E+2, 0.5], flag: true}\n")
+    o = load_section(p, "s", Outer)
+    assert o.inner.dt == 0.002 and o.sizes == (1e-7, -500.0, 0.5)
+    assert load_yaml("a: '1e-7'\nb: 12e\nc: 1_000\n") == {"a": "1e-7", "b": "12e", "c": 1000}

@@ -78,6 +78,22 @@ def test_closing_ends_once_the_fingers_grip(gripper):
     assert abs(early.shaking_angular[0] - full.shaking_angular[0]) < 0.01
 
 
+def test_skipping_the_free_closing_changes_nothing_but_the_steps(gripper):
+    # a 2 cm box leaves each finger 3 cm of free travel: the skip starts the trial from the
+    # recorded free closing instead of simulating it, and every result but the step count is
+    # bit-identical (gravity is off, so the object waits untouched either way)
+    obj = box_object(0.02)
+    rng = np.random.default_rng(4)
+    poses = np.stack([centred_at_pads(gripper, o) for o in ([0, 0, 0], *rng.uniform(-0.012, 0.012, (5, 3)))])
+    full = ShakeSimulator(gripper, params(), obj, skip_free_closing=False).run(poses)
+    fast = ShakeSimulator(gripper, params(), obj).run(poses)
+    for f in dataclasses.fields(full):
+        if f.name != "steps":
+            np.testing.assert_array_equal(getattr(fast, f.name), getattr(full, f.name), err_msg=f.name)
+    assert full.outcome[0] == Outcome.HELD
+    assert np.all(fast.steps <= full.steps) and fast.steps[0] < full.steps[0] - 100
+
+
 def test_finger_contacts_carry_pad_and_body_friction(box_sim):
     # MuJoCo would take the max of the two geoms' friction (the object's 1.0): the fingers
     # touch the object only through explicit pairs, rubber pad 1.0, the rest of the finger 0.3

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import types
 import typing
 from pathlib import Path
@@ -23,6 +24,23 @@ T = TypeVar("T")
 
 class ParamsError(ValueError):
     """A params file or section is malformed; the message names the file and the key."""
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML 1.1's safe loader, but reading `1e-7` as a float, as YAML 1.2 (and so DVC) does:
+    PyYAML's own resolver wants a dot (`1.0e-7`) and would hand the number over as a string."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def load_yaml(text: str) -> Any:
+    """Parse YAML text (safe; `1e-7` is a float). Raises yaml.YAMLError."""
+    return yaml.load(text, Loader=_Loader)
 
 
 def _convert(tp: Any, value: Any, where: str) -> Any:
@@ -119,7 +137,7 @@ def read_params(path: str | Path) -> dict:
     if not p.is_file():
         raise ParamsError(f"{p}: params file not found")
     try:
-        raw = yaml.safe_load(p.read_text())
+        raw = load_yaml(p.read_text())
     except yaml.YAMLError as e:
         raise ParamsError(f"{p}: not valid YAML: {e}") from None
     if not isinstance(raw, dict):

@@ -21,6 +21,8 @@ from typing import Annotated, Any
 import typer
 import yaml
 
+from opengraspgen.config import load_yaml
+
 app = typer.Typer(add_completion=False, help=__doc__)
 
 
@@ -42,9 +44,9 @@ def make_workspace(repo: Path, overrides: Path | list[Path], workdir: Path, scm:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
     for d in ("stages", "src"):
         shutil.copytree(repo / d, workdir / d, ignore=ignore)
-    params: dict[str, Any] = yaml.safe_load((repo / "params.yaml").read_text())
+    params: dict[str, Any] = load_yaml((repo / "params.yaml").read_text())
     for o in [overrides] if isinstance(overrides, Path) else overrides:  # later files win
-        params = deep_merge(params, yaml.safe_load(o.read_text()) or {})
+        params = deep_merge(params, load_yaml(o.read_text()) or {})
     (workdir / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     env = _env(workdir)
     if scm:

@@ -24,10 +24,9 @@ from typing import Annotated
 import numpy as np
 import trimesh
 import typer
-import yaml
 
 from opengraspgen.acronym import AcronymError, AcronymGrasps, read_acronym, resolve_mesh
-from opengraspgen.config import ParamsError, from_dict, load_section, read_params
+from opengraspgen.config import ParamsError, from_dict, load_section, load_yaml, read_params
 from opengraspgen.decompose import DecomposeParams, cache_key, decompose_mesh
 from opengraspgen.grippers import GripperDescription, GripperParams
 from opengraspgen.io import atomic_path, file_sha256, write_json
@@ -173,7 +172,7 @@ def sim_with_overrides(params_path: Path, overrides: list[str]) -> SimParams:
             raise ParamsError(f"--set {item!r}: expected key=value, e.g. --set finger_force_limit=20")
         if key not in raw:
             raise ParamsError(f"--set {key}: unknown sim key (known: {sorted(raw)})")
-        raw[key] = yaml.safe_load(value)
+        raw[key] = load_yaml(value)
     return from_dict(SimParams, raw, f"{params_path.name}: sim")
 
 

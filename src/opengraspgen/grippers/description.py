@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from opengraspgen.config import load_yaml
+
 BUILTIN = ("franka_panda", "robotiq_2f_140", "suction_30mm")
 
 
@@ -214,7 +216,7 @@ def load_description(name_or_path: str | Path) -> GripperDescription:
         if not p.exists():
             raise GripperError(f"{p}: gripper description file not found")
         try:
-            raw = yaml.safe_load(p.read_text())
+            raw = load_yaml(p.read_text())
         except yaml.YAMLError as e:
             raise GripperError(f"{p}: not valid YAML ({e})") from None
         return parse_description(raw, str(p))
@@ -222,4 +224,4 @@ def load_description(name_or_path: str | Path) -> GripperDescription:
     ref = resources.files("opengraspgen.grippers") / "data" / f"{name}.yaml"
     if not ref.is_file():
         raise GripperError(f"unknown gripper {name!r}: use one of {BUILTIN} or a path to a YAML file")
-    return parse_description(yaml.safe_load(ref.read_text()), f"builtin:{name}")
+    return parse_description(load_yaml(ref.read_text()), f"builtin:{name}")

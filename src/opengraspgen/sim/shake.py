@@ -8,6 +8,11 @@ centre, settle, and call the grasp held iff both fingers still touch the object 
 optionally, the object turned in the hand by less than `max_shake_rotation` during the shake).
 A trial stops as soon as its outcome is decided: fingers shut on nothing, object out of touch for
 `lost_time`, or a NaN / runaway velocity (=> unstable, never an exception).
+
+Speed without changing a label: gravity is off, so until a finger reaches the object nothing but
+the hand moves. The hand's own closing motion is simulated once per model (`_FreeClosing`), and a
+trial whose fingers start clear of the object begins from that recorded state at the last step at
+which neither finger can have reached it yet (`_skip_free_closing`).
 """
 
 from __future__ import annotations
@@ -24,12 +29,16 @@ from opengraspgen.outcomes import Outcome
 from opengraspgen.sim.model import ModelIndex, SimObject, build_model
 from opengraspgen.sim.params import SimParams
 
-# Contact roles, chosen so the sum of a contact's two roles names the pair (gripper geoms only
-# ever touch object geoms, see model._GRIPPER_BITS).
-_FPOS, _FNEG, _PALM, _OBJ = 1, 2, 4, 8
+# What a contact between two geoms is, as bit flags (gripper geoms only ever touch object geoms,
+# see model._GRIPPER_BITS): the +x finger, the -x finger or the palm on the object.
+_FPOS, _FNEG, _PALM = 1, 2, 4
 
 # A finger within this of its closed stop is "shut" (m): it cannot be pressing on anything.
 _SHUT_EPS = 0.0005
+
+# A closing that skips free space stops this far (m) short of where a finger could first touch
+# the object (covers the hand's micrometre sway on its weld).
+_SKIP_MARGIN = 0.001
 
 
 @dataclass
@@ -88,6 +97,28 @@ def _schedule(p: SimParams) -> _Schedule:
     )
 
 
+@dataclass(frozen=True)
+class _FreeClosing:
+    """The hand's state after k closing steps (row k) when its fingers touch nothing."""
+
+    qpos: np.ndarray  # (n_close + 1, nq)
+    qvel: np.ndarray  # (n_close + 1, nv)
+    warmstart: np.ndarray  # (n_close + 1, nv) solver warm start
+    time: np.ndarray  # (n_close + 1,)
+    travel: np.ndarray  # (n_close + 1, 2) m, each finger's slide so far (running maximum)
+    hand_qpos: np.ndarray  # (nq,) bool: the entries a skip copies (all but the object's)
+    hand_dof: np.ndarray  # (nv,) bool
+
+
+def _pair_kinds(ngeom: int, ix: ModelIndex) -> np.ndarray:
+    """(ngeom, ngeom) table of contact kinds (_FPOS, _FNEG, _PALM; 0 = not gripper-object)."""
+    kind = np.zeros((ngeom, ngeom), np.uint8)
+    for flag, geoms in ((_FPOS, ix.finger_geoms[0]), (_FNEG, ix.finger_geoms[1]), (_PALM, ix.palm_geoms)):
+        kind[np.ix_(geoms, ix.object_geoms)] = flag
+        kind[np.ix_(ix.object_geoms, geoms)] = flag
+    return kind
+
+
 def _relative_pose(d: mujoco.MjData, ix: ModelIndex) -> np.ndarray:
     """Object frame in the hand frame (4, 4)."""
     H = se3.make_pose(d.xmat[ix.hand_body].reshape(3, 3), d.xpos[ix.hand_body])
@@ -103,23 +134,24 @@ def _motion(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
 
 
 class ShakeSimulator:
-    """Shake-tests grasps of one object; the model is compiled once, in the constructor."""
+    """Shake-tests grasps of one object; the model is compiled once, in the constructor.
 
-    def __init__(self, gripper: GripperDescription, params: SimParams, obj: SimObject):
+    `skip_free_closing=False` simulates every closing step (the same labels, slower; tests
+    compare the two)."""
+
+    def __init__(self, gripper: GripperDescription, params: SimParams, obj: SimObject, skip_free_closing: bool = True):
         self.gripper, self.params, self.obj = gripper, params, obj
         self.model, self.ix = build_model(gripper, params, obj)
         self.data = mujoco.MjData(self.model)
         self.sched = _schedule(params)
-        self._roles = np.zeros(self.model.ngeom, np.int32)
-        self._roles[self.ix.finger_geoms[0]] = _FPOS
-        self._roles[self.ix.finger_geoms[1]] = _FNEG
-        self._roles[self.ix.palm_geoms] = _PALM
-        self._roles[self.ix.object_geoms] = _OBJ
+        self._pair_kind = _pair_kinds(self.model.ngeom, self.ix)
+        self._badqacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]  # a live view
         self._shut = gripper.max_opening / 2 - _SHUT_EPS
         # Aim past the closed stop so a blocked finger pushes with the full force limit.
         self._ctrl_max = gripper.max_opening / 2 + params.finger_force_limit / params.finger_kp
         self._pad_centre = np.array([0.0, 0.0, gripper.depth])
         self._mocap = self._mocap_track()
+        self._free = self._free_closing() if skip_free_closing else None
 
     # --- the hand's scripted motion -------------------------------------------------------
     def _mocap_track(self) -> tuple[np.ndarray, np.ndarray]:
@@ -138,9 +170,49 @@ class ShakeSimulator:
         quat = np.concatenate([np.tile([1.0, 0, 0, 0], (s.n_trans, 1)), se3.mat_to_quat(R), np.tile([1.0, 0, 0, 0], (s.n_settle, 1))])
         return pos, quat
 
+    def _free_closing(self) -> _FreeClosing:
+        """Run a trial's depenetration and closing with the object out of reach (1 km away, at
+        rest: no gravity), recording the state after every closing step."""
+        p, s, m, ix = self.params, self.sched, self.model, self.ix
+        d = mujoco.MjData(m)
+        self._reset(np.linalg.inv(se3.make_pose(np.eye(3), np.array([1000.0, 0.0, 0.0]))), d)
+        self._depenetrate(d)
+        rows = [(d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy(), d.time)]
+        for step in range(s.n_close):
+            d.ctrl[:] = min(p.closing_speed * (step + 1) * p.timestep, self._ctrl_max)
+            mujoco.mj_step(m, d)
+            rows.append((d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy(), d.time))
+        qpos, qvel, warm, time = (np.array(c) for c in zip(*rows))
+        travel = np.maximum.accumulate(qpos[:, list(ix.finger_qpos)], axis=0)
+        hand_qpos = np.ones(m.nq, bool)
+        hand_qpos[ix.object_qpos : ix.object_qpos + 7] = False
+        hand_dof = np.ones(m.nv, bool)
+        hand_dof[ix.object_dof : ix.object_dof + 6] = False
+        return _FreeClosing(qpos, qvel, warm, time, travel, hand_qpos, hand_dof)
+
+    def _skip_free_closing(self) -> int:
+        """Jump the hand to the recorded free closing at the last step at which neither finger can
+        have reached the object: a finger slid by s moves no closer than s, so it cannot touch
+        before it has slid its distance to the object. Returns the step to continue from."""
+        f, m, d, ix = self._free, self.model, self.data, self.ix
+        reach = max(f.travel[-1]) + _SKIP_MARGIN
+        gaps = [
+            min(mujoco.mj_geomDistance(m, d, int(a), int(b), reach, None) for a in geoms for b in ix.object_geoms)
+            for geoms in ix.finger_geoms
+        ]
+        k = min(int(np.searchsorted(f.travel[:, i], gaps[i] - _SKIP_MARGIN, side="right")) - 1 for i in range(2))
+        if k <= 0:
+            return 0
+        d.qpos[f.hand_qpos] = f.qpos[k, f.hand_qpos]
+        d.qvel[f.hand_dof] = f.qvel[k, f.hand_dof]
+        d.qacc_warmstart[f.hand_dof] = f.warmstart[k, f.hand_dof]
+        d.time = f.time[k]
+        return k
+
     # --- per-trial helpers --------------------------------------------------------------
-    def _reset(self, pose: np.ndarray) -> None:
-        m, d, ix = self.model, self.data, self.ix
+    def _reset(self, pose: np.ndarray, d: mujoco.MjData | None = None) -> None:
+        m, ix = self.model, self.ix
+        d = self.data if d is None else d
         mujoco.mj_resetData(m, d)
         inv = se3.invert_pose(pose)
         d.qpos[ix.object_qpos : ix.object_qpos + 3] = inv[:3, 3]
@@ -150,34 +222,46 @@ class ShakeSimulator:
         d.ctrl[:] = 0.0
         mujoco.mj_forward(m, d)
 
-    def _touch(self) -> tuple[bool, bool, float]:
-        """(+x finger touches, -x finger touches, deepest gripper penetration in m)."""
+    def _touch(self) -> tuple[bool, bool]:
+        """(+x finger touches the object, -x finger touches the object)."""
         d = self.data
         if d.ncon == 0:
-            return False, False, 0.0
-        pair = self._roles[d.contact.geom].sum(axis=1)
-        touching = pair > _OBJ
-        depth = float(np.max(-d.contact.dist[touching], initial=0.0))
-        return bool(np.any(pair == _OBJ + _FPOS)), bool(np.any(pair == _OBJ + _FNEG)), depth
+            return False, False
+        g = d.contact.geom
+        kinds = int(np.bitwise_or.reduce(self._pair_kind[g[:, 0], g[:, 1]]))
+        return bool(kinds & _FPOS), bool(kinds & _FNEG)
 
-    def _depenetrate(self) -> None:
+    def _penetration(self) -> float:
+        """Deepest gripper-object penetration (m, 0 if none)."""
+        d = self.data
+        if d.ncon == 0:
+            return 0.0
+        g = d.contact.geom
+        gripper = self._pair_kind[g[:, 0], g[:, 1]] > 0
+        return float(np.max(-d.contact.dist[gripper], initial=0.0))
+
+    def _depenetrate(self, d: mujoco.MjData | None = None) -> None:
         """Resolve a shallow overlap of the open gripper with the convex parts (CoACD hulls bulge
         a few mm past the exact surface that the candidates were checked against): step with the
         fingers open and take the object's velocity away after every step, so the overlap moves
         the object to a touching pose instead of launching it (a 13 g mug leaves at ~1 m/s)."""
-        d, ix = self.data, self.ix
+        d = self.data if d is None else d
+        ix = self.ix
         for _ in range(self.params.depenetration_steps):
             mujoco.mj_step(self.model, d)
             d.qvel[ix.object_dof : ix.object_dof + 6] = 0.0
             d.qvel[ix.finger_dof[0]] = d.qvel[ix.finger_dof[1]] = 0.0
 
     def _unstable(self) -> bool:
+        """MuJoCo reset a bad acceleration, a NaN / inf, or a speed above max_speed."""
         d = self.data
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        if self._badqacc.number > 0:
             return True
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        v = d.qvel
+        hi, lo = v.max(), v.min()  # NaN propagates into both
+        if not (-self.params.max_speed <= lo and hi <= self.params.max_speed):
             return True
-        return bool(np.max(np.abs(d.qvel)) > self.params.max_speed)
+        return not np.isfinite(d.qpos.sum())
 
     def _fingers_shut(self) -> bool:
         q = self.data.qpos
@@ -189,7 +273,7 @@ class ShakeSimulator:
         nothing more (except through the slow creep the hold phase still lets happen)."""
         d, ix, p = self.data, self.ix, self.params
         v = max(abs(d.qvel[ix.finger_dof[0]]), abs(d.qvel[ix.finger_dof[1]]))
-        return v < p.stall_speed and bool(np.all(np.abs(d.actuator_force) >= 0.999 * p.finger_force_limit))
+        return v < p.stall_speed and bool(np.abs(d.actuator_force).min() >= 0.999 * p.finger_force_limit)
 
     def _close(self, step: int) -> tuple[int | None, int, bool]:
         """Closing phase, from `step`: ramp the finger targets until both fingers grip the
@@ -205,7 +289,7 @@ class ShakeSimulator:
                 continue
             if self._unstable():
                 return int(Outcome.UNSTABLE), step, ever
-            tpos, tneg, _ = self._touch()
+            tpos, tneg = self._touch()
             ever |= tpos or tneg
             if self._fingers_shut():
                 return int(Outcome.LOST_DURING_CLOSING if ever else Outcome.NO_CONTACT), step, ever
@@ -217,15 +301,18 @@ class ShakeSimulator:
     def _trial(self, pose: np.ndarray) -> tuple[int, float, float, float, float, float, int]:
         p, s, d, m = self.params, self.sched, self.data, self.model
         self._reset(pose)
-        _, _, pen = self._touch()
+        pen = self._penetration()
         if pen > p.penetration_tolerance:
             return int(Outcome.INITIAL_COLLISION), np.nan, np.nan, np.nan, np.nan, pen, 0
+        touching_at_start = d.ncon > 0
         self._depenetrate()
         rel0 = self._relative_pose(d)
-        out, step, ever_touched = self._close(0)
+        # nothing touching at t = 0: nothing but the hand moves until a finger arrives
+        start = self._skip_free_closing() if self._free is not None and not touching_at_start else 0
+        out, step, ever_touched = self._close(start)
         if out is not None:
             lin, ang = _motion(rel0, self._relative_pose(d)) if out != int(Outcome.UNSTABLE) else (np.nan, np.nan)
-            return out, lin, ang, np.nan, np.nan, pen, step
+            return out, lin, ang, np.nan, np.nan, pen, step - start
         lost_checks = max(1, int(round(p.lost_time / (p.timestep * p.check_every))))
         track_pos, track_quat = self._mocap
         closed_at = step + s.n_hold  # closing (ended early once gripping) + hold
@@ -245,14 +332,14 @@ class ShakeSimulator:
             if (step - closed_at) % p.check_every and step not in (closed_at, n_total):
                 continue
             if self._unstable():
-                return int(Outcome.UNSTABLE), np.nan, np.nan, np.nan, np.nan, pen, step
-            tpos, tneg, _ = self._touch()
+                return int(Outcome.UNSTABLE), np.nan, np.nan, np.nan, np.nan, pen, step - start
+            tpos, tneg = self._touch()
             ever_touched |= tpos or tneg
             if step <= closed_at:
                 if self._fingers_shut() or (step == closed_at and not (tpos and tneg)):
                     out = Outcome.LOST_DURING_CLOSING if ever_touched else Outcome.NO_CONTACT
                     lin, ang = _motion(rel0, self._relative_pose(d))
-                    return int(out), lin, ang, np.nan, np.nan, pen, step
+                    return int(out), lin, ang, np.nan, np.nan, pen, step - start
                 continue
             untouched = 0 if (tpos or tneg) else untouched + 1
             if untouched >= lost_checks or self._fingers_shut() or step == n_total:
@@ -261,7 +348,7 @@ class ShakeSimulator:
                 if held and p.max_shake_rotation is not None:
                     held = sa < p.max_shake_rotation
                 out = Outcome.HELD if held and step == n_total else Outcome.DROPPED_DURING_SHAKE
-                return int(out), cl[0], cl[1], sl, sa, pen, step
+                return int(out), cl[0], cl[1], sl, sa, pen, step - start
         raise AssertionError("unreachable: the loop returns at the last step")
 
     def _relative_pose(self, d: mujoco.MjData) -> np.ndarray:
