@@ -151,6 +151,7 @@ class ShakeSimulator:
         self._ctrl_max = gripper.max_opening / 2 + params.finger_force_limit / params.finger_kp
         self._pad_centre = np.array([0.0, 0.0, gripper.depth])
         self._mocap = self._mocap_track()
+        self._ctrl, self._n_ramp = self._ctrl_track()
         self._free = self._free_closing() if skip_free_closing else None
 
     # --- the hand's scripted motion -------------------------------------------------------
@@ -170,16 +171,25 @@ class ShakeSimulator:
         quat = np.concatenate([np.tile([1.0, 0, 0, 0], (s.n_trans, 1)), se3.mat_to_quat(R), np.tile([1.0, 0, 0, 0], (s.n_settle, 1))])
         return pos, quat
 
+    def _ctrl_track(self) -> tuple[list[float], int]:
+        """Finger target before every step (ramped at closing_speed up to past the closed stop),
+        and the number of steps after which it no longer changes."""
+        p, s = self.params, self.sched
+        n = s.n_close + s.n_hold + len(self._mocap[0])  # the longest trial
+        ctrl = [min(p.closing_speed * (step + 1) * p.timestep, self._ctrl_max) for step in range(n)]
+        n_ramp = next((k + 1 for k, c in enumerate(ctrl) if c == self._ctrl_max), n)
+        return ctrl, n_ramp
+
     def _free_closing(self) -> _FreeClosing:
         """Run a trial's depenetration and closing with the object out of reach (1 km away, at
         rest: no gravity), recording the state after every closing step."""
-        p, s, m, ix = self.params, self.sched, self.model, self.ix
+        s, m, ix = self.sched, self.model, self.ix
         d = mujoco.MjData(m)
         self._reset(np.linalg.inv(se3.make_pose(np.eye(3), np.array([1000.0, 0.0, 0.0]))), d)
         self._depenetrate(d)
         rows = [(d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy(), d.time)]
         for step in range(s.n_close):
-            d.ctrl[:] = min(p.closing_speed * (step + 1) * p.timestep, self._ctrl_max)
+            d.ctrl[:] = self._ctrl[step]
             mujoco.mj_step(m, d)
             rows.append((d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy(), d.time))
         qpos, qvel, warm, time = (np.array(c) for c in zip(*rows))
@@ -207,6 +217,7 @@ class ShakeSimulator:
         d.qvel[f.hand_dof] = f.qvel[k, f.hand_dof]
         d.qacc_warmstart[f.hand_dof] = f.warmstart[k, f.hand_dof]
         d.time = f.time[k]
+        d.ctrl[:] = self._ctrl[k - 1]
         return k
 
     # --- per-trial helpers --------------------------------------------------------------
@@ -281,8 +292,10 @@ class ShakeSimulator:
         Returns (outcome if the trial ended here, step, object ever touched)."""
         p, s, d, m = self.params, self.sched, self.data, self.model
         ever, still = False, 0
+        ctrl, n_ramp = self._ctrl, self._n_ramp
         while step < s.n_close:
-            d.ctrl[:] = min(p.closing_speed * (step + 1) * p.timestep, self._ctrl_max)
+            if step < n_ramp:
+                d.ctrl[:] = ctrl[step]
             mujoco.mj_step(m, d)
             step += 1
             if step % p.check_every and step != s.n_close:
@@ -318,8 +331,10 @@ class ShakeSimulator:
         closed_at = step + s.n_hold  # closing (ended early once gripping) + hold
         n_total = closed_at + len(track_pos)
         untouched, rel_shake0, cl = 0, None, (np.nan, np.nan)
+        ctrl, n_ramp = self._ctrl, self._n_ramp
         while step < n_total:
-            d.ctrl[:] = min(p.closing_speed * (step + 1) * p.timestep, self._ctrl_max)
+            if step < n_ramp:  # the target stays where it is once ramped to the end
+                d.ctrl[:] = ctrl[step]
             if step >= closed_at:
                 k = step - closed_at
                 d.mocap_pos[0] = track_pos[k]
