@@ -211,13 +211,12 @@ class ShakeSimulator:
             for geoms in ix.finger_geoms
         ]
         k = min(int(np.searchsorted(f.travel[:, i], gaps[i] - _SKIP_MARGIN, side="right")) - 1 for i in range(2))
-        if k <= 0:
-            return 0
+        k = max(k, 0)  # row 0: after the depenetration steps, before closing
         d.qpos[f.hand_qpos] = f.qpos[k, f.hand_qpos]
         d.qvel[f.hand_dof] = f.qvel[k, f.hand_dof]
         d.qacc_warmstart[f.hand_dof] = f.warmstart[k, f.hand_dof]
         d.time = f.time[k]
-        d.ctrl[:] = self._ctrl[k - 1]
+        d.ctrl[:] = self._ctrl[k - 1] if k else 0.0
         return k
 
     # --- per-trial helpers --------------------------------------------------------------
@@ -292,13 +291,13 @@ class ShakeSimulator:
         Returns (outcome if the trial ended here, step, object ever touched)."""
         p, s, d, m = self.params, self.sched, self.data, self.model
         ever, still = False, 0
-        ctrl, n_ramp = self._ctrl, self._n_ramp
-        while step < s.n_close:
+        ctrl, n_ramp, every, n_close, mj_step = self._ctrl, self._n_ramp, p.check_every, s.n_close, mujoco.mj_step
+        while step < n_close:
             if step < n_ramp:
                 d.ctrl[:] = ctrl[step]
-            mujoco.mj_step(m, d)
+            mj_step(m, d)
             step += 1
-            if step % p.check_every and step != s.n_close:
+            if step % every and step != n_close:
                 continue
             if self._unstable():
                 return int(Outcome.UNSTABLE), step, ever
@@ -317,44 +316,51 @@ class ShakeSimulator:
         pen = self._penetration()
         if pen > p.penetration_tolerance:
             return int(Outcome.INITIAL_COLLISION), np.nan, np.nan, np.nan, np.nan, pen, 0
-        touching_at_start = d.ncon > 0
-        self._depenetrate()
-        rel0 = self._relative_pose(d)
-        # nothing touching at t = 0: nothing but the hand moves until a finger arrives
-        start = self._skip_free_closing() if self._free is not None and not touching_at_start else 0
+        if self._free is not None and d.ncon == 0:
+            # nothing touches at t = 0, so nothing but the hand moves until a finger arrives:
+            # continue from the recorded free closing (its depenetration steps moved nothing)
+            rel0 = self._relative_pose(d)
+            start = self._skip_free_closing()
+            offset = start  # steps skipped, not simulated
+        else:
+            self._depenetrate()
+            rel0 = self._relative_pose(d)
+            start, offset = 0, -p.depenetration_steps  # the depenetration steps were simulated
         out, step, ever_touched = self._close(start)
         if out is not None:
             lin, ang = _motion(rel0, self._relative_pose(d)) if out != int(Outcome.UNSTABLE) else (np.nan, np.nan)
-            return out, lin, ang, np.nan, np.nan, pen, step - start
+            return out, lin, ang, np.nan, np.nan, pen, step - offset
         lost_checks = max(1, int(round(p.lost_time / (p.timestep * p.check_every))))
         track_pos, track_quat = self._mocap
         closed_at = step + s.n_hold  # closing (ended early once gripping) + hold
         n_total = closed_at + len(track_pos)
         untouched, rel_shake0, cl = 0, None, (np.nan, np.nan)
-        ctrl, n_ramp = self._ctrl, self._n_ramp
+        # the per-step work of the loop below is kept to plain indexing: it runs ~300 times a trial
+        ctrl, n_ramp, every, mj_step = self._ctrl, self._n_ramp, p.check_every, mujoco.mj_step
+        mocap_pos, mocap_quat = d.mocap_pos, d.mocap_quat  # views into d
         while step < n_total:
             if step < n_ramp:  # the target stays where it is once ramped to the end
                 d.ctrl[:] = ctrl[step]
             if step >= closed_at:
                 k = step - closed_at
-                d.mocap_pos[0] = track_pos[k]
-                d.mocap_quat[0] = track_quat[k]
-            mujoco.mj_step(m, d)
+                mocap_pos[0] = track_pos[k]
+                mocap_quat[0] = track_quat[k]
+            mj_step(m, d)
             step += 1
             if step == closed_at:
                 rel_shake0 = self._relative_pose(d)
                 cl = _motion(rel0, rel_shake0)
-            if (step - closed_at) % p.check_every and step not in (closed_at, n_total):
+            if (step - closed_at) % every and step != closed_at and step != n_total:
                 continue
             if self._unstable():
-                return int(Outcome.UNSTABLE), np.nan, np.nan, np.nan, np.nan, pen, step - start
+                return int(Outcome.UNSTABLE), np.nan, np.nan, np.nan, np.nan, pen, step - offset
             tpos, tneg = self._touch()
             ever_touched |= tpos or tneg
             if step <= closed_at:
                 if self._fingers_shut() or (step == closed_at and not (tpos and tneg)):
                     out = Outcome.LOST_DURING_CLOSING if ever_touched else Outcome.NO_CONTACT
                     lin, ang = _motion(rel0, self._relative_pose(d))
-                    return int(out), lin, ang, np.nan, np.nan, pen, step - start
+                    return int(out), lin, ang, np.nan, np.nan, pen, step - offset
                 continue
             untouched = 0 if (tpos or tneg) else untouched + 1
             if untouched >= lost_checks or self._fingers_shut() or step == n_total:
@@ -363,7 +369,7 @@ class ShakeSimulator:
                 if held and p.max_shake_rotation is not None:
                     held = sa < p.max_shake_rotation
                 out = Outcome.HELD if held and step == n_total else Outcome.DROPPED_DURING_SHAKE
-                return int(out), cl[0], cl[1], sl, sa, pen, step - start
+                return int(out), cl[0], cl[1], sl, sa, pen, step - offset
         raise AssertionError("unreachable: the loop returns at the last step")
 
     def _relative_pose(self, d: mujoco.MjData) -> np.ndarray:
@@ -384,6 +390,5 @@ class ShakeSimulator:
             out.closing_linear[i], out.closing_angular[i] = r[1], r[2]
             out.shaking_linear[i], out.shaking_angular[i] = r[3], r[4]
             out.initial_penetration[i] = r[5]
-            simulated = r[0] != int(Outcome.INITIAL_COLLISION)
-            out.steps[i] = r[6] + (self.params.depenetration_steps if simulated else 0)
+            out.steps[i] = r[6]
         return out
