@@ -69,7 +69,7 @@ sampler:                      # ACRONYM's antipodal sampler (DESIGN §7), checke
   max_rounds: 20              # rounds before giving up and returning fewer than n_grasps
   suction_cone_half_angle: 0.3  # rad, suction grippers only: approach uniform within this angle of the inward normal
 
-sim:                          # the shake test (DESIGN §9), calibrated on ACRONYM (round 2): docs/calibration.md
+sim:                          # the shake test (DESIGN §9), calibrated on ACRONYM (round 3): docs/calibration.md
   timestep: 0.002             # s, physics step (0.004 breaks the labels, see the doc)
   integrator: implicitfast
   solver: Newton
@@ -99,14 +99,14 @@ sim:                          # the shake test (DESIGN §9), calibrated on ACRON
   penetration_tolerance: 0.005  # m, open-gripper penetration at t=0 beyond this => initial collision
   depenetration_steps: 10     # steps resolving shallow convex-part overlap (object velocity zeroed)
   close_time: 0.55            # s, longest closing phase (ends early once gripping, see stall_speed)
-  hold_time: 0.1              # s, hold after closing
-  shake_translation_amplitude: 0.0125  # m, along the approach axis (peak 7.9 m/s^2 at 4 Hz)
-  shake_translation_frequency: 4.0     # Hz
-  shake_translation_cycles: 2
-  shake_rotation_amplitude: 0.5        # rad, about the x line through the pad centre (peak 178 rad/s^2 at 3 Hz)
-  shake_rotation_frequency: 3.0        # Hz
-  shake_rotation_cycles: 2
-  settle_time: 0.05           # s, still hand after the shake
+  hold_time: 0.025            # s, hold after closing
+  shake_translation_amplitude: 0.008   # m, along the approach axis (peak 7.9 m/s^2 at 5 Hz, one cycle: 0.2 s)
+  shake_translation_frequency: 5.0     # Hz
+  shake_translation_cycles: 1
+  shake_rotation_amplitude: 0.62       # rad, about the x line through the pad centre (peak 15.6 rad/s, 392 rad/s^2 at 4 Hz)
+  shake_rotation_frequency: 4.0        # Hz (one cycle: 0.25 s; a test signal, faster than a real wrist, see docs/calibration.md)
+  shake_rotation_cycles: 1
+  settle_time: 0.025          # s, still hand after the shake
   max_shake_rotation: 0.149   # rad; held also needs object rotation in the hand during the shake < this; null = off
   lost_time: 0.05             # s without finger contact after closing => lost, stop the trial
   check_every: 5              # steps between outcome checks

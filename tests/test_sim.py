@@ -13,7 +13,7 @@ from opengraspgen.grippers import GripperParams
 from opengraspgen.outcomes import Outcome
 from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, sim_params_hash
 
-# The calibrated protocol (docs/calibration.md, round 2), as merged into params.yaml `sim:`.
+# The calibrated protocol (docs/calibration.md, round 3), as merged into params.yaml `sim:`.
 SIM = {
     "timestep": 0.002, "integrator": "implicitfast", "solver": "Newton", "iterations": 50,
     "ls_iterations": 20, "tolerance": 1.0e-8, "cone": "elliptic", "impratio": 10.0,
@@ -22,10 +22,10 @@ SIM = {
     "contact_margin": 0.0, "weld_timeconst": 0.004, "fingertip_radius": 0.0, "pad_edge": 0.005,
     "finger_recess": 0.0, "finger_kp": 2000.0, "finger_force_limit": 20.0, "finger_damping": 2.0,
     "closing_speed": 0.1, "stall_speed": 0.002, "penetration_tolerance": 0.005, "depenetration_steps": 10,
-    "close_time": 0.55, "hold_time": 0.1, "shake_translation_amplitude": 0.0125,
-    "shake_translation_frequency": 4.0, "shake_translation_cycles": 2,
-    "shake_rotation_amplitude": 0.5, "shake_rotation_frequency": 3.0, "shake_rotation_cycles": 2,
-    "settle_time": 0.05, "max_shake_rotation": 0.149, "lost_time": 0.05, "check_every": 5,
+    "close_time": 0.55, "hold_time": 0.025, "shake_translation_amplitude": 0.008,
+    "shake_translation_frequency": 5.0, "shake_translation_cycles": 1,
+    "shake_rotation_amplitude": 0.62, "shake_rotation_frequency": 4.0, "shake_rotation_cycles": 1,
+    "settle_time": 0.025, "max_shake_rotation": 0.149, "lost_time": 0.05, "check_every": 5,
     "max_speed": 1000.0,
 }
 

@@ -29,8 +29,8 @@ DECOMPOSE = {
     "time_limit_s": 120.0, "coarse_time_limit_s": 60.0, "min_part_volume": 1.0e-9, "quality_samples": 2000,
     "workers": 1,
 }
-ACCURACY_BAR = 0.77  # measured 0.800 on this subset (round-2 protocol, 20 N); round 1 (2 N) 0.775
-KAPPA_BAR = 0.48  # measured 0.532; round 1 0.497, uncalibrated ~0.30
+ACCURACY_BAR = 0.77  # measured 0.800 on this subset (round-3 protocol); round 2 0.800, round 1 (2 N) 0.775
+KAPPA_BAR = 0.48  # measured 0.538; round 2 0.532, round 1 0.497, uncalibrated ~0.30
 REPORT_KEYS = {"n", "accuracy", "cohen_kappa", "success_rate", "reference_success_rate", "by_clearance_mm",
                "outcomes", "sim_params_hash", "confusion"}
 
@@ -111,3 +111,21 @@ def test_sim_overrides_are_strict(tmp_path):
         sim_with_overrides(root / "params.yaml", ["finger_forse=1"])
     with pytest.raises(ParamsError, match="expected key=value"):
         sim_with_overrides(root / "params.yaml", ["finger_force_limit"])
+
+
+def test_jitter_moves_each_grasp_by_exactly_the_asked_amount():
+    from opengraspgen import se3
+    from opengraspgen.validate_labels import jitter_poses
+
+    rng = np.random.default_rng(0)
+    poses = np.tile(np.eye(4), (50, 1, 1))
+    poses[:, :3, :3] = se3.so3_exp(rng.normal(size=(50, 3)))
+    poses[:, :3, 3] = rng.normal(size=(50, 3))
+    moved = jitter_poses(poses, 0.5, 2.0, seed=1)
+    # the offset is taken in each grasp's own frame: same length, random directions
+    local = np.einsum("nji,nj->ni", poses[:, :3, :3], moved[:, :3, 3] - poses[:, :3, 3])
+    np.testing.assert_allclose(np.linalg.norm(local, axis=1), 0.0005, rtol=1e-9)
+    turn = [se3.rotation_angle(a[:3, :3].T @ b[:3, :3]) for a, b in zip(poses, moved)]
+    np.testing.assert_allclose(turn, np.deg2rad(2.0), rtol=1e-9)
+    assert np.abs(local.mean(axis=0)).max() < 0.0002  # no preferred direction
+    np.testing.assert_array_equal(jitter_poses(poses, 0.5, 2.0, seed=1), moved)  # deterministic

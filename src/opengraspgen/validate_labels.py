@@ -9,6 +9,11 @@ stored values), decomposes it with the `decompose:` section, simulates the refer
 the `sim:` and `gripper:` sections, and writes a deterministic JSON report: n, accuracy,
 cohen_kappa, success rates, the breakdown by initial open-gripper clearance, outcome counts, the
 confusion matrix, the closing-rotation distribution (ours vs FleX) and the simulator parameter hash. Calibration notes: docs/calibration.md.
+
+`--jitter-mm D --jitter-deg A` also re-labels every grasp moved by D mm in a random direction and
+turned by A degrees about a random axis, and reports under `jitter` how often our label survives
+that (`self_agreement`, `self_kappa`) and the accuracy against FleX of the moved grasps: how
+repeatable a single label is, which bounds the agreement any one simulator can reach with another.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import numpy as np
 import trimesh
 import typer
 
+from opengraspgen import se3
 from opengraspgen.acronym import AcronymError, AcronymGrasps, read_acronym, resolve_mesh
 from opengraspgen.config import ParamsError, from_dict, load_section, load_yaml, read_params
 from opengraspgen.decompose import DecomposeParams, cache_key, decompose_mesh
@@ -155,6 +161,31 @@ def simulate(gripper: GripperDescription, params: SimParams, obj: SimObject, pos
     return TrialBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in TrialBatch.__dataclass_fields__))
 
 
+def jitter_poses(poses: np.ndarray, mm: float, deg: float, seed: int) -> np.ndarray:
+    """Each pose moved by `mm` along a random direction and turned by `deg` about a random axis
+    through its own origin (gripper frame), deterministically from `seed`."""
+    rng = np.random.default_rng(seed)
+    n = len(poses)
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    w = rng.normal(size=(n, 3))
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    delta = np.tile(np.eye(4), (n, 1, 1))
+    delta[:, :3, :3] = se3.so3_exp(w * np.deg2rad(deg))
+    delta[:, :3, 3] = u * mm / 1000.0
+    return poses @ delta
+
+
+def jitter_report(reference: np.ndarray, base: TrialBatch, moved: TrialBatch, mm: float, deg: float, seed: int) -> dict:
+    """Repeatability of our labels under a small pose change, and the moved grasps' agreement."""
+    y = np.asarray(reference, bool)
+    a, b = base.label, moved.label
+    return {"translation_mm": mm, "rotation_deg": deg, "seed": seed,
+            "self_agreement": round(float(np.mean(a == b)), 6), "self_kappa": round(cohen_kappa(a, b), 6),
+            "accuracy": round(float(np.mean(y == b)), 6), "cohen_kappa": round(cohen_kappa(y, b), 6),
+            "success_rate": round(float(b.mean()), 6)}
+
+
 def subset(n_total: int, limit: int | None, seed: int) -> np.ndarray:
     """Sorted indices of a fixed random subset of size `limit` (all when None)."""
     if limit is None or limit >= n_total:
@@ -177,7 +208,8 @@ def sim_with_overrides(params_path: Path, overrides: list[str]) -> SimParams:
 
 
 def validate(h5: Path, meshes: Path, params_path: Path, limit: int | None = None, subset_seed: int = 0,
-             workers: int = 1, parts_cache: Path | None = None, overrides: list[str] | None = None) -> dict:
+             workers: int = 1, parts_cache: Path | None = None, overrides: list[str] | None = None,
+             jitter: tuple[float, float] | None = None) -> dict:
     """Label an ACRONYM file's reference grasps with our simulator; return the agreement report."""
     from opengraspgen.gripper_geometry import open_gripper_clearance
 
@@ -201,6 +233,9 @@ def validate(h5: Path, meshes: Path, params_path: Path, limit: int | None = None
     report["object"] = {"file": grasps.object_file, "scale": grasps.scale, "density": grasps.density,
                         "n_parts": len(obj.sim_object.parts), **obj.mass_check}
     report["subset"] = {"limit": limit, "seed": subset_seed, "n_total": len(grasps)}
+    if jitter is not None:
+        moved = simulate(gripper, sim_p, obj.sim_object, jitter_poses(poses, *jitter, seed=subset_seed), workers)
+        report["jitter"] = jitter_report(grasps.labels[idx], batch, moved, *jitter, seed=subset_seed)
     return report
 
 
@@ -218,15 +253,22 @@ def main(
     workers: Annotated[int, typer.Option(help="simulation processes")] = 1,
     parts_cache: Annotated[Path | None, typer.Option(help="folder caching the convex parts between runs")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="override a sim key, e.g. --set finger_force_limit=20 (repeatable)")] = None,
+    jitter_mm: Annotated[float, typer.Option(help="also re-label each grasp moved this far (mm) and report label repeatability")] = 0.0,
+    jitter_deg: Annotated[float, typer.Option(help="... and turned this much (degrees)")] = 0.0,
 ) -> None:
+    jitter = (jitter_mm, jitter_deg) if (jitter_mm or jitter_deg) else None
     try:
-        report = validate(h5, meshes, params, limit, subset_seed, workers, parts_cache, set_)
+        report = validate(h5, meshes, params, limit, subset_seed, workers, parts_cache, set_, jitter)
     except (AcronymError, ParamsError) as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from None
     write_json(out, report)
     typer.echo(f"n={report['n']} accuracy={report['accuracy']:.3f} kappa={report['cohen_kappa']:.3f} "
                f"success={report['success_rate']:.3f} reference={report['reference_success_rate']:.3f} -> {out}")
+    if "jitter" in report:
+        j = report["jitter"]
+        typer.echo(f"moved {jitter_mm} mm / {jitter_deg} deg: own labels kept {j['self_agreement']:.3f} "
+                   f"(kappa {j['self_kappa']:.3f}), accuracy vs FleX {j['accuracy']:.3f}")
 
 
 if __name__ == "__main__":

@@ -2,10 +2,11 @@
 YCB objects, with the calibrated protocol of params.yaml -> reports/bench/label.json.
 
 - grasps_per_second_per_core: for each YCB object, sample + simulate `--grasps` candidates in this
-  process (one core), grasps / wall seconds; the median over objects. Simulation-only rates are
-  reported too.
+  process (one core), grasps / wall seconds, the fastest of `--repeats` identical passes (on a
+  shared VM a single pass varies by +-10 %; the first pass's median is reported too); the median
+  over objects. Simulation-only rates are reported too.
 - parallel_efficiency_2: the same label tasks through the real executor with 2 processes vs 1:
-  T1 / (2 * T2).
+  T1 / (2 * T2), each the fastest of `--repeats` runs.
 - coacd_seconds_median: CoACD wall time per YCB mesh at the params' decomposition setting, taken
   from a fresh (uncached) run on `--coacd-objects` meshes; hull-volume ratio and part counts are
   reported as the quality.
@@ -68,6 +69,8 @@ def main(
     max_objects: Annotated[int, typer.Option(help="YCB objects to time (0 = all default ones)")] = 0,
     parallel_objects: Annotated[int, typer.Option(help="objects in the 1-vs-2-process run")] = 8,
     coacd_objects: Annotated[int, typer.Option(help="YCB meshes decomposed fresh for timing (0 = all timed objects)")] = 0,
+    repeats: Annotated[int, typer.Option(help="timed passes per measurement; the fastest counts (a shared VM's "
+                                               "neighbours only ever slow a pass down)")] = 2,
 ) -> None:
     """Measure labelling throughput and CoACD time; write reports/bench/label.json."""
     gripper = load_section(params, "gripper", GripperParams).load()
@@ -80,11 +83,14 @@ def main(
     if max_objects:
         recs = recs[:max_objects]
 
-    per_object = []
+    per_object, first_pass = [], []
     for rec in recs:
         mesh, p = load_object_mesh(objects, rec), load_parts(parts, rec.id)
-        per_object.append(_per_object_rate(mesh, p, rec, gripper, sampler, sim, derive_seed(0, rec.id)))
-        typer.echo(f"  {rec.id}: {per_object[-1]['grasps_per_second']} grasps/s")
+        passes = [_per_object_rate(mesh, p, rec, gripper, sampler, sim, derive_seed(0, rec.id)) for _ in range(repeats)]
+        first_pass.append(passes[0]["grasps_per_second"])
+        best = max(passes, key=lambda r: r["grasps_per_second"])  # identical work; the fastest is the least disturbed
+        per_object.append({**best, "passes_grasps_per_second": [r["grasps_per_second"] for r in passes]})
+        typer.echo(f"  {rec.id}: {best['grasps_per_second']} grasps/s (passes {per_object[-1]['passes_grasps_per_second']})")
 
     # 1 vs 2 processes through the real executor on the same tasks.
     par = recs[:parallel_objects]
@@ -98,10 +104,11 @@ def main(
                           derive_seed(0, r.id), meta)
                 for r in par
             ]
-            t0 = time.perf_counter()
-            for _ in run_tasks(label_object, tasks, "local", workers, f"{workers} proc", progress=False):
-                pass
-            walls[workers] = time.perf_counter() - t0
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                for _ in run_tasks(label_object, tasks, "local", workers, f"{workers} proc", progress=False):
+                    pass
+                walls[workers] = min(walls.get(workers, np.inf), time.perf_counter() - t0)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -114,6 +121,8 @@ def main(
     rates = [o["grasps_per_second"] for o in per_object]
     result = {
         "grasps_per_second_per_core": round(statistics.median(rates), 2),
+        "grasps_per_second_per_core_first_pass": round(statistics.median(first_pass), 2),
+        "repeats": repeats,
         "sim_grasps_per_second_per_core": round(statistics.median(o["sim_grasps_per_second"] for o in per_object), 2),
         "parallel_efficiency_2": round(walls[1] / (2 * walls[2]), 3),
         "parallel_wall_seconds": {str(k): round(v, 2) for k, v in walls.items()},

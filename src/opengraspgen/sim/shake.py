@@ -37,8 +37,8 @@ _FPOS, _FNEG, _PALM = 1, 2, 4
 _SHUT_EPS = 0.0005
 
 # A closing that skips free space stops this far (m) short of where a finger could first touch
-# the object (covers the hand's micrometre sway on its weld).
-_SKIP_MARGIN = 0.001
+# the object (covers the hand's micrometre sway on its weld and GJK's 1e-6 m tolerance).
+_SKIP_MARGIN = 0.00025
 
 
 @dataclass
