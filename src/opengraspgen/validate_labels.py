@@ -170,10 +170,7 @@ def jitter_poses(poses: np.ndarray, mm: float, deg: float, seed: int) -> np.ndar
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     w = rng.normal(size=(n, 3))
     w /= np.linalg.norm(w, axis=1, keepdims=True)
-    delta = np.tile(np.eye(4), (n, 1, 1))
-    delta[:, :3, :3] = se3.so3_exp(w * np.deg2rad(deg))
-    delta[:, :3, 3] = u * mm / 1000.0
-    return poses @ delta
+    return poses @ se3.make_pose(se3.so3_exp(w * np.deg2rad(deg)), u * mm / 1000.0)
 
 
 def jitter_report(reference: np.ndarray, base: TrialBatch, moved: TrialBatch, mm: float, deg: float, seed: int) -> dict:

@@ -185,7 +185,7 @@ class ShakeSimulator:
         rest: no gravity), recording the state after every closing step."""
         s, m, ix = self.sched, self.model, self.ix
         d = mujoco.MjData(m)
-        self._reset(np.linalg.inv(se3.make_pose(np.eye(3), np.array([1000.0, 0.0, 0.0]))), d)
+        self._reset(se3.make_pose(np.eye(3), [-1000.0, 0.0, 0.0]), d)  # gripper base in the object frame
         self._depenetrate(d)
         rows = [(d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy(), d.time)]
         for step in range(s.n_close):
@@ -232,13 +232,16 @@ class ShakeSimulator:
         d.ctrl[:] = 0.0
         mujoco.mj_forward(m, d)
 
+    def _contact_kinds(self) -> np.ndarray:
+        """Kind flags (_FPOS, _FNEG, _PALM; 0 = not gripper-object) of the current contacts."""
+        g = self.data.contact.geom
+        return self._pair_kind[g[:, 0], g[:, 1]]
+
     def _touch(self) -> tuple[bool, bool]:
         """(+x finger touches the object, -x finger touches the object)."""
-        d = self.data
-        if d.ncon == 0:
+        if self.data.ncon == 0:
             return False, False
-        g = d.contact.geom
-        kinds = int(np.bitwise_or.reduce(self._pair_kind[g[:, 0], g[:, 1]]))
+        kinds = int(np.bitwise_or.reduce(self._contact_kinds()))
         return bool(kinds & _FPOS), bool(kinds & _FNEG)
 
     def _penetration(self) -> float:
@@ -246,9 +249,7 @@ class ShakeSimulator:
         d = self.data
         if d.ncon == 0:
             return 0.0
-        g = d.contact.geom
-        gripper = self._pair_kind[g[:, 0], g[:, 1]] > 0
-        return float(np.max(-d.contact.dist[gripper], initial=0.0))
+        return float(np.max(-d.contact.dist[self._contact_kinds() > 0], initial=0.0))
 
     def _depenetrate(self, d: mujoco.MjData | None = None) -> None:
         """Resolve a shallow overlap of the open gripper with the convex parts (CoACD hulls bulge
