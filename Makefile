@@ -11,7 +11,7 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer infer validate-labels clean
+.PHONY: help install test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer bench-filter infer validate-labels clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
@@ -52,6 +52,10 @@ bench-label: install ## labelling throughput + CoACD timing on all default YCB o
 
 bench-infer: install ## inference latency (2048 points, 200 grasps, 10 steps + scoring) and scoring memory -> reports/bench/infer.json
 	$(BIN)/python -m opengraspgen.bench.infer run --params params.yaml --out reports/bench/infer.json
+
+bench-filter: install ## the cloud filter's settings swept over the simulated on-generator grasps (train objects; ~10 s) -> reports/bench/cloud_filter.json
+	source $(BIN)/activate && dvc repro resimulate && \
+	python -m opengraspgen.bench.cloud_filter --params params.yaml --out reports/bench/cloud_filter.json
 
 infer: install ## grasps for one object with the default trained models: make infer INPUT=<mesh or cloud> OUT=<dir>
 	@test -n "$(INPUT)" || (echo "usage: make infer INPUT=<mesh or cloud file> OUT=<dir>" && exit 2)

@@ -232,6 +232,7 @@ stages:
       - stages/evaluate.py
       - src/opengraspgen/evaluate.py
       - src/opengraspgen/metrics.py
+      - src/opengraspgen/cloud_filter.py
       - src/opengraspgen/sample_on_generator.py
       - src/opengraspgen/resimulate.py
       - src/opengraspgen/label.py

@@ -202,7 +202,7 @@ train_generator:              # DDPM generator (DESIGN §12); CPU default, see d
 
 sample_on_generator:          # the generator on the training objects (DESIGN §13)
   seed: 0
-  grasps_per_cloud: 100       # per object and cloud kind (official: ~2000 per object)
+  grasps_per_cloud: 500       # per object and cloud kind (official: ~2000 per object)
   cloud_kinds: [complete, partial]
   score_draws: 2              # noise draws per timestep of the generator's denoising score
   threads: 0
@@ -254,3 +254,7 @@ evaluate:                     # DESIGN §14, on the test split, simulated
   workers: 0
   threads: 0
   device: cpu
+  cloud_filter:               # deploy-time filter on the observed cloud (src/opengraspgen/cloud_filter.py): the filtered/... metrics
+    margin: 0.003             # m, a cloud point counts as inside the open gripper only this deep in a box (depth noise 1.5 mm)
+    max_points_inside: 0      # more points than this inside the open gripper's boxes = collision
+    min_points_between: 1     # fewer points than this between the open pads = nothing to grip (0 = off)

@@ -12,7 +12,9 @@ import trimesh
 import yaml
 from typer.testing import CliRunner
 
+from opengraspgen.cloud_filter import DEFAULT, filter_grasps
 from opengraspgen.cloud_io import InputError, load_points
+from opengraspgen.grippers import load_description
 from opengraspgen.config import from_dict
 from opengraspgen.infer import app
 from opengraspgen.inference import GraspPredictor
@@ -94,7 +96,7 @@ def test_cli_writes_every_format(ckpt, tmp_path):
     np.save(tmp_path / "obj.npy", np.random.default_rng(2).uniform(-0.04, 0.04, (500, 3)))
     res = CliRunner().invoke(app, [str(tmp_path / "obj.npy"), "--out", str(tmp_path / "o"), "--generator",
                                    str(ckpt / "gen"), "--discriminator", str(ckpt / "disc"), "--samples", "20",
-                                   "--top-k", "5", "--no-pictures", "--no-remove-outliers"])
+                                   "--top-k", "5", "--no-pictures", "--no-remove-outliers", "--no-cloud-filter"])
     assert res.exit_code == 0, res.output
     g = json.loads((tmp_path / "o/grasps.json").read_text())
     assert len(g["poses"]) == 5 and np.array(g["poses"]).shape == (5, 4, 4) and g["scores"] == sorted(g["scores"], reverse=True)
@@ -118,3 +120,14 @@ def test_cli_writes_every_format(ckpt, tmp_path):
                                      str(ckpt / "gen"), "--discriminator", str(ckpt / "disc"),
                                      "--gripper", "robotiq_2f_140", "--no-pictures"])
     assert wrong.exit_code == 2 and "trained for 'franka_panda'" in wrong.output
+
+
+def test_cloud_filter_drops_exactly_the_grasps_it_flags(ckpt):
+    pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
+    panda = load_description("franka_panda")
+    pts = trimesh.sample.sample_surface(trimesh.creation.box((0.04, 0.04, 0.04)), 600, seed=0)[0].astype(np.float32)
+    a = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3)
+    b = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3, cloud_filter=(panda, DEFAULT))
+    keep = filter_grasps(pts, a.poses, panda, DEFAULT).keep
+    assert a.filtered_out == 0 and b.filtered_out == int((~keep).sum()) > 0
+    assert np.array_equal(b.poses, a.poses[keep]) and np.array_equal(b.scores, a.scores[keep])

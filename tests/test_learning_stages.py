@@ -163,8 +163,10 @@ def test_discriminators_trained_with_their_own_batch_mix(trained):
 def test_evaluate_writes_the_metrics_and_curves(trained):
     m = json.loads((trained / "eval.json").read_text())
     for k in ("auc/on_generator", "auc/offline", "auc/no_discriminator", "precision_top10/on_generator",
-              "coverage/on_generator", "auc_diff/on_generator-offline/p_a_gt_b"):
+              "coverage/on_generator", "auc_diff/on_generator-offline/p_a_gt_b",
+              "filtered/precision_top10/on_generator", "filtered/kept_fraction"):
         assert k in m, k
+    assert 0 <= m["filtered/kept_fraction"] <= 1
     for name in ("on_generator", "offline", "no_discriminator", "random"):
         pts = json.loads((trained / "curves" / f"{name}.json").read_text())
         assert pts and {"coverage", "precision", "threshold", "ranking"} <= set(pts[0])

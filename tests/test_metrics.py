@@ -338,6 +338,7 @@ def test_summarize_keys_and_json(hand_object):
             "precision_top1",
             "precision_top10",
             "precision_top100",
+            "roc_auc",
         ):
             assert f"{key}/{name}" in out
     for key in ("emd", "trans_err_mean", "rot_err_mean", "success_rate", "n_objects", "n_grasps"):
@@ -385,3 +386,20 @@ def test_axial_symmetry_ignores_the_roll_and_measures_the_tilt():
     assert rot_flip[0] == pytest.approx(np.pi - 2.0)  # the half-turn symmetry alone keeps the roll
     cov = coverage_matrix(gen, gt, 0.01, 0.2, "axial")
     assert cov[:, 0].tolist() == [True, False]
+
+
+def test_roc_auc_known_values_and_ties():
+    y = np.array([1, 1, 0, 0], bool)
+    assert M.roc_auc(y, np.array([0.9, 0.8, 0.2, 0.1])) == 1.0
+    assert M.roc_auc(y, np.array([0.1, 0.2, 0.8, 0.9])) == 0.0
+    assert M.roc_auc(y, np.zeros(4)) == 0.5  # all tied: chance
+    # one success above both failures, one tied with a failure: (1 + 1 + 1 + 0.5) / 4
+    assert M.roc_auc(y, np.array([0.9, 0.5, 0.5, 0.1])) == pytest.approx(0.875)
+    assert math.isnan(M.roc_auc(np.ones(3, bool), np.arange(3.0)))
+    rng = np.random.default_rng(0)
+    yy, ss = rng.random(300) < 0.3, rng.normal(size=300)
+    pairs = (ss[yy][:, None] > ss[~yy][None]).mean()  # brute force over every pair (no ties)
+    assert M.roc_auc(yy, ss) == pytest.approx(pairs)
+    a = M.ObjectEval("a", spread(4), y, spread(2))
+    b = M.ObjectEval("b", spread(3), np.ones(3, bool), spread(2))  # one outcome only: left out
+    assert M.mean_roc_auc([a, b], [np.array([0.9, 0.8, 0.2, 0.1]), np.zeros(3)]) == 1.0

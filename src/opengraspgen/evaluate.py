@@ -14,6 +14,11 @@ three rankings of the same generated grasps.
    `complete/...`, `partial/...`, `ycb/...` repeat them on subsets. Spread: a percentile bootstrap
    over units for each AUC and for the AUC differences (with the share of resamples in which the
    first ranking wins).
+5. The same metrics after the deploy-time cloud filter (`opengraspgen.cloud_filter`: grasps the
+   observed cloud shows colliding or empty are dropped before ranking), as `filtered/...` and
+   `filtered/ycb/...`, with `filtered/kept_fraction` (share of generated grasps kept) and
+   `filtered/units_without_grasps`. The unfiltered keys are the paper's comparison; the filtered
+   ones are what a robot running `make infer` with the filter would see.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import numpy as np
 import torch
 
 from opengraspgen import metrics
+from opengraspgen.cloud_filter import CloudFilterParams, filter_grasps
 from opengraspgen.distributed import resolve_device
 from opengraspgen.graspdata import load_objects
 from opengraspgen.grippers import GripperDescription
@@ -56,6 +62,7 @@ class EvaluateParams:
     workers: int  # simulation processes; 0 = all cores
     threads: int  # torch CPU threads; 0 = all cores
     device: str  # cpu | cuda | auto
+    cloud_filter: CloudFilterParams  # the deploy-time filter behind the filtered/... keys
 
 
 def _units(test_ids: list[str], sim_dir: Path) -> list[tuple[str, str, slice, np.ndarray, np.ndarray]]:
@@ -79,6 +86,18 @@ def discriminator_scores(model, kappa: float, ex, poses: np.ndarray, device) -> 
     """Success probabilities of poses (mesh frame) on a prepared cloud `ex` (views.Example)."""
     x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ poses, kappa)).to(device)
     return model.score(torch.from_numpy(ex.points)[None].to(device), x).cpu().numpy()
+
+
+def cloud_points(ex, kappa: float) -> np.ndarray:
+    """The network input `ex` (views.Example) back in the mesh frame, in metres (N, 3)."""
+    inv = np.linalg.inv(ex.to_cloud)
+    return (ex.points.astype(np.float64) / kappa) @ inv[:3, :3].T + inv[:3, 3]
+
+
+def _subset(objects: list, rankings: dict, keeps: list[np.ndarray]) -> tuple[list, dict]:
+    """The evaluation units restricted to the grasps each keep mask (G,) keeps."""
+    objs = [metrics.ObjectEval(o.object_id, o.poses[k], o.success[k], o.gt_positives) for o, k in zip(objects, keeps)]
+    return objs, {n: [s[k] for s, k in zip(v, keeps)] for n, v in rankings.items()}
 
 
 def _auc_interval(objects, scores, n_boot: int, seed: int, trans_radius: float) -> dict:
@@ -120,7 +139,7 @@ def run_evaluate(
     gen_scores = {}
     for path in list_shards(gen_dir):
         gen_scores[path.name[: -len(".parquet")]] = read_shard(path)[0].column("score").to_numpy(zero_copy_only=False)
-    objects, rankings, kinds, sources = [], {r: [] for r in RANKINGS}, [], []
+    objects, rankings, kinds, sources, keeps = [], {r: [] for r in RANKINGS}, [], [], []
     for oid, kind, rows, poses, success in _units(list(test), sim_dir):
         o = test[oid]
         seed = derive_seed(p.seed, oid)
@@ -132,19 +151,30 @@ def run_evaluate(
             rankings[name].append(s.astype(np.float64))
         rankings["no_discriminator"].append(gen_scores[oid][rows].astype(np.float64))
         rankings["random"].append(np.random.default_rng(derive_seed(p.seed, "random", oid, kind)).random(len(poses)))
+        keeps.append(filter_grasps(cloud_points(ex, kappa), poses, gripper, p.cloud_filter).keep)
         kinds.append(kind)
         sources.append(o.record.source)
     out: dict[str, float] = {}
-    subsets = {"": np.ones(len(objects), bool), **{f"{k}/": np.array(kinds) == k for k in p.cloud_kinds},
-               "ycb/": np.array(sources) == "ycb"}
-    for prefix, mask in subsets.items():
+    is_ycb = np.array(sources) == "ycb"
+    f_objects, f_rankings = _subset(objects, rankings, keeps)
+    subsets = {"": (np.ones(len(objects), bool), objects, rankings),
+               **{f"{k}/": (np.array(kinds) == k, objects, rankings) for k in p.cloud_kinds},
+               "ycb/": (is_ycb, objects, rankings),
+               "filtered/": (np.ones(len(objects), bool), f_objects, f_rankings),
+               "filtered/ycb/": (is_ycb, f_objects, f_rankings)}
+    for prefix, (mask, objs_all, rk_all) in subsets.items():
         if not mask.any():
             continue
-        objs = [o for o, m in zip(objects, mask) if m]
-        rk = {n: [s for s, m in zip(v, mask) if m] for n, v in rankings.items()}
+        objs = [o for o, m in zip(objs_all, mask) if m]
+        rk = {n: [s for s, m in zip(v, mask) if m] for n, v in rk_all.items()}
         summary = metrics.summarize(objs, rk, trans_radius=p.trans_radius, rot_radius=p.rot_radius,
                                     symmetric=gripper.symmetry, rng=p.seed)
         out.update({prefix + k: v for k, v in summary.items()})
+    for prefix, mask in (("filtered/", np.ones(len(objects), bool)), ("filtered/ycb/", is_ycb)):
+        if mask.any():
+            kept = [k for k, m in zip(keeps, mask) if m]
+            out[prefix + "kept_fraction"] = float(np.concatenate(kept).mean())
+            out[prefix + "units_without_grasps"] = float(sum(not k.any() for k in kept))
     for name in RANKINGS:
         iv = _auc_interval(objects, rankings[name], p.bootstrap, p.seed, p.trans_radius)
         out[f"auc_ci95_low/{name}"], out[f"auc_ci95_high/{name}"] = iv["low"], iv["high"]

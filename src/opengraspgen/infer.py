@@ -1,8 +1,9 @@
 """Grasps for your object: `python -m opengraspgen.infer INPUT --out DIR` (or `make infer`).
 
 INPUT is a point cloud (.ply, .pcd, .npy, .xyz) or a mesh (.obj, .stl, .ply, ...) in any frame and
-in metres (`--scale` converts). The trained checkpoints default to the DVC outputs. Writes, in the
-input frame, best first:
+in metres (`--scale` converts). The trained checkpoints default to the DVC outputs. Grasps that the
+cloud itself shows colliding with the open gripper, or with nothing between its pads, are dropped
+(`--no-cloud-filter` keeps them). Writes, in the input frame, best first:
 - grasps.json: {"poses": [4x4, ...], "scores": [...], ...} (our format; deterministic)
 - grasps.npz: poses (K, 4, 4), scores (K,)
 - grasps_graspgen.json: GraspGen's per-object grasp file layout (object, grasps.transforms,
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -24,6 +26,7 @@ import typer
 import yaml
 
 from opengraspgen.cli import user_errors
+from opengraspgen.cloud_filter import DEFAULT
 from opengraspgen.cloud_io import load_points
 from opengraspgen.grippers import GripperParams
 from opengraspgen.inference import GraspPredictor, Prediction
@@ -93,6 +96,11 @@ def main(
     seed: Annotated[int, typer.Option(help="Seed of the point resampling and the diffusion noise.")] = 0,
     pictures: Annotated[bool, typer.Option(help="Write grasps.png and grasps.html.")] = True,
     gripper: Annotated[str | None, typer.Option(help="Gripper name or description YAML [the checkpoint's gripper].")] = None,
+    cloud_filter: Annotated[bool, typer.Option(
+        help="Drop grasps the input cloud shows colliding with the open gripper or with nothing between the pads "
+             "(before --top-k; opengraspgen.cloud_filter).")] = True,
+    filter_margin: Annotated[float, typer.Option(
+        help="m; a cloud point collides only if this deep inside a gripper box (about 2x your depth noise).")] = DEFAULT.margin,
 ) -> None:
     """Predict grasps for one object and write them in the input frame."""
     with user_errors():
@@ -106,8 +114,9 @@ def main(
             raise ValueError(f"--gripper {gripper!r} is {desc.name!r}, but the checkpoints were trained for {pred_model.gripper!r}")
         gripper_desc = desc
         t0 = time.perf_counter()
+        filt = (gripper_desc, replace(DEFAULT, margin=filter_margin)) if cloud_filter else None
         pred = pred_model.predict(points, n_samples=samples, top_k=top_k, threshold=threshold,
-                                  remove_outliers=remove_outliers, seed=seed)
+                                  remove_outliers=remove_outliers, seed=seed, cloud_filter=filt)
         ms = (time.perf_counter() - t0) * 1000
         write_outputs(out, pred, input, gripper_desc.name, gripper_desc.max_opening)
         if pictures:
@@ -116,7 +125,8 @@ def main(
             grasps_figure(out / "grasps", points=points if mesh is None else None, mesh=mesh, poses=pred.poses,
                           scores=pred.scores, gripper=gripper_desc, title=f"{input.name}: top {len(pred.scores)} of {samples}")
     top = ", ".join(f"{s:.3f}" for s in pred.scores[:10])
-    typer.echo(f"infer: {len(pred.scores)} grasps in {ms:.0f} ms (model only); top-10 scores {top}; -> {out}")
+    dropped = f"; {pred.filtered_out} of {samples} dropped by the cloud filter" if cloud_filter else ""
+    typer.echo(f"infer: {len(pred.scores)} grasps in {ms:.0f} ms{dropped}; top-10 scores {top}; -> {out}")
     typer.echo(json.dumps({"latency_ms": round(ms, 1)}))
 
 

@@ -7,7 +7,8 @@
 The discriminator reuses the generator's frozen encoder (DESIGN §13), so the cloud is encoded once
 and both networks share the embedding; scoring G grasps is then an MLP over G rows (memory grows
 with G only). Steps: optional outlier removal (DESIGN §15), resample to the model's point count,
-centre and scale by kappa, sample, score, sort, map back to the input frame.
+centre and scale by kappa, sample, score, map back to the input frame, optionally drop the grasps
+the observed cloud shows colliding or empty (`cloud_filter`, opengraspgen.cloud_filter), sort.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ import numpy as np
 import torch
 
 from opengraspgen import pointcloud as pc
+from opengraspgen.cloud_filter import CloudFilterParams, filter_grasps
 from opengraspgen.cloud_io import MIN_POINTS, InputError, check_points
+from opengraspgen.grippers.description import GripperDescription
 from opengraspgen.model.checkpoint import CheckpointError, load_discriminator, load_generator
 from opengraspgen.model.discriminator import GraspDiscriminator
 from opengraspgen.model.generator import GraspGenerator
@@ -32,6 +35,7 @@ class Prediction:
     poses: np.ndarray  # (K, 4, 4) input frame, best first
     scores: np.ndarray  # (K,) discriminator success probabilities in [0, 1], descending
     points_used: int  # points left after outlier removal
+    filtered_out: int = 0  # grasps the cloud filter dropped (before top_k / threshold)
 
 
 def _same_encoder(g: GraspGenerator, d: GraspDiscriminator) -> bool:
@@ -60,7 +64,10 @@ class GraspPredictor:
     def predict(
         self, points: np.ndarray, n_samples: int = 200, top_k: int | None = None, threshold: float | None = None,
         remove_outliers: bool = True, seed: int = 0,
+        cloud_filter: tuple[GripperDescription, CloudFilterParams] | None = None,
     ) -> Prediction:
+        """Grasps for one cloud, best first. `cloud_filter` = (the gripper, filter params) drops
+        the sampled grasps that the (outlier-free) cloud shows colliding or empty."""
         pts = check_points(np.asarray(points, dtype=np.float64), "input cloud").astype(np.float32)
         if remove_outliers:
             pts, _ = pc.remove_outliers(pts)
@@ -76,10 +83,14 @@ class GraspPredictor:
         x = self.generator.sample(self.generator.obj_proj(emb), index, g)
         demb = emb if self.shared_encoder else self.disc.embed(cloud)
         scores = torch.sigmoid(self.disc.logits(demb, index, x)).cpu().numpy()
+        poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa))
+        keep = np.ones(len(poses), dtype=bool)
+        if cloud_filter is not None:
+            keep = filter_grasps(pts, poses, cloud_filter[0], cloud_filter[1]).keep
         order = np.argsort(-scores, kind="stable")
+        order = order[keep[order]]
         if threshold is not None:
             order = order[scores[order] >= threshold]
         if top_k is not None:
             order = order[:top_k]
-        poses = from_cloud(ex.to_cloud, state_to_poses(x[torch.from_numpy(order).to(x.device)], self.kappa))
-        return Prediction(poses, scores[order].astype(np.float64), len(pts))
+        return Prediction(poses[order], scores[order].astype(np.float64), len(pts), int((~keep).sum()))

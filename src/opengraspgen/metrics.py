@@ -58,6 +58,13 @@ Top-k precision.
     (all of them if it has fewer than k); ties broken by a stable sort on -score, so the lower index
     wins. Then the unweighted mean over those objects (NaN if there are none).
 
+ROC AUC.
+    Per object with both successful and failed generated grasps: the probability that a random
+    successful grasp scores higher than a random failed one, ties counting one half (the
+    Mann-Whitney statistic); then the unweighted mean over those objects (NaN if there are none).
+    It measures how well a ranking separates the outcomes *within* an object (0.5 = chance),
+    independent of coverage; keys ``roc_auc/name``.
+
 EMD.
     Per object: draw m = min(n, G, P) generated and m ground-truth grasps uniformly without
     replacement (a set of size m is taken whole), build the cost matrix ``||t_i - t_j|| + angle``
@@ -411,6 +418,36 @@ def top_k_precision(objects: Sequence[ObjectEval], scores: Sequence[np.ndarray],
     return float(np.mean(rates)) if rates else math.nan
 
 
+def roc_auc(success: np.ndarray, scores: np.ndarray) -> float:
+    """P(score of a random success > score of a random failure), ties 1/2 (module doc); NaN
+    without both outcomes."""
+    y = np.asarray(success, dtype=bool).reshape(-1)
+    s = np.asarray(scores, dtype=np.float64).reshape(-1)
+    if s.shape != y.shape:
+        raise ValueError(f"{s.size} scores for {y.size} outcomes")
+    n1, n0 = int(y.sum()), int((~y).sum())
+    if not n1 or not n0:
+        return math.nan
+    order = np.argsort(s, kind="stable")
+    ranks = np.empty(len(s))
+    ranks[order] = np.arange(1, len(s) + 1)
+    sorted_s = s[order]
+    starts = np.flatnonzero(np.r_[True, sorted_s[1:] != sorted_s[:-1]])
+    ends = np.r_[starts[1:], len(s)]
+    for a, b in zip(starts, ends):  # average ranks over ties
+        if b - a > 1:
+            ranks[order[a:b]] = (a + 1 + b) / 2
+    return float((ranks[y].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
+
+
+def mean_roc_auc(objects: Sequence[ObjectEval], scores: Sequence[np.ndarray]) -> float:
+    """Mean per-object ROC AUC over the objects with both outcomes (module doc)."""
+    scores = _check_scores(objects, scores)
+    vals = [roc_auc(o.success, s) for o, s in zip(objects, scores)]
+    vals = [v for v in vals if math.isfinite(v)]
+    return float(np.mean(vals)) if vals else math.nan
+
+
 def emd(
     gen_poses: np.ndarray,
     gt_poses: np.ndarray,
@@ -628,7 +665,7 @@ def summarize(
 
     Per ranking ``name``: ``auc/name``, ``coverage/name`` (translation-only coverage, at the lowest
     threshold: everything kept), ``auc_rot/name`` and ``coverage_rot/name`` (coverage also requires
-    angle < ``rot_radius``), ``precision_top{k}/name`` for k in ``top_ks``. Ranking-independent:
+    angle < ``rot_radius``), ``precision_top{k}/name`` for k in ``top_ks``, ``roc_auc/name``. Ranking-independent:
     ``emd`` (mean over objects with grasps and gt), ``trans_err_mean`` and ``rot_err_mean`` (pooled
     over the generated grasps of objects with gt), ``success_rate`` (pooled over all generated
     grasps), ``n_objects``, ``n_grasps``. A value is NaN only where its definition (module doc) says
@@ -654,6 +691,7 @@ def summarize(
             )
         for k in top_ks:
             out[f"precision_top{k}/{name}"] = top_k_precision(objects, scores, k)
+        out[f"roc_auc/{name}"] = mean_roc_auc(objects, scores)
     emds = [emd(o.poses, o.gt_positives, emd_n, emd_repeats, rng, symmetric) for o in objects]
     emds = [e for e in emds if math.isfinite(e)]
     out["emd"] = float(np.mean(emds)) if emds else math.nan
