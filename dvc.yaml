@@ -267,6 +267,7 @@ plots:
         reports/evaluate/curves/offline.json: precision
         reports/evaluate/curves/no_discriminator.json: precision
         reports/evaluate/curves/random.json: precision
+        reports/evaluate/curves/oracle.json: precision
       title: Precision-coverage on held-out objects (simulated)
   - generator_loss:
       x: step

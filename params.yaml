@@ -141,7 +141,7 @@ clouds:                       # point clouds given to the networks (DESIGN §11)
 
 train_generator:              # DDPM generator (DESIGN §12); CPU default, see docs/learning.md
   seed: 0
-  steps: 4000                # optimiser steps (measured: ~2.4 steps/s on 2 cores, ~28 min)
+  steps: 6000                # optimiser steps (measured: ~2.4 steps/s on 2 cores, ~42 min)
   batch_objects: 8            # objects per global batch (official: 8 per GPU)
   grasps_per_object: 128      # positives per object per step (official: 500)
   lr: 0.001                   # AdamW peak lr per global batch (official 1e-5 per GPU over thousands of epochs)

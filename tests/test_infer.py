@@ -14,8 +14,8 @@ from typer.testing import CliRunner
 
 from opengraspgen.cloud_filter import DEFAULT, filter_grasps
 from opengraspgen.cloud_io import InputError, load_points
-from opengraspgen.grippers import load_description
 from opengraspgen.config import from_dict
+from opengraspgen.grippers import load_description
 from opengraspgen.infer import app
 from opengraspgen.inference import GraspPredictor
 from opengraspgen.model.checkpoint import save_checkpoint

@@ -167,7 +167,8 @@ def test_evaluate_writes_the_metrics_and_curves(trained):
               "filtered/precision_top10/on_generator", "filtered/kept_fraction"):
         assert k in m, k
     assert 0 <= m["filtered/kept_fraction"] <= 1
-    for name in ("on_generator", "offline", "no_discriminator", "random"):
+    assert m["precision_top10/oracle"] >= max(m[f"precision_top10/{r}"] for r in ("on_generator", "offline", "random"))
+    for name in ("on_generator", "offline", "no_discriminator", "random", "oracle"):
         pts = json.loads((trained / "curves" / f"{name}.json").read_text())
         assert pts and {"coverage", "precision", "threshold", "ranking"} <= set(pts[0])
 

@@ -7,7 +7,8 @@ three rankings of the same generated grasps.
    simulator hash is checked against the offline labels').
 3. Rankings: `on_generator` (discriminator trained with on-generator data), `offline`
    (discriminator trained on offline data only), `no_discriminator` (the generator's own
-   denoising score, a likelihood proxy) and `random` (a seeded random order).
+   denoising score, a likelihood proxy), `random` (a seeded random order) and `oracle` (the
+   simulated outcome itself: successes first, the upper bound any ranking of these grasps has).
 4. Metrics (`opengraspgen.metrics`, definitions there): precision-coverage curve and AUC, top-k
    precision, coverage, EMD and nearest errors against the dense offline positives of the object.
    An evaluation unit is one (object, cloud kind); the headline keys pool both kinds, and
@@ -45,7 +46,7 @@ from opengraspgen.sample_on_generator import CloudKind, SampleParams, object_clo
 from opengraspgen.shards import list_shards, poses_of, read_shard, read_shard_meta
 from opengraspgen.sim import SimParams
 
-RANKINGS = ("on_generator", "offline", "no_discriminator", "random")
+RANKINGS = ("on_generator", "offline", "no_discriminator", "random", "oracle")
 
 
 @dataclass(frozen=True)
@@ -151,6 +152,7 @@ def run_evaluate(
             rankings[name].append(s.astype(np.float64))
         rankings["no_discriminator"].append(gen_scores[oid][rows].astype(np.float64))
         rankings["random"].append(np.random.default_rng(derive_seed(p.seed, "random", oid, kind)).random(len(poses)))
+        rankings["oracle"].append(success.astype(np.float64))
         keeps.append(filter_grasps(cloud_points(ex, kappa), poses, gripper, p.cloud_filter).keep)
         kinds.append(kind)
         sources.append(o.record.source)

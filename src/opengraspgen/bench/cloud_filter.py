@@ -108,7 +108,7 @@ def main(
             for m, k, b in itertools.product(MARGINS, MAX_INSIDE, MIN_BETWEEN)
         ]
         report = {
-            "shards": str(shards), "split": split, "n_grasps": int(len(succ)), "n_objects": len(paths),
+            "shards": str(shards), "split": split, "n_grasps": len(succ), "n_objects": len(paths),
             "success_rate": round(float(succ.mean()), 4),
             "outcomes": {o.name.lower(): round(float((oc == int(o)).mean()), 4) for o in Outcome
                          if (oc == int(o)).any()},
