@@ -42,7 +42,13 @@ from opengraspgen.model.state import poses_to_state
 from opengraspgen.objects.manifest import read_manifest
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.resimulate import run_resimulate
-from opengraspgen.sample_on_generator import CloudKind, SampleParams, object_cloud, run_sampling
+from opengraspgen.sample_on_generator import (
+    CloudKind,
+    SampleParams,
+    cloud_layout,
+    object_cloud,
+    run_sampling,
+)
 from opengraspgen.shards import list_shards, poses_of, read_shard, read_shard_meta
 from opengraspgen.sim import SimParams
 
@@ -75,10 +81,8 @@ def _units(test_ids: list[str], sim_dir: Path) -> list[tuple[str, str, slice, np
             continue
         table, meta = read_shard(p)
         poses, success = poses_of(table), table.column("label").to_numpy(zero_copy_only=False).astype(bool)
-        for part in filter(None, (meta.get("clouds") or "").split(";")):
-            kind, rng = part.split(":")
-            a, b = (int(x) for x in rng.split("-"))
-            units.append((oid, kind, slice(a, b + 1), poses[a : b + 1], success[a : b + 1]))
+        for kind, rows in cloud_layout(meta):
+            units.append((oid, kind, rows, poses[rows], success[rows]))
     return units
 
 

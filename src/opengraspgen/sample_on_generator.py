@@ -65,6 +65,17 @@ def object_cloud(mesh, kind: CloudKind, clouds: CloudParams, kappa: float, seed:
     return make_example(view, clouds, kappa, rng, augment=False)
 
 
+def cloud_layout(meta: dict) -> list[tuple[str, slice]]:
+    """(cloud kind, rows) per cloud of a generated shard, from its "clouds" metadata, which
+    `run_sampling` writes as "complete:0-99;partial:100-199" (inclusive row ranges)."""
+    out = []
+    for part in filter(None, (meta.get("clouds") or "").split(";")):
+        kind, rows = part.split(":")
+        first, last = (int(x) for x in rows.split("-"))
+        out.append((kind, slice(first, last + 1)))
+    return out
+
+
 @torch.no_grad()
 def sample_object(
     model: GraspGenerator, mesh, clouds: CloudParams, kappa: float, n: int, kinds: tuple[CloudKind, ...],

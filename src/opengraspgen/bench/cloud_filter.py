@@ -33,7 +33,7 @@ from opengraspgen.grippers import GripperParams
 from opengraspgen.io import derive_seed, write_json
 from opengraspgen.outcomes import Outcome
 from opengraspgen.pointcloud import CloudParams
-from opengraspgen.sample_on_generator import object_cloud
+from opengraspgen.sample_on_generator import cloud_layout, object_cloud
 from opengraspgen.shards import list_shards, poses_of, read_shard
 
 app = typer.Typer(add_completion=False, help=__doc__)
@@ -83,17 +83,14 @@ def main(
             table, meta = read_shard(path)
             poses = poses_of(table)
             seed = derive_seed(int(meta.get("seed", 0)), oid)
-            for part in filter(None, (meta.get("clouds") or "").split(";")):
-                kind, rows = part.split(":")  # "complete:0-99": rows 0..99 came from that cloud
-                first, last = (int(x) for x in rows.split("-"))
-                a, b = first, last + 1
+            for kind, rows in cloud_layout(meta):
                 ex = object_cloud(objs[oid].mesh, kind, clouds, kappa, derive_seed(seed, "cloud", kind))
                 pts = cloud_points(ex, kappa)
                 for m in margins:
-                    inside[m].append(points_in_boxes(pts, poses[a:b], boxes, m))
-                between.append(points_in_boxes(pts, poses[a:b], (gripper.closing_region(),)))
-                success.append(table.column("label").to_numpy(zero_copy_only=False)[a:b].astype(bool))
-                outcome.append(table.column("outcome").to_numpy(zero_copy_only=False)[a:b])
+                    inside[m].append(points_in_boxes(pts, poses[rows], boxes, m))
+                between.append(points_in_boxes(pts, poses[rows], (gripper.closing_region(),)))
+                success.append(table.column("label").to_numpy(zero_copy_only=False)[rows].astype(bool))
+                outcome.append(table.column("outcome").to_numpy(zero_copy_only=False)[rows])
         ins = {m: np.concatenate(v) for m, v in inside.items()}
         bet, succ, oc = np.concatenate(between), np.concatenate(success), np.concatenate(outcome)
         coll = oc == int(Outcome.INITIAL_COLLISION)
