@@ -86,15 +86,22 @@ def points_in_boxes(points: np.ndarray, poses: np.ndarray, boxes: tuple[Box, ...
     return out
 
 
+def keep_mask(points_inside: np.ndarray, points_between: np.ndarray | None, p: CloudFilterParams) -> np.ndarray:
+    """(G,) bool: the filter's rule on the point counts (None: the empty test does not apply)."""
+    keep = points_inside <= p.max_points_inside
+    if points_between is not None and p.min_points_between > 0:
+        keep &= points_between >= p.min_points_between
+    return keep
+
+
 def filter_grasps(
     points: np.ndarray, poses: np.ndarray, gripper: GripperDescription, p: CloudFilterParams
 ) -> CloudFilterResult:
     """Which grasps (G, 4, 4) survive the cloud tests against the observed points (N, 3)."""
     p.validate()
     inside = points_in_boxes(points, poses, gripper.open_collision_boxes(), p.margin)
-    keep = inside <= p.max_points_inside
-    between = np.full(len(poses), -1, dtype=np.int64)
+    between = None
     if gripper.kind == "parallel_jaw" and p.min_points_between > 0:
         between = points_in_boxes(points, poses, (gripper.closing_region(),))
-        keep &= between >= p.min_points_between
-    return CloudFilterResult(keep, inside, between)
+    keep = keep_mask(inside, between, p)
+    return CloudFilterResult(keep, inside, np.full(len(poses), -1, dtype=np.int64) if between is None else between)

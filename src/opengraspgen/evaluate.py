@@ -38,7 +38,7 @@ from opengraspgen.graspdata import load_objects
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import derive_seed
 from opengraspgen.model.checkpoint import load_discriminator
-from opengraspgen.model.state import poses_to_state
+from opengraspgen.model.state import apply_transform, poses_to_state
 from opengraspgen.objects.manifest import read_manifest
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.resimulate import run_resimulate
@@ -95,8 +95,7 @@ def discriminator_scores(model, kappa: float, ex, poses: np.ndarray, device) -> 
 
 def cloud_points(ex, kappa: float) -> np.ndarray:
     """The network input `ex` (views.Example) back in the mesh frame, in metres (N, 3)."""
-    inv = np.linalg.inv(ex.to_cloud)
-    return (ex.points.astype(np.float64) / kappa) @ inv[:3, :3].T + inv[:3, 3]
+    return apply_transform(np.linalg.inv(ex.to_cloud), points=ex.points.astype(np.float64) / kappa)[0]
 
 
 def _subset(objects: list, rankings: dict, keeps: list[np.ndarray]) -> tuple[list, dict]:
@@ -161,12 +160,12 @@ def run_evaluate(
         kinds.append(kind)
         sources.append(o.record.source)
     out: dict[str, float] = {}
-    is_ycb = np.array(sources) == "ycb"
+    every, is_ycb = np.ones(len(objects), bool), np.array(sources) == "ycb"
     f_objects, f_rankings = _subset(objects, rankings, keeps)
-    subsets = {"": (np.ones(len(objects), bool), objects, rankings),
+    subsets = {"": (every, objects, rankings),
                **{f"{k}/": (np.array(kinds) == k, objects, rankings) for k in p.cloud_kinds},
                "ycb/": (is_ycb, objects, rankings),
-               "filtered/": (np.ones(len(objects), bool), f_objects, f_rankings),
+               "filtered/": (every, f_objects, f_rankings),
                "filtered/ycb/": (is_ycb, f_objects, f_rankings)}
     for prefix, (mask, objs_all, rk_all) in subsets.items():
         if not mask.any():
@@ -176,7 +175,7 @@ def run_evaluate(
         summary = metrics.summarize(objs, rk, trans_radius=p.trans_radius, rot_radius=p.rot_radius,
                                     symmetric=gripper.symmetry, rng=p.seed)
         out.update({prefix + k: v for k, v in summary.items()})
-    for prefix, mask in (("filtered/", np.ones(len(objects), bool)), ("filtered/ycb/", is_ycb)):
+    for prefix, mask in (("filtered/", every), ("filtered/ycb/", is_ycb)):
         if mask.any():
             kept = [k for k, m in zip(keeps, mask) if m]
             out[prefix + "kept_fraction"] = float(np.concatenate(kept).mean())

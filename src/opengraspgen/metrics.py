@@ -99,6 +99,7 @@ from typing import Any, Literal
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
+from scipy.stats import rankdata
 
 from opengraspgen.se3 import rotation_angle
 
@@ -428,15 +429,7 @@ def roc_auc(success: np.ndarray, scores: np.ndarray) -> float:
     n1, n0 = int(y.sum()), int((~y).sum())
     if not n1 or not n0:
         return math.nan
-    order = np.argsort(s, kind="stable")
-    ranks = np.empty(len(s))
-    ranks[order] = np.arange(1, len(s) + 1)
-    sorted_s = s[order]
-    starts = np.flatnonzero(np.r_[True, sorted_s[1:] != sorted_s[:-1]])
-    ends = np.r_[starts[1:], len(s)]
-    for a, b in zip(starts, ends):  # average ranks over ties
-        if b - a > 1:
-            ranks[order[a:b]] = (a + 1 + b) / 2
+    ranks = rankdata(s)  # 1-based, ties share their average rank
     return float((ranks[y].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
 
 

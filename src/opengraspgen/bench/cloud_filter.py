@@ -25,7 +25,7 @@ import typer
 from tqdm import tqdm
 
 from opengraspgen.cli import ParamsOpt, user_errors
-from opengraspgen.cloud_filter import CloudFilterParams, points_in_boxes
+from opengraspgen.cloud_filter import CloudFilterParams, keep_mask, points_in_boxes
 from opengraspgen.config import load_section, to_dict
 from opengraspgen.evaluate import EvaluateParams, cloud_points
 from opengraspgen.graspdata import load_objects
@@ -95,9 +95,10 @@ def main(
         bet, succ, oc = np.concatenate(between), np.concatenate(success), np.concatenate(outcome)
         coll = oc == int(Outcome.INITIAL_COLLISION)
 
+        between_counts = bet if gripper.kind == "parallel_jaw" else None  # as filter_grasps
+
         def keep_of(c: CloudFilterParams) -> np.ndarray:
-            k = ins[c.margin] <= c.max_points_inside
-            return k & (bet >= c.min_points_between) if c.min_points_between else k
+            return keep_mask(ins[c.margin], between_counts, c)
 
         sweep = [
             {"margin": m, "max_points_inside": k, "min_points_between": b,
