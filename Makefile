@@ -11,19 +11,27 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer bench-filter infer validate-labels clean
+.PHONY: help install lock test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer bench-filter infer validate-labels clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
 
-$(BIN)/.installed: pyproject.toml
+# The environment is installed from the committed lock (exact versions + hashes), so a fresh clone
+# makes the same artefacts as dvc.lock records. torch is installed on its own (TORCH_SPEC) after
+# the lock, which already holds its pure-Python dependencies; the package itself goes in last,
+# without touching the locked versions. `pip check` proves the result is consistent.
+$(BIN)/.installed: pyproject.toml requirements/lock.txt
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q --require-hashes --no-deps -r requirements/lock.txt
 	$(BIN)/pip install -q "$(TORCH_SPEC)"
-	$(BIN)/pip install -q -e ".[ray,dev]"
+	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
+	$(BIN)/pip check
 	touch $@
 
-install: $(BIN)/.installed ## create .venv with the project, torch (CPU), ray and the test tools
+install: $(BIN)/.installed ## create .venv from the lock (requirements/lock.txt): the project, torch (CPU), ray, test tools
+
+lock: install ## regenerate requirements/lock.txt from pyproject.toml + requirements/lock.in (a change of results: re-run the DAG)
+	UV=$(BIN)/uv bash requirements/lock.sh
 
 test: install ## run the fast test suite (what CI runs)
 	$(BIN)/python -m pytest -m "not slow"
