@@ -120,9 +120,13 @@ def test_user_mjcf_errors(tmp_path, kwargs, needle):
 def test_offset_fixes_a_rotated_asset(tmp_path):
     # an asset whose fingers slide along its z: a 90-degree turn about y maps z onto x
     s = float(np.sqrt(0.5))
-    p = _write(tmp_path, axis="0 0 1", offset={"pos": [0, 0, 0], "quat": [s, 0, s, 0]})
-    (tmp_path / "g.xml").write_text(MJCF.format(axis="0 0 1", jtype="slide").replace(
-        'name="right_slide" type="slide" axis="1 0 0"', 'name="right_slide" type="slide" axis="0 0 -1"'))
+    # (the fingers sit where the turned frame puts our x: one on each side, at the pads' depth)
+    p = _write(tmp_path, axis="0 0 -1", offset={"pos": [0, 0, 0], "quat": [s, 0, s, 0]})
+    xml = MJCF.format(axis="0 0 -1", jtype="slide")
+    xml = xml.replace('name="right_slide" type="slide" axis="1 0 0"', 'name="right_slide" type="slide" axis="0 0 1"')
+    xml = xml.replace('<body name="left" pos="0.05 0 0.08">', '<body name="left" pos="-0.095 0 0.065">')
+    xml = xml.replace('<body name="right" pos="-0.05 0 0.08">', '<body name="right" pos="-0.095 0 -0.065">')
+    (tmp_path / "g.xml").write_text(xml)
     load_user_mjcf(load_description(p))
 
 

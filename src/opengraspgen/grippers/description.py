@@ -2,7 +2,9 @@
 
 The description carries what the sampler and the simulator need: opening, TCP depth, where the
 antipodal sampler places the contact midpoint, and the collision geometry as boxes in the gripper
-base frame (DESIGN.md §2, §6). The MuJoCo model is built from it in `opengraspgen.grippers.mjcf`.
+base frame (DESIGN.md §2, §6). The shake test's MuJoCo model is built from it in
+`opengraspgen.sim.model`; an optional `mjcf:` block (kept in `extra`) names the user's own MJCF
+model instead, validated by `opengraspgen.grippers.user_mjcf` (docs/grippers.md).
 """
 
 from __future__ import annotations
@@ -122,6 +124,28 @@ def _box(d: dict, where: str, name: str | None = None) -> Box:
 
 _REQUIRED = ("name", "kind", "max_opening", "depth", "grasp_center")
 _PARALLEL_REQUIRED = ("finger_joint_z", "hand_mass", "finger_mass", "palm", "finger", "pad_z")
+_NUMBERS = {"max_opening": "m", "depth": "m", "finger_joint_z": "m", "hand_mass": "kg", "finger_mass": "kg",
+            "object_width": "m"}
+_VECTORS = {"grasp_center": 3, "pad_z": 2}
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def _check_types(raw: dict, source: str) -> None:
+    """Wrong value types as one GripperError naming the file and key (e.g. `max_opening: "7cm"`)."""
+    for key, unit in _NUMBERS.items():
+        if key in raw and not _is_number(raw[key]):
+            raise GripperError(f"{source}: {key}: expected a number in {unit} (no unit suffix), got {raw[key]!r}")
+    for key, n in _VECTORS.items():
+        v = raw.get(key)
+        if key in raw and not (isinstance(v, list) and len(v) == n and all(_is_number(x) for x in v)):
+            raise GripperError(f"{source}: {key}: expected a list of {n} numbers in m, got {v!r}")
+    if "palm" in raw and not isinstance(raw["palm"], list):
+        raise GripperError(f"{source}: palm: expected a list of boxes, got {raw['palm']!r}")
+    if "finger" in raw and not isinstance(raw["finger"], dict):
+        raise GripperError(f"{source}: finger: expected a box mapping (x, y, z as [min, max]), got {raw['finger']!r}")
 
 
 def parse_description(raw: dict, source: str) -> GripperDescription:
@@ -133,6 +157,7 @@ def parse_description(raw: dict, source: str) -> GripperDescription:
         missing += [k for k in _PARALLEL_REQUIRED if k not in raw]
     if missing:
         raise GripperError(f"{source}: missing key(s) {missing}")
+    _check_types(raw, source)
     if raw["kind"] not in ("parallel_jaw", "suction"):
         raise GripperError(f"{source}: kind must be 'parallel_jaw' or 'suction', got {raw['kind']!r}")
     if not 0 < float(raw["max_opening"]) < 1.0:

@@ -1,14 +1,23 @@
 """A user's own MJCF gripper inside the shake-test world.
 
 The validated model (`grippers.user_mjcf`) is attached under the simulator's `hand` body through
-its `offset` frame, then normalised to the conventions the trial loop relies on:
+its `offset` frame (the base body's own pose in its file is dropped: `offset` places it), every
+name prefixed `user_`, then normalised to the conventions the trial loop relies on:
 - the finger on the +x side becomes body `finger_pos` with joint `finger_pos_slide` (the other
-  `finger_neg`), each joint turned so that positive q closes the finger and shifted so that q = 0
-  is fully open, range [0, travel];
-- finger geoms are named `finger_<side>_u<k>_pad` (the simulator's contact pairs give them the pad
-  friction), the rest of the model's colliding geoms become palm geoms;
-- the model's own actuators are dropped: the simulator drives both joints with its calibrated
-  position actuators (`sim.finger_kp`, `sim.finger_force_limit`), like the built-in grippers.
+  `finger_neg`), each joint turned so that positive q closes the finger and its body shifted so
+  that q = 0 is fully open, range [0, travel], ref 0;
+- everything in the model that refers to a renamed finger body or joint is rewritten to match:
+  contact excludes, fixed tendons (coefficients turned with the joints, lengths shifted with the
+  open end) and joint equalities (polycoef rewritten in the new joint variables), so the model's
+  own coupling keeps working;
+- finger geoms are named `finger_<side>_u<k>_<i>_pad` (the simulator's contact pairs give them the
+  pad friction), the rest of the model's colliding geoms become palm geoms;
+- masses and inertias are the model's own (each attached element keeps its file's compiler
+  settings, so inertia from geoms is computed as in the file);
+- the model's actuators, sensors, explicit contact pairs, keyframes, cameras, lights, skins and
+  tuples are dropped: the simulator drives both joints with its calibrated position actuators
+  (`sim.finger_kp`, `sim.finger_force_limit`), like the built-in grippers, and defines every
+  gripper-object contact itself.
 """
 
 from __future__ import annotations
@@ -18,43 +27,69 @@ import numpy as np
 
 from opengraspgen import se3
 from opengraspgen.grippers.description import GripperDescription
-from opengraspgen.grippers.user_mjcf import UserMjcf
+from opengraspgen.grippers.user_mjcf import UserMjcf, coupled_polycoef
+
+PREFIX = "user_"
+
+# tendon attributes copied when a tendon is rebuilt over the renamed joints
+_TENDON_ATTRS = (
+    "actfrcrange", "armature", "damping", "frictionloss", "group", "margin", "material", "rgba",
+    "solimp_friction", "solimp_limit", "solref_friction", "solref_limit", "springyield", "stiffness",
+    "userdata", "width",
+)
 
 
-def _finger_frames(user: UserMjcf) -> dict[str, tuple[float, np.ndarray]]:
-    """For each finger joint: x of its body's centre of mass (which side of the gripper the
-    finger is on) and the joint axis, both in our gripper frame, at qpos0."""
-    model = mujoco.MjModel.from_xml_path(user.file)
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    T = np.array(user.offset)
-    base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, user.base_body)
-    base_inv = se3.invert_pose(se3.make_pose(data.xmat[base].reshape(3, 3), data.xpos[base]))
-    out = {}
-    for name in user.finger_joints:
-        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
-        b = model.jnt_bodyid[j]
-        to_ours = T @ base_inv
-        com = to_ours[:3, :3] @ data.xipos[b] + to_ours[:3, 3]
-        axis = to_ours[:3, :3] @ data.xmat[b].reshape(3, 3) @ model.jnt_axis[j]
-        out[name] = (float(com[0]), axis)
-    return out
-
-
-def _subtree(body: mujoco.MjsBody) -> list[mujoco.MjsBody]:
+def _subtree(body: mujoco.MjsBody, stop: tuple[str, ...] = ()) -> list[mujoco.MjsBody]:
+    """The body and its descendants, minus the subtrees of bodies named in `stop`."""
     out, stack = [], [body]
     while stack:
         b = stack.pop()
         out.append(b)
-        stack.extend(b.bodies)
+        stack.extend(c for c in b.bodies if c.name not in stop)
     return out
 
 
-def _ensure_inertia(body: mujoco.MjsBody, mass: float) -> None:
-    """The world compiles with inertia-from-geom off; give massless moving bodies a small one."""
-    if body.mass <= 0:
-        body.mass = mass
-        body.inertia = [mass * 1e-4] * 3
+def _colliding(geom: mujoco.MjsGeom) -> bool:
+    return bool(geom.contype or geom.conaffinity)
+
+
+def _orientation(body: mujoco.MjsBody) -> np.ndarray:
+    """The body's rotation in its parent (or its frame), however the file wrote it."""
+    if body.alt.type == mujoco.mjtOrientation.mjORIENTATION_QUAT:
+        q = np.asarray(body.quat, dtype=np.float64)
+    else:
+        c = body.compiler
+        q = np.asarray(mujoco.MjSpec.resolve_orientation(degree=c.degree, sequence=c.eulerseq, orientation=body.alt))
+    return se3.quat_to_mat(q / np.linalg.norm(q))
+
+
+def _strip(child: mujoco.MjSpec, parent: mujoco.MjSpec) -> None:
+    """Drop what the shake-test world defines itself, and take the world's options (the child's
+    would only be reported as attach conflicts and ignored)."""
+    for elements in (child.actuators, child.sensors, child.pairs, child.keys, child.cameras, child.lights,
+                     child.skins, child.tuples):
+        for el in list(elements):
+            child.delete(el)
+    for name in dir(parent.option):
+        if not name.startswith("_"):
+            try:
+                setattr(child.option, name, getattr(parent.option, name))
+            except (AttributeError, TypeError):
+                pass
+
+
+def _normalise_finger(joint: mujoco.MjsJoint, f) -> None:
+    """q = 0 fully open, positive closing, range [0, travel], ref 0 (see UserFinger)."""
+    body = joint.parent
+    body.pos = np.asarray(body.pos, dtype=np.float64) + _orientation(body) @ np.asarray(f.shift)
+    if f.sign < 0:
+        joint.axis = -np.asarray(joint.axis, dtype=np.float64)
+        lo, hi = joint.actfrcrange
+        joint.actfrcrange = [-hi, -lo]
+    joint.range = [0.0, f.travel]
+    joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    joint.ref = 0.0
+    joint.springref = f.sign * (f.springref - f.open_q)
 
 
 def attach_user_fingers(
@@ -62,43 +97,82 @@ def attach_user_fingers(
 ) -> tuple[list[str], list[mujoco.MjsGeom]]:
     """Attach the user's model under `hand`. Returns the finger joint names (+x finger first) and
     the colliding palm geoms (everything outside the finger subtrees)."""
-    frames = _finger_frames(user)
     child = mujoco.MjSpec.from_file(user.file)
-    for act in list(child.actuators):
-        child.delete(act)
+    _strip(child, spec)
+    base = child.body(user.base_body)
+    for j in list(base.joints):  # only a free joint can be there (checked at load)
+        child.delete(j)
+    for f in user.fingers:
+        _normalise_finger(child.joint(f.joint), f)
+    tendons = list(child.tendons)
+    for t in user.tendons:  # unnamed tendons get a name to be found again after attaching
+        if not tendons[t.index].name:
+            tendons[t.index].name = f"tendon{t.index}"
+
     T = np.array(user.offset)
     frame = hand.add_frame(pos=T[:3, 3], quat=se3.mat_to_quat(T[:3, :3]))
-    root = frame.attach_body(child.body(user.base_body), "user_", "")
-    sides = sorted(user.finger_joints, key=lambda n: -frames[n][0])  # +x finger first
-    if frames[sides[0]][0] <= 0 or frames[sides[1]][0] >= 0:
-        raise ValueError(f"{user.file}: need one finger on each side of the gripper x axis")
-    joints, finger_bodies = [], set()
-    for side, name in zip(("finger_pos", "finger_neg"), sides):
-        joint = spec.joint(f"user_{name}")
-        body = next(b for b in _subtree(root) if any(j.name == joint.name for j in b.joints))
-        closing = np.array([-1.0, 0.0, 0.0]) if side == "finger_pos" else np.array([1.0, 0.0, 0.0])
-        lo, hi = float(joint.range[0]), float(joint.range[1])
-        if float(frames[name][1] @ closing) < 0:  # positive q must close the finger
-            joint.axis = -np.asarray(joint.axis)
-            lo, hi = -hi, -lo
-        # shift the body so q = 0 is the open end of the range (the trial loop starts there)
-        R = se3.quat_to_mat(np.asarray(body.quat, dtype=np.float64))
-        axis_unit = np.asarray(joint.axis, dtype=np.float64) / np.linalg.norm(joint.axis)
-        body.pos = np.asarray(body.pos) + R @ (axis_unit * lo)
-        joint.range = [0.0, hi - lo]
-        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        body.name, joint.name = side, f"{side}_slide"
+    root = frame.attach_body(base, PREFIX, "")
+    root.pos, root.quat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+    root.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
+
+    # rename the fingers, then everything that refers to them
+    bodies, joints_map, joints = {}, {}, []
+    for f in user.fingers:
+        joint = spec.joint(PREFIX + f.joint)
+        body = joint.parent
+        if body.name:
+            bodies[body.name] = f.side
+        joints_map[joint.name] = f"{f.side}_slide"
+        body.name, joint.name = f.side, f"{f.side}_slide"
         for k, b in enumerate(_subtree(body)):
-            finger_bodies.add(b.name)
-            _ensure_inertia(b, g.finger_mass)
             for i, geom in enumerate(b.geoms):
-                if geom.contype or geom.conaffinity:  # visual-only geoms stay visual
-                    geom.name = f"{side}_u{k}_{i}_pad"
+                if _colliding(geom):  # visual-only geoms stay visual
+                    geom.name = f"{f.side}_u{k}_{i}_pad"
+                    geom.gap = 0.0
         joints.append(joint.name)
-    palm = []
-    for b in _subtree(root):
-        if b.name in finger_bodies:
+    for ex in spec.excludes:
+        ex.bodyname1 = bodies.get(ex.bodyname1, ex.bodyname1)
+        ex.bodyname2 = bodies.get(ex.bodyname2, ex.bodyname2)
+    by_side = {f"{PREFIX}{f.joint}": f for f in user.fingers}
+    for eq in spec.equalities:
+        if eq.type != mujoco.mjtEq.mjEQ_JOINT or eq.name1 not in by_side:
             continue
-        _ensure_inertia(b, 1e-3)
-        palm += [geom for geom in b.geoms if geom.contype or geom.conaffinity]
+        data = np.array(eq.data, dtype=np.float64)
+        data[0], data[1] = coupled_polycoef(data[0], data[1], by_side[eq.name1], by_side.get(eq.name2))
+        eq.data = data
+        eq.name1, eq.name2 = joints_map[eq.name1], joints_map.get(eq.name2, eq.name2)
+    for t in user.tendons:
+        _rebuild_tendon(spec, spec.tendon(PREFIX + (t.name or f"tendon{t.index}")), t, by_side, joints_map)
+
+    palm = []
+    for b in _subtree(root, stop=tuple(f.side for f in user.fingers)):
+        for geom in b.geoms:
+            if _colliding(geom):
+                geom.gap = 0.0
+                palm.append(geom)
     return joints, palm
+
+
+def _rebuild_tendon(spec: mujoco.MjSpec, old: mujoco.MjsTendon, t, by_side: dict, joints_map: dict) -> None:
+    """A fixed tendon over the renamed finger joints (wraps cannot be edited in place): its
+    length L = sum c q in the asset's variables is K + sum (c s) q' in ours, K = sum c open_q."""
+    name = old.name
+    attrs = {a: getattr(old, a) for a in _TENDON_ATTRS}
+    K = 0.0
+    wraps = []
+    for joint, coef in zip(t.joints, t.coefs):
+        f = by_side[PREFIX + joint]
+        K += coef * f.open_q
+        wraps.append((joints_map[PREFIX + joint], coef * f.sign))
+    spec.delete(old)
+    new = spec.add_tendon()
+    for a, v in attrs.items():
+        setattr(new, a, v)
+    new.name = name
+    for joint, coef in wraps:
+        new.wrap_joint(joint, coef)
+    new.limited = mujoco.mjtLimited.mjLIMITED_TRUE if t.limited else mujoco.mjtLimited.mjLIMITED_FALSE
+    new.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE if t.actfrclimited else mujoco.mjtLimited.mjLIMITED_FALSE
+    if t.limited:
+        new.range = [t.range[0] - K, t.range[1] - K]
+    new.springlength = [t.lengthspring[0] - K, t.lengthspring[1] - K]
