@@ -45,16 +45,31 @@ def test_margin_ignores_points_that_only_graze_a_box():
     assert points_in_boxes(pts, eye, (box,), margin=0.001)[0] == 1  # 0.5 mm deep: within the margin
 
 
-def test_counts_follow_a_rigid_motion_of_cloud_and_grasps():
+def test_counts_and_verdicts_follow_a_rigid_motion_of_cloud_and_grasps():
     rng = np.random.default_rng(1)
-    pts = cube_cloud((0.0, 0.0, grasp_centre_z()), seed=1)
-    poses = make_pose(random_rotations(30, rng), rng.normal(size=(30, 3)) * 0.03)
+    z = grasp_centre_z()
+    pts = cube_cloud((0.0, 0.0, z), seed=1)
+    known = np.stack([  # as in the first test: around the cube, palm in it, finger in it, empty
+        np.eye(4), make_pose(np.eye(3), (0.0, 0.0, 0.05)), make_pose(np.eye(3), (0.05, 0.0, 0.0)),
+        make_pose(np.eye(3), (0.0, 0.0, -0.3)),
+    ])
+    # the known-good grasp turned about its approach axis (z) keeps the cube between the pads
+    rolled = make_pose(np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]), (0.0, 0.0, 0.0))
+    scattered = make_pose(random_rotations(30, rng), rng.normal(size=(30, 3)) * 0.03)
+    poses = np.concatenate([known, rolled[None], scattered])
     T = make_pose(random_rotations(1, rng)[0], rng.normal(size=3))
     a = filter_grasps(pts, poses, PANDA, PARAMS)
     b = filter_grasps(pts @ T[:3, :3].T + T[:3, 3], T[None] @ poses, PANDA, PARAMS)
     assert np.array_equal(a.points_inside, b.points_inside)
     assert np.array_equal(a.points_between, b.points_between)
-    assert a.keep.any() or (~a.keep).any()
+    assert np.array_equal(a.keep, b.keep)
+    assert a.keep[:5].tolist() == [True, False, False, False, True]
+    # keep is exactly "nothing inside the open gripper and something between the pads"
+    assert np.array_equal(a.keep, (a.points_inside == 0) & (a.points_between >= 1))
+    # the random poses (within ~3 cm of the cube, random orientations) hit both ways of failing
+    rand = slice(5, None)
+    inside, between = a.points_inside[rand], a.points_between[rand]
+    assert (inside > 0).any() and ((inside == 0) & (between == 0)).any()
 
 
 def test_chunking_does_not_change_the_counts():

@@ -1,9 +1,8 @@
 """Object encoders (PointNet++, PTv3-style): shapes, invariances, sampling/grouping primitives,
-space-filling curves, gradients, config round trip, devices, and a printed timing."""
+space-filling curves, gradients, config round trip, devices, and the inference vs training paths."""
 
 import dataclasses
 import json
-import time
 
 import numpy as np
 import pytest
@@ -317,36 +316,34 @@ def test_config_from_dict_is_strict():
 
 
 # --------------------------------------------------------------------------------------------
-# timing (printed, not asserted; run with -s)
-
-
-def _median_ms(fn, reps: int) -> float:
-    fn()
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)) * 1e3
+# the inference and training paths (what the old printed timing ran, now asserted)
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_print_timing(kind):
+def test_inference_matches_training_forward_and_one_step_lowers_the_loss(kind):
+    """Eval + inference_mode on one cloud gives the train-mode autograd numbers of a batch (no
+    dropout or batch statistics anywhere), and one small gradient step on a regression loss lowers
+    it by the first-order amount lr |g|^2 (gradients consistent with a deterministic forward)."""
     enc = _encoder(kind)
-    one = box_cloud(2048)[None]
-    batch = torch.stack([box_cloud(2048, seed=s) for s in range(8)])
+    batch = torch.stack([box_cloud(1024, seed=s) for s in range(3)] + [sphere_cloud(1024, seed=3)])
     enc.eval()
     with torch.inference_mode():
-        fwd = _median_ms(lambda: enc(one), 10)
+        fwd = enc(batch[:1])
     enc.train()
+    out = enc(batch)
+    torch.testing.assert_close(fwd, out[:1].detach(), atol=1e-5, rtol=1e-5)
+    target = torch.randn(out.shape, generator=torch.Generator().manual_seed(0))
 
-    def step():
-        enc.zero_grad(set_to_none=True)
-        enc(batch).sum().backward()
+    def loss() -> torch.Tensor:
+        return (enc(batch) - target).pow(2).mean()
 
-    train = _median_ms(step, 3)
-    n = sum(p.numel() for p in enc.parameters())
-    print(
-        f"\n[{kind}] params {n / 1e6:.2f}M, threads {torch.get_num_threads()}: eval fwd 1x2048 "
-        f"{fwd:.1f} ms, train fwd+bwd 8x2048 {train:.0f} ms"
-    )
+    before = loss()
+    enc.zero_grad(set_to_none=True)
+    before.backward()
+    g2 = sum(p.grad.pow(2).sum() for p in enc.parameters())
+    lr = 1e-3 / float(g2)  # a step of squared length lr^2 g2: first order decrease lr * g2 = 1e-3
+    with torch.no_grad():
+        for p in enc.parameters():
+            p -= lr * p.grad
+        after = loss()
+    assert float(before.detach() - after) == pytest.approx(1e-3, rel=0.3)

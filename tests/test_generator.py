@@ -4,6 +4,7 @@ directional discriminator test (issue 3 item 10)."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ import torch
 import trimesh
 
 from opengraspgen import se3
-from opengraspgen.config import from_dict, to_dict
+from opengraspgen.config import from_dict, load_section, to_dict
 from opengraspgen.metrics import coverage_matrix
 from opengraspgen.model.checkpoint import (
     CheckpointError,
@@ -24,6 +25,7 @@ from opengraspgen.model.encoders import DEFAULT_PTV3_CONFIG, EncoderConfig
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 from opengraspgen.model.state import poses_to_state, state_to_poses
 from opengraspgen.pointcloud import DEFAULT_CLOUD_PARAMS
+from opengraspgen.train_generator import TrainGeneratorParams
 from opengraspgen.views import complete_view, make_example
 
 SMALL_ENCODER = {
@@ -85,6 +87,42 @@ def box_setup(n_pos: int = 6):
     return mesh, np.stack(poses)
 
 
+# Golden output of GraspGenerator.sample with the network replaced by eps(x, t) = 0.1 x + 0.01 t,
+# the model config of params.yaml (train_generator.model: log_snr_linear translation and rotation
+# schedules, T = 10), 4 grasps, torch.Generator().manual_seed(0), float32, CPU (torch 2.13 CPU,
+# Linux x86-64). Produced once by running exactly this test's setup on generator.py, schedule.py
+# and params.yaml as of commit 98ca508 and printing x.tolist(); values at +-1 come from the x0
+# clipping. A change to the schedules in params.yaml, to the reverse step, to the order of the
+# loop's draws or to the clipping changes them: recompute them on purpose, never to make it pass.
+GOLDEN_SAMPLE = [
+    [0.7247303128242493, 0.9897017478942871, 0.7839444279670715, -0.9866166710853577, 0.8278626203536987, -0.995529294013977],
+    [-0.9962615370750427, -0.6955182552337646, 1.0001051425933838, 0.4379279315471649, -1.0001051425933838, 0.7607863545417786],
+    [0.9967260956764221, -0.7226935029029846, 0.8732903599739075, 0.25475749373435974, -0.2952280342578888, -0.9794115424156189],
+    [0.6568374037742615, -0.6942270994186401, -0.3510100841522217, 0.2820872664451599, -0.9460495710372925, 0.6990790367126465],
+]
+
+
+def test_sample_loop_golden_with_a_fixed_noise_model():
+    """The real reverse loop (GraspGenerator.sample) end to end, diffusers-style: a fixed dummy
+    noise model in place of the network, pinned final sample."""
+    params = Path(__file__).resolve().parents[1] / "params.yaml"
+    cfg = load_section(params, "train_generator", TrainGeneratorParams).model
+    model = GraspGenerator(cfg)
+    seen = []
+
+    def eps(obj, index, x, t):
+        assert x.shape == (4, 6) and t.shape == (4,) and (t == t[0]).all()
+        seen.append(int(t[0]))
+        return 0.1 * x + 0.01 * t[:, None].to(x.dtype)
+
+    model.eps = eps  # the instance attribute shadows the method sample() calls
+    x = model.sample(torch.zeros(1, cfg.hidden), torch.zeros(4, dtype=torch.long), torch.Generator().manual_seed(0))
+    assert model.num_steps == 10 and seen == list(range(9, -1, -1))
+    assert x.dtype == torch.float32 and x.shape == (4, 6)
+    torch.testing.assert_close(x, torch.tensor(GOLDEN_SAMPLE), rtol=0, atol=1e-5)
+
+
+@pytest.mark.slow
 def test_overfit_one_box():
     """Trained on one box, most samples land within 1 cm / 0.2 rad of a positive."""
     torch.manual_seed(0)

@@ -173,6 +173,7 @@ def test_evaluate_writes_the_metrics_and_curves(trained):
         assert pts and {"coverage", "precision", "threshold", "ranking"} <= set(pts[0])
 
 
+@pytest.mark.slow
 def test_ddp_two_processes_match_one(ws, tmp_path):
     """torchrun, 2 CPU processes (gloo) vs 1 process: same global batch -> same weights."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}

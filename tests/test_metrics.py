@@ -1,6 +1,5 @@
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -299,23 +298,49 @@ def test_bootstrap_auc_difference_deterministic_and_matches_naive():
         np.testing.assert_allclose(ci, cv["coverage"])
 
 
-def test_bootstrap_timing_12x400x1000():
+def test_bootstrap_auc_difference_at_evaluation_scale_12x400x1000():
+    """A ranking that knows the outcomes against a random one, at the evaluation's size: the
+    estimate is the full-set AUC difference, swapping a and b mirrors every number, and the
+    resample statistics equal a brute-force bootstrap (each resample's curves recomputed)."""
     rng = np.random.default_rng(0)
     objs, sa, sb = [], [], []
     for k in range(12):
         gt = random_poses(1000, rng, 0.08)
         gen = random_poses(400, rng, 0.08)
-        objs.append(M.ObjectEval(f"o{k}", gen, rng.random(400) < 0.6, gt))
-        sa.append(rng.random(400))
+        success = rng.random(400) < 0.6
+        objs.append(M.ObjectEval(f"o{k}", gen, success, gt))
+        sa.append(success + 0.8 * rng.random(400))  # every success above every failure
         sb.append(rng.random(400))
-    t0 = time.perf_counter()
     r = M.bootstrap_auc_difference(objs, sa, sb, n_boot=1000, rng=0)
-    dt = time.perf_counter() - t0
-    print(
-        f"\nbootstrap_auc_difference 12 objects x 400 grasps x 1000 gt, 1000 resamples: {dt:.2f} s"
-    )
-    assert all(math.isfinite(v) for v in r.values())
-    assert dt < 20.0
+    direct = M.auc(M.precision_coverage_curve(objs, sa)) - M.auc(M.precision_coverage_curve(objs, sb))
+    assert r["estimate"] == pytest.approx(direct, rel=1e-12)
+    assert r["estimate"] > 0.05 and r["low"] > 0 and r["p_a_gt_b"] == 1.0
+    assert r["low"] < r["mean"] < r["high"] and r["low"] < r["estimate"] < r["high"]
+    swapped = M.bootstrap_auc_difference(objs, sb, sa, n_boot=1000, rng=0)
+    assert swapped["estimate"] == pytest.approx(-r["estimate"], rel=1e-12)
+    assert swapped["mean"] == pytest.approx(-r["mean"], rel=1e-12)
+    assert swapped["low"] == pytest.approx(-r["high"], rel=1e-12)
+    assert swapped["high"] == pytest.approx(-r["low"], rel=1e-12)
+    assert swapped["p_a_gt_b"] == 0.0
+    # brute force on 100 resamples: the same object draws, curves recomputed on the object lists
+    n_boot = 100
+    small = M.bootstrap_auc_difference(objs, sa, sb, n_boot=n_boot, rng=5)
+    Cs = M.object_coverage_matrices(objs, 0.01, None, True)
+    grids = [M.curve_table(objs, s, coverage_matrices=Cs).thresholds for s in (sa, sb)]
+    diffs = []
+    for w in M.resample_weights(len(objs), n_boot, np.random.default_rng(5)):
+        idx = np.repeat(np.arange(len(objs)), w.astype(int))
+        sub, cs = [objs[i] for i in idx], [Cs[i] for i in idx]
+        aucs = [
+            M.auc(M.precision_coverage_curve(sub, [s[i] for i in idx], thresholds=grid, coverage_matrices=cs))
+            for s, grid in zip((sa, sb), grids)
+        ]
+        diffs.append(aucs[0] - aucs[1])
+    diffs = np.array(diffs)
+    assert small["mean"] == pytest.approx(diffs.mean(), rel=1e-9)
+    lo, hi = np.percentile(diffs, [2.5, 97.5])
+    assert small["low"] == pytest.approx(lo, rel=1e-9) and small["high"] == pytest.approx(hi, rel=1e-9)
+    assert small["p_a_gt_b"] == np.mean(diffs > 0)
 
 
 # --- summarize / plot points -----------------------------------------------------------------

@@ -1,11 +1,12 @@
-import time
 from dataclasses import replace
 
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 
 from opengraspgen.config import from_dict, to_dict
+from opengraspgen.model.state import state_to_poses
 from opengraspgen.pointcloud import (
     DEFAULT_CLOUD_PARAMS,
     MIN_OFFSET,
@@ -20,10 +21,10 @@ from opengraspgen.pointcloud import (
     random_rotation_about_mean,
     remove_outliers,
     resample,
-    training_cloud,
     visible_positive_mask,
 )
 from opengraspgen.se3 import invert_pose, make_pose, random_rotations
+from opengraspgen.views import COMPLETE_OVERSAMPLE, build_views, from_cloud, make_example
 
 P = DEFAULT_CLOUD_PARAMS
 BOX = (0.10, 0.06, 0.04)
@@ -288,17 +289,80 @@ def test_offset_outliers_go_outward():
     assert not trimesh.creation.box(BOX).contains(out[moved]).any()
 
 
-def test_training_cloud_complete_and_partial():
+# --- training examples: what train_generator / train_discriminator really build ------------
+# (views.build_views once per object, then views.make_example(..., augment=True) every step)
+
+KAPPA = 4.0
+
+
+def training_examples(seed: int = 18):
     mesh = trimesh.creation.box(BOX)
+    views = build_views(mesh, P, 2, seed)
+    g = rng(seed + 1)
+    poses = make_pose(random_rotations(5, g), g.normal(size=(5, 3)) * 0.05)
+    return mesh, views, poses, [make_example(v, P, KAPPA, rng(seed + 2 + i), poses, augment=True)
+                                for i, v in enumerate(views)]
+
+
+def in_mesh_frame(ex) -> np.ndarray:
+    """The example's points taken back to the mesh frame (undo kappa, centring and rotation)."""
+    inv = np.linalg.inv(ex.to_cloud)
+    return (ex.points.astype(np.float64) / KAPPA) @ inv[:3, :3].T + inv[:3, 3]
+
+
+def test_training_views_and_examples_shapes_frames_and_grasps():
+    mesh, views, poses, exs = training_examples()
+    assert [v.is_partial for v in views] == [False, True, True]
+    assert len(views[0].points) == COMPLETE_OVERSAMPLE * P.num_points
+    assert box_surface_distance(views[0].points.astype(np.float64), BOX).max() < 1e-6
+    np.testing.assert_array_equal(build_views(mesh, P, 2, 18)[1].points, views[1].points)  # seeded
+    assert not np.array_equal(views[1].points, views[2].points)  # two different cameras
+    for ex in exs:
+        assert ex.points.shape == (P.num_points, 3) and ex.points.dtype == np.float32
+        np.testing.assert_allclose(ex.points.astype(np.float64).mean(0), 0, atol=1e-5)  # centred
+        assert np.abs(ex.to_cloud[:3, :3] - np.eye(3)).max() > 1e-3  # rotation augmentation
+        # the grasps went through the same transform as the points, scaled by kappa
+        back = from_cloud(ex.to_cloud, state_to_poses(ex.states, KAPPA))
+        np.testing.assert_allclose(back[:, :3, 3], poses[:, :3, 3], atol=1e-6)
+        np.testing.assert_allclose(back[:, :3, :3], poses[:, :3, :3], atol=1e-5)
+    no_aug = make_example(views[0], P, KAPPA, rng(0), poses, augment=False)
+    np.testing.assert_array_equal(no_aug.to_cloud[:3, :3], np.eye(3))
+
+
+def test_training_examples_are_view_points_plus_the_outlier_share():
+    _, views, _, exs = training_examples()
     k = round(P.outlier_fraction * P.num_points)
-    pts, view = training_cloud(mesh, P, rng(18), partial=False)
-    assert view is None and pts.shape == (P.num_points, 3) and pts.dtype == np.float32
-    off = box_surface_distance(pts.astype(np.float64), BOX) > 1e-5
-    assert off.sum() == k
-    pts2, view = training_cloud(mesh, P, rng(19), partial=True)
-    assert view is not None and pts2.shape == (P.num_points, 3) and pts2.dtype == np.float32
-    assert (box_surface_distance(pts2.astype(np.float64), BOX) > 0.01).sum() <= k
-    np.testing.assert_array_equal(pts2, training_cloud(mesh, P, rng(19), partial=True)[0])
+    for v, ex in zip(views, exs):
+        pts = in_mesh_frame(ex)
+        from_view = cKDTree(v.points.astype(np.float64)).query(pts)[0] < 1e-6
+        assert from_view.sum() == P.num_points - k  # every other point is a (resampled) view point
+        out = pts[~from_view]
+        assert (box_surface_distance(out, BOX) > 1e-5).all()
+        if v.is_partial:  # flying pixels: on a silhouette-bordering background ray, behind the edge
+            cam = v.partial.camera_position
+            dist = np.linalg.norm(out - cam, axis=1)
+            u = (out - cam) / dist[:, None]
+            match = np.argmax(u @ v.partial.edge_rays.T, axis=1)
+            assert ((u * v.partial.edge_rays[match]).sum(1) > 1 - 1e-9).all()
+            behind = dist - v.partial.edge_depths[match]
+            assert behind.min() >= -1e-6 and behind.max() <= P.outlier_max_offset + 1e-6
+        else:  # offset outliers: 5 mm to outlier_max_offset from the surface they left
+            nearest = cKDTree(v.points.astype(np.float64)).query(out)[0]
+            assert nearest.max() <= P.outlier_max_offset + 1e-6
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="views.make_example calls add_offset_outliers without normals, so complete-cloud offset "
+    "outliers go in a random direction, about half of them into the solid (the module docstring "
+    "says outward along the normal's hemisphere); reported, not fixed here",
+)
+def test_training_complete_cloud_offset_outliers_are_outside_the_object():
+    mesh, _, _, exs = training_examples()
+    pts = in_mesh_frame(exs[0])
+    off = box_surface_distance(pts, BOX) > 1e-5
+    assert off.sum() == round(P.outlier_fraction * P.num_points)
+    assert not mesh.contains(pts[off]).any()
 
 
 # --- resampling ----------------------------------------------------------------------------
@@ -416,23 +480,31 @@ def test_remove_outliers_small_clouds():
     assert remove_outliers(close[:0])[0].shape == (0, 3)
 
 
-# --- timing --------------------------------------------------------------------------------
+# --- what a single view sees: the pinhole model --------------------------------------------
 
 
-def test_partial_cloud_timing():
-    """Prints (does not assert) the time of one view; see it with -s."""
-    for name, mesh in [
-        ("icosphere(4), r = 1 m (camera inside it)", trimesh.creation.icosphere(subdivisions=4)),
-        ("icosphere(4), r = 0.05 m", trimesh.creation.icosphere(subdivisions=4, radius=0.05)),
-    ]:
-        g = rng(27)
-        partial_cloud(mesh, P, g)  # builds the embree scene
-        ts = []
-        for _ in range(5):
-            t = time.perf_counter()
-            v = partial_cloud(mesh, P, g)
-            ts.append(time.perf_counter() - t)
-        print(
-            f"\npartial_cloud {name}, {len(mesh.faces)} faces, {P.image_size}^2 rays: "
-            f"median {1e3 * np.median(ts):.1f} ms, {len(v.points)} points"
-        )
+def test_partial_view_pixel_counts_follow_the_pinhole_model():
+    """A sphere seen from distance d on the camera axis covers a disc of radius f tan(asin(r/d))
+    pixels (f = S/2 / tan(fov/2)); its silhouette's 4-neighbour background ring has ~4 sqrt(2) R
+    pixels (the L-infinity length of the circle)."""
+    r = 0.05
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=r)
+    p = replace(P, depth_noise=0.0)
+    f = (p.image_size / 2) / np.tan(np.radians(p.fov_deg) / 2)
+    for seed in range(3):
+        v = partial_cloud(mesh, p, rng(27 + seed))
+        R = f * np.tan(np.arcsin(r / np.linalg.norm(v.camera_position)))
+        assert len(v.points) == pytest.approx(np.pi * R**2, rel=0.03)  # facets shave a little
+        assert len(v.edge_rays) == pytest.approx(4 * np.sqrt(2) * R, rel=0.06)
+
+
+def test_partial_view_from_inside_fills_the_image_and_has_no_silhouette():
+    """The camera (0.3-0.6 m from the centre) inside a 1 m sphere: every ray hits, there is no
+    silhouette, so silhouette outliers leave the points as they are."""
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    p = replace(P, image_size=64, depth_noise=0.0)
+    v = partial_cloud(mesh, p, rng(28))
+    assert len(v.points) == p.image_size**2 and len(v.edge_rays) == 0
+    radius = np.linalg.norm(v.points.astype(np.float64), axis=1)
+    assert radius.min() > 0.99 and radius.max() < 1 + 1e-6  # on the (faceted) sphere
+    np.testing.assert_array_equal(add_silhouette_outliers(v.points, v, 0.1, 0.05, rng()), v.points)

@@ -1,15 +1,22 @@
 """DDPM schedules: golden values, config round trip, and the reverse loop with an oracle."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from opengraspgen.config import load_section
 from opengraspgen.model.schedule import NoiseSchedule, ScheduleConfig
+from opengraspgen.train_generator import TrainGeneratorParams
 
 OFFICIAL = ScheduleConfig("scaled_linear", 10, 1e-4, 0.02, 0.008, 0.999)
 COSINE = ScheduleConfig("cosine", 10, 1e-4, 0.02, 0.008, 0.999)
+# the project's default (params.yaml train_generator.model.translation_schedule: log_snr_linear)
+DEFAULT = load_section(
+    Path(__file__).resolve().parents[1] / "params.yaml", "train_generator", TrainGeneratorParams
+).model.translation_schedule
 
 
 def test_official_translation_schedule_never_reaches_noise():
@@ -56,6 +63,74 @@ def test_reverse_loop_with_an_oracle_recovers_x0(cfg):
         eps = (x - ab.sqrt() * x0) / (1 - ab).sqrt()  # the exact noise of x given x0
         x = s.step(eps, t, x, generator=g)
     assert torch.allclose(x, x0, atol=1e-9)
+
+
+def closed_form_posterior(betas: np.ndarray, t: int) -> tuple[float, float, float]:
+    """(coefficient of x0, coefficient of x_t, variance) of q(x_{t-1} | x_t, x0), Ho et al. 2020
+    eq. 6-7, from the betas alone:
+        mu = sqrt(abar_{t-1}) beta_t / (1 - abar_t) x0 + sqrt(alpha_t) (1 - abar_{t-1}) / (1 - abar_t) x_t
+        var = beta_t (1 - abar_{t-1}) / (1 - abar_t)"""
+    abar = np.cumprod(1.0 - betas)
+    ab, ab_prev, beta = abar[t], (abar[t - 1] if t > 0 else 1.0), betas[t]
+    c0 = math.sqrt(ab_prev) * beta / (1 - ab)
+    ct = math.sqrt(1 - beta) * (1 - ab_prev) / (1 - ab)
+    return c0, ct, beta * (1 - ab_prev) / (1 - ab)
+
+
+def consistent_eps(s: NoiseSchedule, x_t: torch.Tensor, x0: torch.Tensor, t: int) -> torch.Tensor:
+    ab = s.alphas_cumprod[t]
+    return (x_t - ab.sqrt() * x0) / (1 - ab).sqrt()
+
+
+@pytest.mark.parametrize("cfg", [DEFAULT, COSINE, OFFICIAL], ids=["default", "cosine", "official"])
+@pytest.mark.parametrize("t", [1, 4, 9])
+def test_reverse_step_is_the_closed_form_posterior_sample(cfg, t):
+    """At t > 0 the step is mu + sqrt(var) z for the z it draws: replay the generator to get z
+    and compare with the closed-form mean and variance (not the schedule's own tensors)."""
+    s = NoiseSchedule(cfg)
+    c0, ct, var = closed_form_posterior(s.betas.numpy(), t)
+    g = torch.Generator().manual_seed(7)
+    x0 = torch.rand(16, 3, generator=g, dtype=torch.float64) * 1.6 - 0.8  # inside the clip range
+    x_t = torch.randn(16, 3, generator=g, dtype=torch.float64) * 1.5
+    eps = consistent_eps(s, x_t, x0, t)
+    state = g.get_state()
+    out = s.step(eps, t, x_t, generator=g)
+    z = torch.randn(x_t.shape, generator=torch.Generator().set_state(state), dtype=torch.float64)
+    expected = c0 * x0 + ct * x_t + math.sqrt(var) * z
+    assert var > 0
+    torch.testing.assert_close(out, expected, rtol=1e-10, atol=1e-12)
+    # the schedule's precomputed variance is the same closed form
+    assert s.posterior_variance[t].item() == pytest.approx(var, rel=1e-12)
+
+
+@pytest.mark.parametrize("cfg", [DEFAULT, COSINE], ids=["default", "cosine"])
+def test_reverse_step_empirical_mean_and_variance_at_t_gt_0(cfg):
+    """Many draws of one step from one x_t (x0-consistent eps): the sample mean and variance
+    match the closed form, whatever order the step draws its noise in."""
+    s = NoiseSchedule(cfg)
+    n = 200_000
+    x0 = torch.tensor([0.5, -0.3, 0.1], dtype=torch.float64)
+    x_t = torch.tensor([0.2, 1.1, -0.7], dtype=torch.float64)
+    for t in (1, 5, 8):
+        c0, ct, var = closed_form_posterior(s.betas.numpy(), t)
+        xs, x0s = x_t.expand(n, 3).clone(), x0.expand(n, 3)
+        g = torch.Generator().manual_seed(t)
+        out = s.step(consistent_eps(s, xs, x0s, t), t, xs, generator=g)
+        mean = (c0 * x0 + ct * x_t).numpy()
+        se = math.sqrt(var / n)
+        np.testing.assert_allclose(out.mean(0).numpy(), mean, atol=5 * se)
+        np.testing.assert_allclose(out.var(0).numpy(), var, rtol=5 * math.sqrt(2 / n))
+
+
+def test_reverse_step_at_t0_is_the_noiseless_mean():
+    s = NoiseSchedule(DEFAULT)
+    g = torch.Generator().manual_seed(3)
+    x0 = torch.rand(8, 3, generator=g, dtype=torch.float64) * 1.6 - 0.8
+    x_t = torch.randn(8, 3, generator=g, dtype=torch.float64)
+    out = s.step(consistent_eps(s, x_t, x0, 0), 0, x_t, generator=g)
+    c0, ct, var = closed_form_posterior(s.betas.numpy(), 0)
+    assert var == 0.0 and ct == 0.0 and c0 == pytest.approx(1.0, rel=1e-12)
+    torch.testing.assert_close(out, x0, rtol=0, atol=1e-12)
 
 
 def test_x0_prediction_is_clipped_and_bad_config_rejected():
