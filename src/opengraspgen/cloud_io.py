@@ -3,12 +3,15 @@ faces, off, glb), and checking that it is something the models can use.
 
 `load_points` returns an (N, 3) float64 cloud in the file's frame (times `scale`); a mesh becomes
 surface samples (a complete cloud). `check_points` turns the usual mistakes into errors that say
-what to do: an empty file, NaN / inf values (invalid depth pixels), too few points, and wrong
-units (a cloud 1000x too large is almost always millimetres).
+what to do: an empty file, NaN / inf values (invalid depth pixels; `drop_nan` drops them instead),
+too few points, and wrong units (a cloud 100x or 1000x object size is in centimetres or
+millimetres; one of a few metres may also be a whole scene, to segment).
 """
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +24,12 @@ MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
 MIN_POINTS = 64
 MAX_EXTENT_M = 2.0  # larger: wrong units (mm?) or a whole scene, not a segmented object
 MIN_EXTENT_M = 0.005  # smaller: wrong units (km?) or a degenerate segment
+# A wrong-units cloud is told apart from a scene by what a unit change makes of its extent: an
+# object of plausible size (OBJECT_SIZE_M) at x0.01 (centimetres) or x0.001 (millimetres). Up to
+# SCENE_MAX_M a metre-scale scene (a room) is as likely, so the hint names both.
+OBJECT_SIZE_M = (0.02, 0.6)
+UNITS = (("centimetres", 0.01), ("millimetres", 0.001))
+SCENE_MAX_M = 20.0
 
 
 class InputError(ValueError):
@@ -69,8 +78,14 @@ def _read_pcd(path: Path) -> np.ndarray:
     raise InputError(f"{path}: PCD DATA {mode!r} is not supported (save it as ascii or binary)")
 
 
-def load_points(path: str | Path, scale: float = 1.0, mesh_points: int = 4096, seed: int = 0) -> tuple[np.ndarray, trimesh.Trimesh | None]:
-    """(points (N, 3) in metres, the mesh if the input was one)."""
+def _stderr(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
+def load_points(path: str | Path, scale: float = 1.0, mesh_points: int = 4096, seed: int = 0,
+                drop_nan: bool = False, warn: Callable[[str], None] = _stderr) -> tuple[np.ndarray, trimesh.Trimesh | None]:
+    """(points (N, 3) in metres, the mesh if the input was one). `drop_nan`: drop the points with
+    a NaN / infinite coordinate (invalid depth pixels) and `warn` how many, instead of refusing."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: file not found")
@@ -109,15 +124,36 @@ def load_points(path: str | Path, scale: float = 1.0, mesh_points: int = 4096, s
     pts = np.asarray(pts, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] < 3:
         raise InputError(f"{path}: expected an (N, 3) array of x, y, z (extra columns are ignored), got shape {pts.shape}")
-    return check_points(pts[:, :3] * scale, path, scale), None
+    pts = pts[:, :3] * scale
+    if drop_nan:
+        keep = np.all(np.isfinite(pts), axis=1)
+        if not keep.all():
+            warn(f"warning: {path}: dropped {int((~keep).sum())} of {len(pts)} points with NaN or infinite "
+                 "coordinates (--drop-nan)")
+            pts = pts[keep]
+    return check_points(pts, path, scale), None
+
+
+def units_hint(ext: float, scale: float = 1.0) -> str:
+    """What to do about an extent `ext` (m, after `scale`) above MAX_EXTENT_M: the units that make
+    it object-sized (--scale to pass, times the current `scale`), or segmenting a scene."""
+    lo, hi = OBJECT_SIZE_M
+    fits = [(name, f) for name, f in UNITS if lo <= ext * f <= hi]
+    if not fits:
+        return "segment the object from the scene first, and check its units (--scale converts them to metres)"
+    names = " or ".join(name for name, _ in fits)
+    sizes = ", ".join(f"x{f:g}: {ext * f:.2g} m" for _, f in fits)
+    scales = " or ".join(f"{f * scale:g}" for _, f in fits)
+    hint = f"looks like {names} ({sizes}): pass --scale {scales}"
+    if ext <= SCENE_MAX_M:
+        hint += "; if it is a scene in metres, segment the object from it first"
+    return hint
 
 
 def check_extent(pts: np.ndarray, where, scale: float) -> None:
     ext = float(np.max(pts.max(0) - pts.min(0)))
     if ext > MAX_EXTENT_M:
-        hint = (f"if the file is in millimetres pass --scale {0.001 * scale:g}" if ext > 50
-                else "segment the object from the scene first")
-        raise InputError(f"{where}: the object spans {ext:.3g} m, more than {MAX_EXTENT_M} m: {hint}")
+        raise InputError(f"{where}: the object spans {ext:.3g} m, more than {MAX_EXTENT_M} m: {units_hint(ext, scale)}")
     if ext < MIN_EXTENT_M:
         raise InputError(f"{where}: the object spans only {ext * 1000:.3g} mm: wrong units? (pass --scale to convert to metres)")
 
@@ -129,7 +165,7 @@ def check_points(pts: np.ndarray, where, scale: float = 1.0) -> np.ndarray:
     bad = ~np.all(np.isfinite(pts), axis=1)
     if bad.any():
         raise InputError(f"{where}: {int(bad.sum())} of {len(pts)} points are NaN or infinite "
-                         "(invalid depth pixels?): drop them before calling")
+                         "(invalid depth pixels?): drop them first (infer: pass --drop-nan)")
     if len(pts) < MIN_POINTS:
         raise InputError(f"{where}: only {len(pts)} points; at least {MIN_POINTS} are needed "
                          "(a closer or larger segment of the object)")

@@ -131,8 +131,25 @@ def from_dict(cls: type[T], raw: Any, where: str) -> T:
     return obj
 
 
+# Every top-level section a params file may have, in params.yaml order: one per stage's typed
+# dataclass (`opengraspgen.params.SECTIONS` maps these names to the classes) plus `data`, the paths
+# dvc.yaml interpolates. A params file with any other top-level key is refused.
+KNOWN_SECTIONS: tuple[str, ...] = (
+    "gripper", "objects", "decompose", "sampler", "sim", "label", "kappa", "data", "clouds",
+    "train_generator", "sample_on_generator", "resimulate", "train_discriminator", "evaluate",
+)
+
+
+def check_sections(raw: dict, where: str | Path) -> None:
+    """Refuse a top-level key that is not one of KNOWN_SECTIONS (a typo such as `trainn:`)."""
+    unknown = sorted(str(k) for k in raw if k not in KNOWN_SECTIONS)
+    if unknown:
+        raise ParamsError(f"{where}: unknown section {unknown[0]!r} (known: {', '.join(KNOWN_SECTIONS)})")
+
+
 def read_params(path: str | Path) -> dict:
-    """Parse a params YAML file into a dict, with the file named in errors."""
+    """Parse a params YAML file into a dict, with the file named in errors. Every top-level key
+    must be a known section (KNOWN_SECTIONS)."""
     p = Path(path)
     if not p.is_file():
         raise ParamsError(f"{p}: params file not found")
@@ -142,6 +159,7 @@ def read_params(path: str | Path) -> dict:
         raise ParamsError(f"{p}: not valid YAML: {e}") from None
     if not isinstance(raw, dict):
         raise ParamsError(f"{p}: expected a mapping of sections at top level")
+    check_sections(raw, p)
     return raw
 
 

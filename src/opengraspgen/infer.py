@@ -1,7 +1,8 @@
 """Grasps for your object: `python -m opengraspgen.infer INPUT --out DIR` (or `make infer`).
 
 INPUT is a point cloud (.ply, .pcd, .npy, .xyz) or a mesh (.obj, .stl, .ply, ...) in any frame and
-in metres (`--scale` converts). The trained checkpoints default to the DVC outputs. Grasps that the
+in metres (`--scale` converts); points with NaN / infinite coordinates are refused unless
+`--drop-nan` drops them. The trained checkpoints default to the DVC outputs. Grasps that the
 cloud itself shows colliding with the open gripper, or with nothing between its pads, are dropped
 (`--no-cloud-filter` keeps them). Writes, in the input frame, best first:
 - grasps.json: {"poses": [4x4, ...], "scores": [...], ...} (our format; deterministic)
@@ -16,6 +17,7 @@ cloud itself shows colliding with the open gripper, or with nothing between its 
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -25,7 +27,7 @@ import numpy as np
 import typer
 import yaml
 
-from opengraspgen.cli import user_errors
+from opengraspgen.cli import OptionError, check_out_dir, user_errors
 from opengraspgen.cloud_filter import DEFAULT
 from opengraspgen.cloud_io import load_points
 from opengraspgen.grippers import GripperParams
@@ -80,6 +82,22 @@ def write_outputs(out: Path, pred: Prediction, input_path: Path, gripper_name: s
     write_bytes(out / "grasps_isaac.yaml", isaac_grasp_yaml(pred, input_path.name, gripper_name, max_opening).encode())
 
 
+def check_options(samples: int, top_k: int, threshold: float | None, scale: float, seed: int,
+                  filter_margin: float) -> None:
+    """Refuse option values that cannot work, one line naming the option (OptionError)."""
+    checks = [
+        (samples >= 1, f"--samples must be >= 1, got {samples}"),
+        (top_k >= 1, f"--top-k must be >= 1, got {top_k}"),
+        (threshold is None or 0 <= threshold <= 1, f"--threshold must be a score in [0, 1], got {threshold}"),
+        (math.isfinite(scale) and scale > 0, f"--scale must be a positive number (0.001 for mm), got {scale}"),
+        (seed >= 0, f"--seed must be >= 0, got {seed}"),
+        (math.isfinite(filter_margin) and filter_margin >= 0, f"--filter-margin must be >= 0 m, got {filter_margin}"),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise OptionError(message)
+
+
 @app.command()
 def main(
     input: Annotated[Path, typer.Argument(help="Point cloud (.ply .pcd .npy .xyz) or mesh (.obj .stl .ply ...).")],
@@ -101,10 +119,17 @@ def main(
              "(before --top-k; opengraspgen.cloud_filter).")] = True,
     filter_margin: Annotated[float, typer.Option(
         help="m; a cloud point collides only if this deep inside a gripper box (about 2x your depth noise).")] = DEFAULT.margin,
+    drop_nan: Annotated[bool, typer.Option(
+        help="Drop points with NaN / infinite coordinates (invalid depth pixels), with a warning; "
+             "by default such a cloud is refused.")] = False,
 ) -> None:
     """Predict grasps for one object and write them in the input frame."""
     with user_errors():
-        points, mesh = load_points(input, scale=scale, seed=seed)
+        check_options(samples=samples, top_k=top_k, threshold=threshold, scale=scale, seed=seed,
+                      filter_margin=filter_margin)
+        check_out_dir(out)
+        points, mesh = load_points(input, scale=scale, seed=seed, drop_nan=drop_nan,
+                                   warn=lambda m: typer.secho(m, fg=typer.colors.YELLOW, err=True))
         pred_model = GraspPredictor.load(generator, discriminator)
         try:
             desc = GripperParams(gripper or pred_model.gripper).load()

@@ -23,7 +23,12 @@ from opengraspgen import pointcloud as pc
 from opengraspgen.cloud_filter import CloudFilterParams, filter_grasps
 from opengraspgen.cloud_io import MIN_POINTS, InputError, check_points
 from opengraspgen.grippers.description import GripperDescription
-from opengraspgen.model.checkpoint import CheckpointError, load_discriminator, load_generator
+from opengraspgen.model.checkpoint import (
+    CONFIG,
+    CheckpointError,
+    load_discriminator,
+    load_generator,
+)
 from opengraspgen.model.discriminator import GraspDiscriminator
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.model.state import state_to_poses
@@ -46,8 +51,10 @@ def _same_encoder(g: GraspGenerator, d: GraspDiscriminator) -> bool:
 class GraspPredictor:
     def __init__(self, generator: GraspGenerator, gcfg: dict, disc: GraspDiscriminator, dcfg: dict,
                  device: str | torch.device = "cpu"):
-        if abs(float(gcfg["kappa"]) - float(dcfg["kappa"])) > 1e-9:
-            raise CheckpointError("generator and discriminator were trained with different kappa")
+        gk, dk = float(gcfg["kappa"]), float(dcfg["kappa"])
+        if abs(gk - dk) > 1e-9:
+            raise CheckpointError(f"generator and discriminator were trained with different kappa ({gk:g} vs {dk:g}): "
+                                  "pass the discriminator trained on this generator")
         self.generator, self.disc, self.device = generator.eval(), disc.eval(), torch.device(device)
         self.kappa = float(gcfg["kappa"])
         self.num_points = int(gcfg["num_points"])
@@ -58,6 +65,10 @@ class GraspPredictor:
     def load(cls, generator_dir: str | Path, disc_dir: str | Path, device: str = "cpu") -> GraspPredictor:
         g, gcfg = load_generator(generator_dir, device)
         d, dcfg = load_discriminator(disc_dir, device)
+        for folder, cfg, keys in ((generator_dir, gcfg, ("kappa", "num_points", "gripper")), (disc_dir, dcfg, ("kappa",))):
+            missing = [k for k in keys if k not in cfg]
+            if missing:
+                raise CheckpointError(f"{Path(folder) / CONFIG}: missing key(s) {missing}; retrain or restore it")
         return cls(g, gcfg, d, dcfg, device)
 
     @torch.no_grad()

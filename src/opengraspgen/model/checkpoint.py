@@ -1,14 +1,18 @@
 """Checkpoints: a folder with `weights.pt` (a plain state_dict) and `config.json` (everything that
-builds the network plus the data conventions it was trained with: kappa, point count, gripper).
+builds the network plus the data conventions it was trained with: kappa, point count, gripper,
+and `weights_sha256`, the sha256 of the exact weights.pt bytes).
 
-Loading uses `torch.load(..., weights_only=True)`: no pickled code runs, and the network is rebuilt
-from the JSON config alone (DESIGN §3).
+Loading checks the hash before unpickling anything, then uses `torch.load(..., weights_only=True)`:
+no pickled code runs, and the network is rebuilt from the JSON config alone (DESIGN §3). Every
+failure is one `CheckpointError` line naming the file and what to do.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
+import re
 from pathlib import Path
 
 import torch
@@ -19,15 +23,20 @@ from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscrimin
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 
 WEIGHTS, CONFIG = "weights.pt", "config.json"
+CHECKPOINT_FILES = (WEIGHTS, CONFIG)  # what a checkpoint folder holds (opengraspgen.io.claim_dir)
 FORMAT_VERSION = 1
+HASH_KEY = "weights_sha256"
+_RESTORE = "retrain or restore it"
 
 
 class CheckpointError(ValueError):
-    """A checkpoint folder is missing, incomplete or of the wrong kind; names the folder."""
+    """A checkpoint folder is missing, incomplete, corrupt or of the wrong kind; one line naming
+    the file."""
 
 
 def save_checkpoint(folder: str | Path, kind: str, model: torch.nn.Module, model_config, info: dict) -> Path:
-    """Write weights + config JSON. `info`: kappa, num_points, gripper and other conventions."""
+    """Write weights + config JSON. `info`: kappa, num_points, gripper and other conventions.
+    config.json records the sha256 of the weights bytes; both files are deterministic."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
@@ -35,30 +44,105 @@ def save_checkpoint(folder: str | Path, kind: str, model: torch.nn.Module, model
     # saving to atomic_path's random temp name made the bytes differ run to run.
     buf = io.BytesIO()
     torch.save(state, buf)
-    write_bytes(folder / WEIGHTS, buf.getvalue())
-    write_json(folder / CONFIG, {"format_version": FORMAT_VERSION, "kind": kind, "model": to_dict(model_config), **info})
+    data = buf.getvalue()
+    write_bytes(folder / WEIGHTS, data)
+    write_json(folder / CONFIG, {"format_version": FORMAT_VERSION, "kind": kind, "model": to_dict(model_config),
+                                 **info, HASH_KEY: hashlib.sha256(data).hexdigest()})
     return folder
 
 
 def read_config(folder: str | Path, kind: str) -> dict:
+    """config.json of a checkpoint of `kind`, checked (files present, JSON, kind, format, model)."""
     folder = Path(folder)
     path = folder / CONFIG
     if not path.is_file() or not (folder / WEIGHTS).is_file():
         raise CheckpointError(f"{folder}: not a checkpoint (needs {CONFIG} and {WEIGHTS}; run the training stage)")
-    cfg = json.loads(path.read_text())
+    try:
+        cfg = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise CheckpointError(f"{path}: not a readable JSON checkpoint config ({type(e).__name__}: "
+                              f"{str(e).splitlines()[0] if str(e) else ''}); {_RESTORE}") from None
+    if not isinstance(cfg, dict):
+        raise CheckpointError(f"{path}: expected a JSON object, got {type(cfg).__name__}; {_RESTORE}")
     if cfg.get("kind") != kind:
-        raise CheckpointError(f"{folder}: checkpoint of kind {cfg.get('kind')!r}, expected {kind!r}")
+        raise CheckpointError(f"{path}: checkpoint of kind {cfg.get('kind')!r}, expected {kind!r}")
     if cfg.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{folder}: checkpoint format {cfg.get('format_version')!r}, expected {FORMAT_VERSION}")
+        raise CheckpointError(f"{path}: checkpoint format {cfg.get('format_version')!r}, expected {FORMAT_VERSION}")
+    if not isinstance(cfg.get("model"), dict):
+        raise CheckpointError(f"{path}: no `model` mapping (the network's config); {_RESTORE}")
+    sha = cfg.get(HASH_KEY)
+    if sha is not None and not (isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha)):
+        raise CheckpointError(f"{path}: {HASH_KEY} must be 64 lowercase hex digits, got {sha!r}; {_RESTORE}")
     return cfg
 
 
-def _weights(folder: Path, model: torch.nn.Module, device: str | torch.device) -> None:
-    state = torch.load(folder / WEIGHTS, map_location=device, weights_only=True)
+def _weight_bytes(folder: Path, cfg: dict) -> bytes:
+    """weights.pt's bytes, checked against `cfg[weights_sha256]` (checkpoints written before the
+    hash was recorded are not checked)."""
+    path = folder / WEIGHTS
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise CheckpointError(f"{path}: cannot be read ({e.strerror or type(e).__name__})") from None
+    if not data:
+        raise CheckpointError(f"{path}: the file is empty (an interrupted write or copy?); {_RESTORE}")
+    sha = cfg.get(HASH_KEY)
+    if sha is not None and hashlib.sha256(data).hexdigest() != sha:
+        raise CheckpointError(f"{folder}: {WEIGHTS} does not match the sha256 in {CONFIG} (corrupt or edited); {_RESTORE}")
+    return data
+
+
+def verify_checkpoint(folder: str | Path, kind: str) -> dict:
+    """Cheap up-front check (no network built, nothing unpickled): the config reads as `kind` and
+    weights.pt matches its recorded sha256. Returns the config. For stages that load a checkpoint
+    only late in a long run."""
+    folder = Path(folder)
+    cfg = read_config(folder, kind)
+    _weight_bytes(folder, cfg)
+    return cfg
+
+
+def read_weights(folder: str | Path, cfg: dict, device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
+    """The state dict of weights.pt: hash checked first, then `torch.load(weights_only=True)` of
+    those same bytes."""
+    folder = Path(folder)
+    data = _weight_bytes(folder, cfg)
+    path = folder / WEIGHTS
+    try:
+        state = torch.load(io.BytesIO(data), map_location=device, weights_only=True)
+    except Exception as e:  # noqa: BLE001 - any unpickling failure is a bad file (torch's text advises weights_only=False)
+        raise CheckpointError(f"{path}: not a readable PyTorch state dict ({type(e).__name__}); {_RESTORE}") from None
+    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
+        raise CheckpointError(f"{path}: expected a state dict (parameter name -> tensor), got {type(state).__name__}; "
+                              f"{_RESTORE}")
+    return state
+
+
+def _mismatch(model: torch.nn.Module, state: dict[str, torch.Tensor]) -> str:
+    """One line describing how `state` differs from the model's own state dict ('' if it fits)."""
+    own = model.state_dict()
+    missing = [k for k in own if k not in state]
+    unexpected = [k for k in state if k not in own]
+    shapes = [f"{k} {tuple(state[k].shape)} vs {tuple(v.shape)}" for k, v in own.items()
+              if k in state and state[k].shape != v.shape]
+    parts = []
+    for label, items in (("missing", missing), ("unexpected", unexpected), ("wrong shape", shapes)):
+        if items:
+            more = f" and {len(items) - 2} more" if len(items) > 2 else ""
+            parts.append(f"{len(items)} {label} ({', '.join(items[:2])}{more})")
+    return "; ".join(parts)
+
+
+def _weights(folder: Path, model: torch.nn.Module, device: str | torch.device, cfg: dict) -> None:
+    state = read_weights(folder, cfg, device)
+    diff = _mismatch(model, state)
+    if diff:
+        raise CheckpointError(f"{folder / WEIGHTS}: weights do not match the network of {CONFIG}: {diff}")
     try:
         model.load_state_dict(state)
     except RuntimeError as e:
-        raise CheckpointError(f"{folder}: weights do not match the config: {e}") from None
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"{folder / WEIGHTS}: weights do not match the network of {CONFIG}: {first}") from None
 
 
 def _load(folder: str | Path, kind: str, config_cls, model_cls, device: str | torch.device):
@@ -69,7 +153,7 @@ def _load(folder: str | Path, kind: str, config_cls, model_cls, device: str | to
     except ParamsError as e:
         raise CheckpointError(str(e)) from None
     model = model_cls(mc).to(device)
-    _weights(folder, model, device)
+    _weights(folder, model, device, cfg)
     return model.eval(), cfg
 
 
