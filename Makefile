@@ -37,7 +37,7 @@ test: install ## run the fast test suite (what CI runs)
 	$(BIN)/python -m pytest -m "not slow"
 
 test-all: install ## run every test, slow ones included
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m "slow or not slow"
 
 smoke-test: install ## run the whole DAG on tiny params in a temporary workspace
 	$(BIN)/python -m opengraspgen.smoke --repo . --overrides smoke-params.yaml

@@ -4,8 +4,17 @@ stages:
   objects:
     cmd: python -m stages.objects --params params.yaml --out data/objects
     deps:
-      - stages/objects.py
+      - src/opengraspgen/__init__.py
+      - src/opengraspgen/cli.py
+      - src/opengraspgen/config.py
+      - src/opengraspgen/grippers
+      - src/opengraspgen/io.py
       - src/opengraspgen/objects
+      - src/opengraspgen/outcomes.py
+      - src/opengraspgen/provenance.py
+      - src/opengraspgen/se3.py
+      - src/opengraspgen/sim
+      - stages/objects.py
     params:
       - objects
       - gripper
@@ -17,10 +26,17 @@ stages:
       python -m stages.decompose --params params.yaml --objects data/objects
       --out data/decompose --cache-dir .cache/decompose --timings reports/decompose/timings.json
     deps:
-      - stages/decompose.py
+      - src/opengraspgen/__init__.py
+      - src/opengraspgen/cli.py
+      - src/opengraspgen/config.py
       - src/opengraspgen/decompose.py
-      - src/opengraspgen/parts.py
       - src/opengraspgen/executors.py
+      - src/opengraspgen/io.py
+      - src/opengraspgen/objects/__init__.py
+      - src/opengraspgen/objects/manifest.py
+      - src/opengraspgen/parts.py
+      - src/opengraspgen/provenance.py
+      - stages/decompose.py
       - data/objects
     params:
       - decompose
@@ -35,15 +51,25 @@ stages:
       python -m stages.label --params params.yaml --objects data/objects --parts data/decompose
       --out data/label/shards --report data/label/report.json --timings reports/label/timings.json
     deps:
-      - stages/label.py
-      - src/opengraspgen/label.py
-      - src/opengraspgen/sampler.py
-      - src/opengraspgen/suction.py
-      - src/opengraspgen/gripper_geometry.py
-      - src/opengraspgen/sim
-      - src/opengraspgen/grippers
-      - src/opengraspgen/shards.py
+      - src/opengraspgen/__init__.py
+      - src/opengraspgen/cli.py
+      - src/opengraspgen/config.py
+      - src/opengraspgen/decompose.py
       - src/opengraspgen/executors.py
+      - src/opengraspgen/gripper_geometry.py
+      - src/opengraspgen/grippers
+      - src/opengraspgen/io.py
+      - src/opengraspgen/label.py
+      - src/opengraspgen/objects
+      - src/opengraspgen/outcomes.py
+      - src/opengraspgen/parts.py
+      - src/opengraspgen/provenance.py
+      - src/opengraspgen/sampler.py
+      - src/opengraspgen/se3.py
+      - src/opengraspgen/shards.py
+      - src/opengraspgen/sim
+      - src/opengraspgen/suction.py
+      - stages/label.py
       - data/objects
       - data/decompose
     params:
@@ -66,8 +92,17 @@ stages:
       python -m stages.kappa --params params.yaml --objects ${data.objects} --shards ${data.offline_shards}
       --out reports/kappa/kappa.json
     deps:
-      - stages/kappa.py
+      - src/opengraspgen/__init__.py
+      - src/opengraspgen/cli.py
+      - src/opengraspgen/config.py
+      - src/opengraspgen/io.py
       - src/opengraspgen/kappa.py
+      - src/opengraspgen/objects/__init__.py
+      - src/opengraspgen/objects/manifest.py
+      - src/opengraspgen/outcomes.py
+      - src/opengraspgen/provenance.py
+      - src/opengraspgen/shards.py
+      - stages/kappa.py
       - ${data.objects}
       - ${data.offline_shards}
     params:
@@ -83,14 +118,27 @@ stages:
       --kappa reports/kappa/kappa.json --out data/train_generator --plots reports/train_generator/plots
       --metrics reports/train_generator/metrics.json --timings reports/train_generator/timings.json
     deps:
-      - stages/train_generator.py
-      - src/opengraspgen/train_generator.py
-      - src/opengraspgen/model
-      - src/opengraspgen/views.py
-      - src/opengraspgen/pointcloud.py
-      - src/opengraspgen/graspdata.py
+      - src/opengraspgen/__init__.py
+      - src/opengraspgen/cli.py
+      - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
+      - src/opengraspgen/graspdata.py
+      - src/opengraspgen/grippers
+      - src/opengraspgen/io.py
+      - src/opengraspgen/metrics.py
+      - src/opengraspgen/model
+      - src/opengraspgen/objects
+      - src/opengraspgen/outcomes.py
+      - src/opengraspgen/plots.py
+      - src/opengraspgen/pointcloud.py
+      - src/opengraspgen/provenance.py
+      - src/opengraspgen/se3.py
+      - src/opengraspgen/shards.py
+      - src/opengraspgen/sim
+      - src/opengraspgen/train_generator.py
       - src/opengraspgen/training.py
+      - src/opengraspgen/views.py
+      - stages/train_generator.py
       - ${data.objects}
       - ${data.offline_shards}
       - reports/kappa/kappa.json
@@ -116,12 +164,28 @@ stages:
       --generator data/train_generator --out data/sample_on_generator/shards
       --report data/sample_on_generator/report.json
     deps:
-      - stages/sample_on_generator.py
-      - src/opengraspgen/sample_on_generator.py
-      - src/opengraspgen/train_generator.py
+      - src/opengraspgen/__init__.py
+      - src/opengraspgen/cli.py
+      - src/opengraspgen/config.py
+      - src/opengraspgen/distributed.py
+      - src/opengraspgen/graspdata.py
+      - src/opengraspgen/grippers
+      - src/opengraspgen/io.py
+      - src/opengraspgen/metrics.py
       - src/opengraspgen/model
-      - src/opengraspgen/views.py
+      - src/opengraspgen/objects
+      - src/opengraspgen/outcomes.py
+      - src/opengraspgen/plots.py
       - src/opengraspgen/pointcloud.py
+      - src/opengraspgen/provenance.py
+      - src/opengraspgen/sample_on_generator.py
+      - src/opengraspgen/se3.py
+      - src/opengraspgen/shards.py
+      - src/opengraspgen/sim
+      - src/opengraspgen/train_generator.py
+      - src/opengraspgen/training.py
+      - src/opengraspgen/views.py
+      - stages/sample_on_generator.py
       - ${data.objects}
       - data/train_generator
     params:
@@ -129,6 +193,7 @@ stages:
       - data
       - clouds
       - gripper
+      - sim
     outs:
       - data/sample_on_generator/shards
       - data/sample_on_generator/report.json
@@ -139,12 +204,26 @@ stages:
       --grasps data/sample_on_generator/shards --offline ${data.offline_shards} --out data/resimulate/shards
       --report data/resimulate/report.json --timings reports/resimulate/timings.json
     deps:
-      - stages/resimulate.py
-      - src/opengraspgen/resimulate.py
+      - src/opengraspgen/__init__.py
+      - src/opengraspgen/cli.py
+      - src/opengraspgen/config.py
+      - src/opengraspgen/decompose.py
+      - src/opengraspgen/executors.py
+      - src/opengraspgen/gripper_geometry.py
+      - src/opengraspgen/grippers
+      - src/opengraspgen/io.py
       - src/opengraspgen/label.py
+      - src/opengraspgen/objects
+      - src/opengraspgen/outcomes.py
+      - src/opengraspgen/parts.py
+      - src/opengraspgen/provenance.py
+      - src/opengraspgen/resimulate.py
+      - src/opengraspgen/sampler.py
+      - src/opengraspgen/se3.py
+      - src/opengraspgen/shards.py
       - src/opengraspgen/sim
       - src/opengraspgen/suction.py
-      - src/opengraspgen/gripper_geometry.py
+      - stages/resimulate.py
       - ${data.objects}
       - ${data.parts}
       - data/sample_on_generator/shards
@@ -154,7 +233,7 @@ stages:
       - data
       - sim
       - gripper
-      - sampler.surface_spacing
+      - sampler
     outs:
       - data/resimulate/shards:
           persist: true
@@ -170,10 +249,26 @@ stages:
       --out data/train_discriminator/on_generator --plots reports/train_discriminator/on_generator/plots
       --metrics reports/train_discriminator/on_generator/metrics.json --timings reports/train_discriminator/on_generator/timings.json
     deps:
-      - stages/train_discriminator.py
-      - src/opengraspgen/train_discriminator.py
+      - src/opengraspgen/__init__.py
+      - src/opengraspgen/cli.py
+      - src/opengraspgen/config.py
+      - src/opengraspgen/distributed.py
+      - src/opengraspgen/graspdata.py
+      - src/opengraspgen/grippers
+      - src/opengraspgen/io.py
       - src/opengraspgen/model
+      - src/opengraspgen/objects
+      - src/opengraspgen/outcomes.py
+      - src/opengraspgen/plots.py
+      - src/opengraspgen/pointcloud.py
+      - src/opengraspgen/provenance.py
+      - src/opengraspgen/se3.py
+      - src/opengraspgen/shards.py
+      - src/opengraspgen/sim
+      - src/opengraspgen/train_discriminator.py
+      - src/opengraspgen/training.py
       - src/opengraspgen/views.py
+      - stages/train_discriminator.py
       - ${data.objects}
       - ${data.offline_shards}
       - data/resimulate/shards
@@ -200,10 +295,26 @@ stages:
       --out data/train_discriminator/offline --plots reports/train_discriminator/offline/plots
       --metrics reports/train_discriminator/offline/metrics.json --timings reports/train_discriminator/offline/timings.json
     deps:
-      - stages/train_discriminator.py
-      - src/opengraspgen/train_discriminator.py
+      - src/opengraspgen/__init__.py
+      - src/opengraspgen/cli.py
+      - src/opengraspgen/config.py
+      - src/opengraspgen/distributed.py
+      - src/opengraspgen/graspdata.py
+      - src/opengraspgen/grippers
+      - src/opengraspgen/io.py
       - src/opengraspgen/model
+      - src/opengraspgen/objects
+      - src/opengraspgen/outcomes.py
+      - src/opengraspgen/plots.py
+      - src/opengraspgen/pointcloud.py
+      - src/opengraspgen/provenance.py
+      - src/opengraspgen/se3.py
+      - src/opengraspgen/shards.py
+      - src/opengraspgen/sim
+      - src/opengraspgen/train_discriminator.py
+      - src/opengraspgen/training.py
       - src/opengraspgen/views.py
+      - stages/train_discriminator.py
       - ${data.objects}
       - ${data.offline_shards}
       - data/train_generator
@@ -229,15 +340,38 @@ stages:
       --disc-on-generator data/train_discriminator/on_generator --disc-offline data/train_discriminator/offline
       --work data/evaluate --metrics reports/evaluate/metrics.json --curves reports/evaluate/curves
     deps:
-      - stages/evaluate.py
-      - src/opengraspgen/evaluate.py
-      - src/opengraspgen/metrics.py
+      - src/opengraspgen/__init__.py
+      - src/opengraspgen/cli.py
       - src/opengraspgen/cloud_filter.py
-      - src/opengraspgen/sample_on_generator.py
-      - src/opengraspgen/resimulate.py
+      - src/opengraspgen/config.py
+      - src/opengraspgen/decompose.py
+      - src/opengraspgen/distributed.py
+      - src/opengraspgen/evaluate.py
+      - src/opengraspgen/executors.py
+      - src/opengraspgen/graspdata.py
+      - src/opengraspgen/gripper_geometry.py
+      - src/opengraspgen/grippers
+      - src/opengraspgen/io.py
       - src/opengraspgen/label.py
+      - src/opengraspgen/metrics.py
+      - src/opengraspgen/model
+      - src/opengraspgen/objects
+      - src/opengraspgen/outcomes.py
+      - src/opengraspgen/parts.py
+      - src/opengraspgen/plots.py
+      - src/opengraspgen/pointcloud.py
+      - src/opengraspgen/provenance.py
+      - src/opengraspgen/resimulate.py
+      - src/opengraspgen/sample_on_generator.py
+      - src/opengraspgen/sampler.py
+      - src/opengraspgen/se3.py
+      - src/opengraspgen/shards.py
       - src/opengraspgen/sim
       - src/opengraspgen/suction.py
+      - src/opengraspgen/train_generator.py
+      - src/opengraspgen/training.py
+      - src/opengraspgen/views.py
+      - stages/evaluate.py
       - ${data.objects}
       - ${data.parts}
       - ${data.offline_shards}
@@ -250,6 +384,7 @@ stages:
       - clouds
       - sim
       - gripper
+      - sampler
     outs:
       - data/evaluate
       - reports/evaluate/curves:

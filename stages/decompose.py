@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.cli import ParamsOpt, check_out_dir, exit_if_all_failed, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.decompose import DecomposeParams, run_decompose
 from opengraspgen.io import write_json
@@ -39,10 +39,13 @@ def main(
 ) -> None:
     """Decompose every object mesh into convex parts for MuJoCo."""
     with user_errors():
+        check_out_dir(out)
         p = load_section(params, "decompose", DecomposeParams)
         report, tim = run_decompose(objects, out, cache_dir, p, progress=progress)
         write_json(timings, tim)
     s = report["summary"]
+    failed = {e["id"]: e["error"] for e in report["objects"] if e["error"]}
+    exit_if_all_failed("decompose", s["n_decomposed"], failed, out / "report.json")
     typer.echo(
         f"decomposed {s['n_decomposed']}/{s['n_objects']} objects (methods {s['methods']}, "
         f"median {s['median_parts']} parts, median hull-volume ratio "

@@ -8,11 +8,12 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.cli import ParamsOpt, check_out_dir, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.evaluate import EvaluateParams, run_evaluate
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import reset_dir, write_json
+from opengraspgen.model.checkpoint import verify_checkpoint
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.sampler import SamplerParams
 from opengraspgen.sim import SimParams
@@ -43,6 +44,10 @@ def main(
 ) -> None:
     """Evaluate the trained models on the test split, in simulation."""
     with user_errors():
+        check_out_dir(work, "--work")
+        check_out_dir(curves, "--curves")
+        for ckpt, kind in ((generator, "generator"), (disc_on_generator, "discriminator"), (disc_offline, "discriminator")):
+            verify_checkpoint(ckpt, kind)  # before the hour of sampling and simulating, not after
         ep = load_section(params, "evaluate", EvaluateParams)
         clouds = load_section(params, "clouds", CloudParams)
         gripper = load_section(params, "gripper", GripperParams).load()
@@ -53,7 +58,7 @@ def main(
             work, clouds, gripper, sim, sampler.surface_spacing, ep,
         )
         write_json(metrics, m)
-        reset_dir(curves)
+        reset_dir(curves, "evaluate", ("*.json",))
         for name in sorted({pt["ranking"] for pt in points}):
             write_json(curves / f"{name}.json", [pt for pt in points if pt["ranking"] == name])
         write_json(work / "report.json", report)

@@ -14,7 +14,7 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.cli import ParamsOpt, check_out_dir, exit_if_all_failed, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
@@ -49,6 +49,7 @@ def main(
     Example: python -m stages.label --workers 2 --executor ray
     """
     with user_errors():
+        check_out_dir(out)
         gripper = load_section(params, "gripper", GripperParams).load()
         sampler = load_section(params, "sampler", SamplerParams)
         sim = load_section(params, "sim", SimParams)
@@ -60,9 +61,12 @@ def main(
             )
             if lp.executor not in ("local", "ray"):
                 raise ValueError(f"--executor must be 'local' or 'ray', got {lp.executor!r}")
+            if lp.workers < 0:
+                raise ValueError(f"--workers must be >= 0 (0 = all cores), got {lp.workers}")
         rep, tim = run_label(objects, parts, out, gripper, sampler, sim, lp)
         write_json(report, rep)
         write_json(timings, tim)
+    exit_if_all_failed("label", rep["n_objects"], {**rep["objects_failed"], **rep["objects_skipped"]}, report)
     typer.echo(
         f"label: {rep['n_objects']} objects, {rep['n_grasps']} grasps, success rate {rep['success_rate']}, "
         f"{len(rep['objects_failed'])} failed, {len(rep['objects_skipped'])} skipped; "

@@ -11,8 +11,10 @@ from typing import Annotated
 
 import typer
 
+from opengraspgen.cli import check_out_dir, exit_if_all_failed, user_errors
 from opengraspgen.config import ParamsError, load_section
 from opengraspgen.grippers import GripperError, GripperParams
+from opengraspgen.io import OutputDirError
 from opengraspgen.objects.build import ObjectsParams, build_objects, summary
 
 app = typer.Typer(add_completion=False, pretty_exceptions_show_locals=False, rich_markup_mode="markdown")
@@ -22,7 +24,7 @@ app = typer.Typer(add_completion=False, pretty_exceptions_show_locals=False, ric
 def main(
     out: Annotated[
         Path,
-        typer.Option(help="Output folder (e.g. data/objects); owned by this stage, emptied first."),
+        typer.Option(help="Output folder (e.g. data/objects); owned by this stage, the stage's own: anything else there is refused."),
     ],
     params: Annotated[
         Path, typer.Option(help="Params YAML with an `objects:` and a `gripper:` section.")
@@ -37,16 +39,21 @@ def main(
     winding) and kept only if it is one watertight body the gripper can close on; the others stay
     in OUT/manifest.json as "rejected" with the reason.
 
-    Writes OUT/meshes/ID.ply and OUT/manifest.json; OUT is emptied first. Example:
+    Writes OUT/meshes/ID.ply and OUT/manifest.json; the files this stage wrote there
+    before are replaced; a folder holding anything else is refused, untouched. Example:
     `python -m stages.objects --params params.yaml --out data/objects`
     """
+    with user_errors():
+        check_out_dir(out)
     try:
         objects = load_section(params, "objects", ObjectsParams)
         gripper = load_section(params, "gripper", GripperParams).load()
         records = build_objects(objects, gripper, out, progress=progress)
-    except (ParamsError, GripperError) as e:
+    except (ParamsError, GripperError, OutputDirError) as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from None
+    exit_if_all_failed("objects", sum(r.ok for r in records), {r.id: r.reason for r in records if not r.ok},
+                       out / "manifest.json")
     typer.echo(f"objects: {summary(records)} -> {out / 'manifest.json'}")
 
 

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.cli import ParamsOpt, check_out_dir, exit_if_all_failed, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
@@ -38,6 +38,7 @@ def main(
 ) -> None:
     """Shake-test every generated grasp; colliding ones come out as `initial collision`."""
     with user_errors():
+        check_out_dir(out)
         rp = load_section(params, "resimulate", ResimulateParams)
         gripper = load_section(params, "gripper", GripperParams).load()
         sim = load_section(params, "sim", SimParams)
@@ -46,6 +47,7 @@ def main(
                                   rp.workers)
         write_json(report, rep)
         write_json(timings, tim)
+    exit_if_all_failed("resimulate", rep["n_objects"], rep["objects_failed"], report)
     typer.echo(f"resimulate: {rep['n_grasps']} grasps, success rate {rep['success_rate']}, "
                f"{len(rep['objects_failed'])} failed")
 

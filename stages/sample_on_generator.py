@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.cli import ParamsOpt, check_out_dir, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.graspdata import records_of
 from opengraspgen.grippers import GripperParams
@@ -30,6 +30,7 @@ def main(
 ) -> None:
     """Sample N grasps per training object and cloud kind from the generator."""
     with user_errors():
+        check_out_dir(out)
         sp = load_section(params, "sample_on_generator", SampleParams)
         clouds = load_section(params, "clouds", CloudParams)
         gripper = load_section(params, "gripper", GripperParams).load()

@@ -11,9 +11,10 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.cli import ParamsOpt, check_out_dir, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.io import reset_dir, write_json
+from opengraspgen.model.checkpoint import CHECKPOINT_FILES
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.train_discriminator import TrainDiscriminatorParams, train_discriminator
 
@@ -43,9 +44,11 @@ def main(
         reports = Path("reports/train_discriminator") / variant
         plots, metrics = plots or reports / "plots", metrics or reports / "metrics.json"
         timings = timings or reports / "timings.json"
+        check_out_dir(out)
+        check_out_dir(plots, "--plots")
         tp = load_section(params, "train_discriminator", TrainDiscriminatorParams)
         clouds = load_section(params, "clouds", CloudParams)
-        reset_dir(out)
+        reset_dir(out, f"train_discriminator_{variant}", CHECKPOINT_FILES)
         result, tim = train_discriminator(
             variant, objects, offline, on_generator if variant == "on_generator" else None, generator, clouds, tp,
             out, plots,

@@ -12,10 +12,11 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.cli import ParamsOpt, check_out_dir, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import reset_dir, write_json
+from opengraspgen.model.checkpoint import CHECKPOINT_FILES
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.train_generator import TrainGeneratorParams, train_generator
 
@@ -44,13 +45,15 @@ def main(
     Example (a quick debug run): python -m stages.train_generator -p params.yaml
     """
     with user_errors():
+        check_out_dir(out)
+        check_out_dir(plots, "--plots")
         tp = load_section(params, "train_generator", TrainGeneratorParams)
         clouds = load_section(params, "clouds", CloudParams)
         gripper = load_section(params, "gripper", GripperParams).load()
         if not kappa.is_file():
             raise FileNotFoundError(f"{kappa}: kappa JSON not found (run the kappa stage)")
         k = float(json.loads(kappa.read_text())["kappa"])
-        reset_dir(out)
+        reset_dir(out, "train_generator", CHECKPOINT_FILES)
         result, tim = train_generator(objects, shards, k, gripper, clouds, tp, out, plots)
         if result:
             write_json(metrics, result)

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import trimesh
 import yaml
+from stages.decompose import app
 from typer.testing import CliRunner
 
 from opengraspgen.config import ParamsError, from_dict, to_dict
@@ -28,7 +29,6 @@ from opengraspgen.decompose import (
 )
 from opengraspgen.objects.manifest import ObjectRecord, write_manifest
 from opengraspgen.parts import PartsError, parts_to_bytes, read_parts
-from stages.decompose import app
 
 SETTING = CoacdSetting(
     threshold=0.05, max_convex_hull=8, preprocess_mode="off", preprocess_resolution=30,
@@ -255,7 +255,7 @@ def test_cli_runs_the_stage(objects_dir: Path, tmp_path: Path):
     assert result.exit_code == 0, result.output
     assert "decomposed 2/3 objects" in result.output
     assert len(load_parts(out, "ell")) >= 2
-    assert sorted(p.name for p in out.iterdir()) == ["parts", "report.json"]  # timings kept out
+    assert sorted(p.name for p in out.iterdir()) == [".opengraspgen-owner", "parts", "report.json"]  # timings kept out
     assert set(json.loads(timings.read_text())["objects"]) == {"box", "broken", "ell"}
 
     params.write_text(yaml.safe_dump({"decompose": {**to_dict(PARAMS), "bogus": 1}}))

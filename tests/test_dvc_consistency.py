@@ -1,5 +1,6 @@
 """dvc.yaml <-> stages <-> params.yaml consistency (STYLE.md practice 5)."""
 
+import ast
 import importlib
 import re
 from pathlib import Path
@@ -9,6 +10,7 @@ import yaml
 from typer.testing import CliRunner
 
 from opengraspgen.params import SECTIONS, load_all
+from opengraspgen.provenance import closure_files, import_closure, module_file
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -80,3 +82,53 @@ def test_outputs_have_one_owner():
         for b, pb in outs:
             if a != b:
                 assert not (pa == pb or pb in pa.parents or pa in pb.parents), f"{pa} ({a}) overlaps {pb} ({b})"
+
+
+def _stage_module(st) -> str:
+    return re.match(r"python -m (stages\.\w+)", st["cmd"]).group(1)
+
+
+@pytest.mark.parametrize("name", sorted(STAGES))
+def test_deps_cover_the_stage_import_closure(name):
+    """Every source file a stage runs is a dep: editing it reruns the stage (an edit to
+    GraspGenerator.sample must rerun evaluate). Fix: `python -m opengraspgen.provenance MODULE`."""
+    deps = [Path(d) for d in _paths(STAGES[name].get("deps", []))]
+    missing = [
+        str(f) for f in closure_files(_stage_module(STAGES[name]))
+        if not any(f == d or d in f.parents for d in deps)
+    ]
+    assert not missing, f"{name}: deps miss files the stage imports: {missing}"
+
+
+def _sections_read(module: str) -> set[str]:
+    """Params sections a stage loads: the string literals passed to load_section(path, NAME, ...)
+    anywhere in the stage's import closure."""
+    found = set()
+    for m in import_closure(module):
+        for node in ast.walk(ast.parse(module_file(m).read_text())):
+            if (isinstance(node, ast.Call) and getattr(node.func, "id", getattr(node.func, "attr", ""))
+                    == "load_section" and len(node.args) >= 2 and isinstance(node.args[1], ast.Constant)):
+                found.add(node.args[1].value)
+    return found
+
+
+@pytest.mark.parametrize("name", sorted(STAGES))
+def test_params_cover_every_section_the_stage_reads(name):
+    """A section the stage reads but dvc.yaml does not declare would not rerun it when edited
+    (sample_on_generator read `sim`, evaluate `sampler`, undeclared)."""
+    declared = {p.split(".")[0] for p in STAGES[name].get("params", [])}
+    partial = sorted(p for p in STAGES[name].get("params", []) if "." in p and p.split(".")[0] != "data")
+    read = _sections_read(_stage_module(STAGES[name]))
+    assert read, f"{name}: found no load_section call (the scan is broken)"
+    assert read <= declared, f"{name}: reads params sections {sorted(read - declared)} it does not declare"
+    assert not [p for p in partial if p.split(".")[0] in read], (
+        f"{name}: declares only part of sections it loads whole: {partial}"
+    )
+
+
+def test_closure_scan_finds_known_imports():
+    """The scan itself: label runs the simulator and the sampler; evaluate runs the generator."""
+    label = closure_files("stages.label")
+    assert Path("src/opengraspgen/sim/shake.py") in label and Path("src/opengraspgen/sampler.py") in label
+    assert Path("src/opengraspgen/model/generator.py") in closure_files("stages.evaluate")
+    assert Path("src/opengraspgen/model/generator.py") not in label

@@ -22,7 +22,7 @@ from opengraspgen.interop.graspgen import (
     write_graspgen_object,
 )
 from opengraspgen.objects.build import load_object_mesh
-from opengraspgen.objects.manifest import read_manifest
+from opengraspgen.objects.manifest import read_manifest, to_source_frame
 from opengraspgen.shards import MOTION_COLUMNS, list_shards, poses_of, read_shard
 
 REF = Path(__file__).resolve().parents[2] / "shared/reference/acronym"
@@ -65,7 +65,12 @@ def test_acronym_import_keeps_the_file_exactly(mug):
         mass, scale, density = (float(f[k][()]) for k in ("object/mass", "object/scale", "object/density"))
         com = f["object/com"][()]
     assert table.num_rows == 2000
-    assert np.array_equal(bits(poses_of(table)), bits(T))
+    # The mesh is recentred (ACRONYM's sit away from their origin): rotations are kept bit for bit,
+    # translations move by the record's origin and map back to the file's frame.
+    poses = poses_of(table)
+    assert np.array_equal(bits(poses[:, :3, :3]), bits(T[:, :3, :3]))
+    assert np.linalg.norm(ok.origin) > 0.001
+    assert np.allclose(to_source_frame(ok, poses), T, rtol=0, atol=1e-12)
     assert np.array_equal(table.column("label").to_numpy(zero_copy_only=False), held)
     assert set(table.column("outcome").to_numpy()) == {0, 1}
     for c in MOTION_COLUMNS:
@@ -77,7 +82,7 @@ def test_acronym_import_keeps_the_file_exactly(mug):
     assert meta.sim_params_hash == "imported:acronym"
     assert ok.source == "acronym" and ok.name == "Mug"
     assert ok.mass == mass and ok.scale == scale and ok.density == density
-    assert np.array_equal(ok.com, com)
+    assert np.allclose(np.asarray(ok.com) + ok.origin, com, rtol=0, atol=1e-12)
     assert ok.split in ("train", "test")
     mesh = load_object_mesh(root / "objects", ok)  # watertight, volume matches the manifest
     assert 0.07 < mesh.extents.min() and mesh.extents.max() < 0.11  # metres: the scale was applied
@@ -183,7 +188,7 @@ def test_exports_are_deterministic(mug, tmp_path):
     for out in ("a", "b"):
         shards_to_graspgen(root / "shards", root / "objects", tmp_path / out)
     files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
-    assert len(files) == 4  # one grasp JSON, the uuid map, train.txt, valid.txt
+    assert len(files) == 5  # the owner marker, one grasp JSON, the uuid map, train.txt, valid.txt
     for rel in files:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
 

@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from typer.testing import CliRunner
@@ -20,10 +21,11 @@ from typer.testing import CliRunner
 from opengraspgen.config import load_section
 from opengraspgen.decompose import DecomposeParams, run_decompose
 from opengraspgen.grippers import GripperParams
+from opengraspgen.io import OWNER_FILE
 from opengraspgen.label import LabelParams, run_label
 from opengraspgen.objects.build import ObjectsParams, build_objects
 from opengraspgen.sampler import SamplerParams
-from opengraspgen.shards import ShardError, list_shards, read_shards
+from opengraspgen.shards import ShardError, list_shards, poses_of, read_shards
 from opengraspgen.sim import SimParams
 from opengraspgen.smoke import deep_merge
 
@@ -108,7 +110,7 @@ def test_resume_after_corruption_and_deletion(workspace, reference):
     _, timings = _run(workspace, work)
     assert timings["objects_resumed"] == 2 and timings["objects_run"] == 2
     assert _bytes(work) == _bytes(out)
-    assert sorted(p.name for p in work.iterdir()) == sorted(_bytes(out))
+    assert sorted(p.name for p in work.iterdir()) == sorted([OWNER_FILE, *_bytes(out)])
 
 
 def test_resume_after_sigkill_equals_uninterrupted_run(workspace, reference):
@@ -199,3 +201,90 @@ def test_corrupt_shard_named_on_read(reference, tmp_path):
     victim.write_bytes(list_shards(out)[0].read_bytes()[:-20])
     with pytest.raises(ShardError, match=victim.name):
         read_shards(tmp_path)
+
+
+def test_a_mesh_anywhere_in_its_file_gets_the_same_labels(tmp_path):
+    """CAD and scan files put objects far from their origin (ACRONYM's meshes sit metres away).
+    Before recentring, a 5 cm box held 48/48 at the origin, 31/48 at 1 m and 0/48 at 10 m."""
+    import trimesh
+
+    from opengraspgen.objects.build import ply_bytes
+    from opengraspgen.objects.manifest import read_manifest, to_source_frame
+
+    params = deep_merge(yaml.safe_load((ROOT / "params.yaml").read_text()), {
+        **OVERRIDES, "sampler": {"n_grasps": 48},
+        "objects": {"procedural": {"families": [], "count": 0}, "ycb": {"enabled": False}, "workers": 1},
+    })
+    box = trimesh.creation.box((0.05, 0.05, 0.05))
+    labels, poses = {}, {}
+    for d in (0.0, 1.0, 10.0, 100.0):
+        ws = tmp_path / f"at{d:g}"
+        (ws / "in").mkdir(parents=True)
+        (ws / "in" / "box.ply").write_bytes(ply_bytes(box.vertices + (d, -d / 2, d / 3), box.faces))
+        params["objects"]["folder"] = {"path": str(ws / "in"), "scale": 1.0}
+        (ws / "params.yaml").write_text(yaml.safe_dump(params))
+        p = ws / "params.yaml"
+        gripper = load_section(p, "gripper", GripperParams).load()
+        build_objects(load_section(p, "objects", ObjectsParams), gripper, ws / "objects")
+        run_decompose(ws / "objects", ws / "parts", ws / "cache", load_section(p, "decompose", DecomposeParams))
+        _run(ws, ws / "shards", splits=("train", "test"))
+        (rec,) = read_manifest(ws / "objects")
+        assert rec.origin == pytest.approx((d, -d / 2, d / 3), abs=1e-12)
+        table, _ = read_shards(ws / "shards")
+        labels[d] = table.column("outcome").to_numpy()
+        poses[d] = poses_of(table)
+        # grasps handed back to a user are in the file's frame: on the box wherever it is
+        centre = to_source_frame(rec, poses[d])[:, :3, 3].mean(axis=0)
+        assert np.linalg.norm(centre - (d, -d / 2, d / 3)) < 0.05
+    assert (labels[0.0] == 0).mean() > 0.5, "the box should mostly be held"
+    for d in (1.0, 10.0, 100.0):
+        assert np.array_equal(labels[d], labels[0.0]), f"labels at {d} m differ from those at the origin"
+        assert np.array_equal(poses[d], poses[0.0])
+
+
+def _slow_label_cmd(workspace, tmp_path):
+    """`stages.label` with 2 workers and enough grasps per object to be caught mid-run."""
+    params = yaml.safe_load((workspace / "params.yaml").read_text())
+    params["sampler"]["n_grasps"] = 400
+    params["label"]["workers"] = 2
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    out = tmp_path / "shards"
+    cmd = [sys.executable, "-m", "stages.label", "--params", str(tmp_path / "params.yaml"),
+           "--objects", str(workspace / "objects"), "--parts", str(workspace / "parts"), "--out", str(out),
+           "--report", str(tmp_path / "report.json"), "--timings", str(tmp_path / "t.json")]
+    return cmd, out
+
+
+def _wait_for_workers(proc, n=2, timeout=60):
+    import psutil
+
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        kids = psutil.Process(proc.pid).children(recursive=True)
+        if sum("spawn_main" in " ".join(k.cmdline()) for k in kids) >= n:
+            return kids
+        time.sleep(0.05)
+    raise AssertionError("the label pool never started")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_interrupt_stops_promptly_and_leaves_no_processes(workspace, tmp_path, sig):
+    """Ctrl-C (SIGINT to the main process only) stops at once, says what was kept, exits 130;
+    a SIGKILL of the main process takes its pool processes with it."""
+    import psutil
+
+    cmd, out = _slow_label_cmd(workspace, tmp_path)
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    kids = _wait_for_workers(proc)
+    t0 = time.time()
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=30)
+    gone, alive = psutil.wait_procs(kids, timeout=10)
+    assert not alive, f"pool processes left behind: {alive}"
+    if sig == signal.SIGINT:
+        assert time.time() - t0 < 10, "Ctrl-C waited for the queued objects"
+        assert proc.returncode == 130, err
+        assert "interrupted" in err and "kept" in err and "run the stage again" in err
+        assert len(list(out.glob("*.parquet"))) < 4, "the run finished before it could be interrupted"
+    else:
+        assert proc.returncode == -signal.SIGKILL

@@ -192,7 +192,7 @@ def test_bad_meshes_are_rejected_with_their_reason_and_good_ones_pass(tmp_path):
     # The open top is closed flat, so the volume is the whole (24-sided) cylinder's; the
     # overlapping cubes count their shared part once.
     cyl = trimesh.creation.cylinder(0.02, 0.1, sections=24)
-    assert records["folder-open_top"].volume == pytest.approx(cyl.volume, rel=1e-9)
+    assert records["folder-open_top"].volume == pytest.approx(cyl.volume, rel=1e-6)  # 1 nm recentring grid
     # (STL stores float32, hence rel=1e-6.)
     assert records["folder-overlapping"].volume == pytest.approx(0.05 * 0.05 * 0.08, rel=1e-6)
     assert records["folder-with_speck"].volume == pytest.approx(0.05**3, rel=1e-6)
@@ -287,7 +287,7 @@ def test_two_builds_are_byte_identical_serial_or_pooled(tmp_path):
     build_objects(make_params(**over), FRANKA, tmp_path / "b")
     build_objects(make_params(**over, workers=2), FRANKA, tmp_path / "c")
     a = _tree_bytes(tmp_path / "a")
-    assert len(a) == 1 + 8  # manifest + 6 procedural + banana + cube
+    assert len(a) == 2 + 8  # owner marker + manifest + 6 procedural + banana + cube
     assert a == _tree_bytes(tmp_path / "b") == _tree_bytes(tmp_path / "c")
     records = read_manifest(tmp_path / "a")
     assert {r.split for r in records} == {"train", "test"}

@@ -39,9 +39,9 @@ from opengraspgen.parts import (
     parts_to_bytes,
     read_parts,
 )
+from opengraspgen.provenance import DECOMPOSE_LIBRARIES, library_versions, provenance
 
 REPORT_VERSION = 1
-CACHE_VERSION = 1  # bump when the cached content for the same key would change
 Method = Literal["coacd", "coacd_coarse", "convex_hull"]
 METHODS: tuple[Method, ...] = ("coacd", "coacd_coarse", "convex_hull")
 QUALITY_KEYS = (
@@ -322,8 +322,11 @@ def load_mesh(path: str | Path) -> trimesh.Trimesh:
 
 
 def cache_key(mesh_sha256: str, params: DecomposeParams) -> str:
-    """The mesh bytes + every parameter that can change the stored parts or their metrics."""
-    return f"{mesh_sha256[:32]}-{stable_hash([params.result_hash(), CACHE_VERSION])}"
+    """The mesh bytes + every parameter that can change the stored parts or their metrics + the
+    code of this module's import closure + the versions of CoACD, trimesh and numpy (a cache hit
+    must give what a fresh run would)."""
+    code = provenance("opengraspgen.decompose", DECOMPOSE_LIBRARIES)
+    return f"{mesh_sha256[:32]}-{stable_hash([params.result_hash(), code])}"
 
 
 @dataclass(frozen=True)
@@ -398,7 +401,7 @@ def run_decompose(
     tasks = [
         DecomposeTask(r.id, str(objects_dir / r.file), str(cache_dir), params) for r in records
     ]
-    out = reset_dir(out_dir)
+    out = reset_dir(out_dir, "decompose", ("report.json", f"{PARTS_DIRNAME}/*.npz"))
     parts_dir = out / PARTS_DIRNAME
     parts_dir.mkdir()
     t0 = time.perf_counter()
@@ -435,6 +438,7 @@ def _report(results: list[DecomposeResult], params: DecomposeParams) -> dict[str
     return {
         "schema_version": REPORT_VERSION,
         "params_hash": params.result_hash(),
+        "libraries": library_versions(DECOMPOSE_LIBRARIES),
         "objects": [r.entry for r in results],
         "summary": {
             "n_objects": len(results),

@@ -71,6 +71,10 @@ class EvaluateParams:
     device: str  # cpu | cuda | auto
     cloud_filter: CloudFilterParams  # the deploy-time filter behind the filtered/... keys
 
+    def validate(self) -> None:
+        if self.workers < 0:
+            raise ValueError(f"workers must be >= 0 (0 = all cores), got {self.workers}")
+
 
 def _units(test_ids: list[str], sim_dir: Path) -> list[tuple[str, str, slice, np.ndarray, np.ndarray]]:
     """(object id, cloud kind, rows, poses, success) per evaluation unit, from the simulated shards."""

@@ -7,7 +7,11 @@ write each result to its own file (or sort afterwards): artefacts never depend o
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
+import os
+import signal
+import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Callable, Iterable, Iterator, Literal
 
@@ -21,16 +25,54 @@ def resolve_workers(workers: int) -> int:
     return max(1, mp.cpu_count() if workers == 0 else workers)
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during a stage, with a message saying what was kept (the CLIs print it, exit 130)."""
+
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _worker_init(parent_pid: int) -> None:
+    """In each pool process: die with the parent (a SIGKILL of the stage leaves no orphans behind,
+    Linux only) and leave Ctrl-C to the parent, which stops the pool itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent_pid:  # the parent died while this process was starting up
+        os._exit(1)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and end the running workers now (their objects are redone on
+    the next run: every output is written atomically, so nothing half-written is kept)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(timeout=5)
+
+
 def _local(fn: Callable, tasks: list, workers: int) -> Iterator[tuple[Any, Any]]:
     if workers == 1:  # in-process: easiest to debug, and what 'per core' benchmarks measure
         for t in tasks:
             yield t, fn(t)
         return
     # spawn: MuJoCo, embree and CoACD hold native threads; forking them is not safe.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_worker_init,
+                               initargs=(os.getpid(),))
+    try:
         futures = {pool.submit(fn, t): t for t in tasks}
         for f in as_completed(futures):
             yield futures[f], f.result()
+    except BaseException:  # Ctrl-C, an error, or the caller stopped iterating: stop at once
+        _stop(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _ray(fn: Callable, tasks: list, workers: int, ray_address: str | None) -> Iterator[tuple[Any, Any]]:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import contextlib
+import fnmatch
 import hashlib
 import json
 import math
 import os
-import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Iterator
@@ -46,13 +46,75 @@ def write_bytes(path: str | Path, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
-def reset_dir(path: str | Path) -> Path:
-    """Empty (or create) a stage's output folder: each stage owns and rewrites its folder."""
+OWNER_FILE = ".opengraspgen-owner"  # in a stage's output folder: the name of the stage that owns it
+
+
+class OutputDirError(ValueError):
+    """An output folder holds something its stage did not write (or is not a folder)."""
+
+
+def _is_temp(rel: str) -> bool:
+    name = rel.rsplit("/", 1)[-1]
+    return name.startswith(".") and name.endswith(".tmp")  # atomic_path's leftovers
+
+
+def claim_dir(path: str | Path, stage: str, owns: tuple[str, ...]) -> Path:
+    """Make `path` the output folder of `stage`, refusing anything it could lose.
+
+    `owns` are the globs (relative, POSIX, fnmatch) of every file the stage writes there. The
+    folder is created if missing and marked with OWNER_FILE. An existing folder is accepted only
+    if every file in it is one the stage writes (its own temp files included) and it is not
+    marked as another stage's; otherwise OutputDirError names the first foreign entry and nothing
+    is touched. So `--out .` or a folder of a user's files is refused, never emptied."""
     p = Path(path)
-    if p.exists():
-        shutil.rmtree(p)
-    p.mkdir(parents=True)
+    if p.exists() and not p.is_dir():
+        raise OutputDirError(f"{p}: is a file, expected an output folder")
+    if p.is_dir():
+        marker = p / OWNER_FILE
+        if marker.is_file() and marker.read_text().strip() != stage:
+            raise OutputDirError(
+                f"{p}: belongs to the stage {marker.read_text().strip()!r}, not {stage!r}; choose another folder"
+            )
+        dirs = {d for g in owns for d in _parents(g)}
+        for root, subdirs, files in os.walk(p):
+            rel_root = Path(root).relative_to(p).as_posix()
+            for name in sorted(subdirs):
+                rel = name if rel_root == "." else f"{rel_root}/{name}"
+                if rel not in dirs:
+                    raise OutputDirError(f"{p}: holds {rel}/, which the {stage} stage does not write; "
+                                         "move it away or choose another folder (nothing was deleted)")
+            for name in sorted(files):
+                rel = name if rel_root == "." else f"{rel_root}/{name}"
+                if rel != OWNER_FILE and not _is_temp(rel) and not any(fnmatch.fnmatchcase(rel, g) for g in owns):
+                    raise OutputDirError(f"{p}: holds {rel}, which the {stage} stage does not write; "
+                                         "move it away or choose another folder (nothing was deleted)")
+    p.mkdir(parents=True, exist_ok=True)
+    if not (p / OWNER_FILE).is_file():
+        write_text(p / OWNER_FILE, stage + "\n")
     return p
+
+
+def _parents(glob: str) -> list[str]:
+    parts = glob.split("/")[:-1]
+    return ["/".join(parts[: i + 1]) for i in range(len(parts))]
+
+
+def reset_dir(path: str | Path, stage: str, owns: tuple[str, ...]) -> Path:
+    """Claim `path` for `stage` (see claim_dir) and delete the files it wrote there before, so the
+    stage rewrites its folder whole; nothing else is ever deleted."""
+    p = claim_dir(path, stage, owns)
+    for f in sorted(p.rglob("*"), reverse=True):  # files first, then emptied folders
+        rel = f.relative_to(p).as_posix()
+        if f.is_file() and rel != OWNER_FILE:
+            f.unlink()
+        elif f.is_dir() and not any(f.iterdir()):
+            f.rmdir()
+    return p
+
+
+def write_text(path: str | Path, text: str) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
 
 
 def derive_seed(base_seed: int, *keys: object) -> int:

@@ -2,9 +2,11 @@
 parallel jaw, the analytic seal test for a suction cup), write one Parquet shard per object.
 
 Resumable by construction: every shard carries a `resume_key` (hash of the object's mesh and
-parts, the gripper, the sampler and simulator parameters and the seed). On start, shards whose
-key matches are kept, everything else in the folder is removed, and only the missing objects are
-labelled. Each shard is deterministic, so an interrupted-then-resumed run ends byte-identical to
+parts, the gripper, the sampler and simulator parameters, the seed, the code of this module's
+import closure and the versions of the libraries that shape labels). On start, shards whose key
+matches and whose rows pass their checksum are kept; stale or damaged shards of ours are
+relabelled, and only the missing objects are labelled. The folder is the stage's own (see
+`opengraspgen.io.OutputDir`): a file there that the stage did not write stops the run, untouched. Each shard is deterministic, so an interrupted-then-resumed run ends byte-identical to
 an uninterrupted one.
 """
 
@@ -18,18 +20,19 @@ from typing import Literal
 
 import numpy as np
 
-from opengraspgen import __version__
 from opengraspgen.config import stable_hash
 from opengraspgen.decompose import load_parts
-from opengraspgen.executors import run_tasks
+from opengraspgen.executors import Interrupted, run_tasks
 from opengraspgen.grippers import GripperDescription
-from opengraspgen.io import derive_seed, file_sha256
+from opengraspgen.io import OWNER_FILE, claim_dir, derive_seed, file_sha256
 from opengraspgen.objects.build import load_object_mesh
-from opengraspgen.objects.manifest import ObjectRecord, read_manifest
+from opengraspgen.objects.manifest import SPLITS, ObjectRecord, read_manifest
 from opengraspgen.outcomes import OUTCOME_NAMES, Outcome
+from opengraspgen.provenance import LABEL_LIBRARIES, code_digest, library_versions
 from opengraspgen.sampler import SamplerParams, sample_grasps
 from opengraspgen.shards import (
     MOTION_COLUMNS,
+    SHARD_FILES,
     SHARD_SUFFIX,
     ShardError,
     ShardMeta,
@@ -53,6 +56,14 @@ class LabelParams:
     workers: int  # processes (local) or Ray tasks in flight; 0 = all cores
     ray_address: str  # "" = start a private local Ray instance; else e.g. "auto" or "ray://host:10001"
     splits: tuple[str, ...]  # which object splits to label, e.g. ["train", "test"]
+
+    def validate(self) -> None:
+        if self.workers < 0:
+            raise ValueError(f"workers must be >= 0 (0 = all cores), got {self.workers}")
+        unknown = sorted(set(self.splits) - set(SPLITS))
+        if unknown or not self.splits:
+            raise ValueError(f"splits: unknown split {unknown[0]!r} (known: {list(SPLITS)})" if unknown
+                             else f"splits: empty; name at least one of {list(SPLITS)}")
 
 
 @dataclass(frozen=True)
@@ -180,6 +191,7 @@ def plan_tasks(
 ) -> tuple[list[LabelTask], list[str], dict[str, str]]:
     """Tasks still to run, ids already done, and objects skipped with the reason."""
     simhash = sim_params_hash(gripper, sim)
+    claim_dir(out_dir, "label", SHARD_FILES)  # before anything is deleted: a foreign file stops the run
     records = [r for r in read_manifest(objects_dir) if r.ok and r.split in params.splits]
     skipped: dict[str, str] = {}
     tasks, done, keep = [], [], set()
@@ -199,7 +211,8 @@ def plan_tasks(
                 "sampler": sampler,
                 "sim": simhash,
                 "seed": seed,
-                "code": __version__,
+                "code": code_digest("opengraspgen.label"),
+                "libraries": library_versions(LABEL_LIBRARIES),
             }
         )
         meta = ShardMeta(gripper.name, simhash, extra=(("resume_key", key), ("seed", str(seed))))
@@ -208,6 +221,7 @@ def plan_tasks(
         if path.exists():
             try:
                 if read_shard_meta(path).get("resume_key") == key:
+                    read_shard(path)  # the rows too: a shard overwritten mid-file is relabelled
                     done.append(rec.id)
                     continue
             except ShardError:
@@ -215,10 +229,11 @@ def plan_tasks(
         tasks.append(
             LabelTask(rec, str(objects_dir), str(parts_dir), str(path), gripper, sampler, sim, seed, meta)
         )
-    # The stage owns the folder: drop stale shards (objects gone, params changed) and temp files.
+    # The stage owns the folder (claim_dir checked that it holds only shards and our temp files):
+    # drop stale shards (objects gone, inputs or code changed) and temp files.
     redo = {Path(t.out_path).name for t in tasks}
     for p in sorted(out_dir.iterdir()):
-        if p.name not in keep or not p.name.endswith(SHARD_SUFFIX) or p.name in redo:
+        if p.name != OWNER_FILE and (p.name not in keep or p.name in redo):
             p.unlink()
     return tasks, done, skipped
 
@@ -262,10 +277,16 @@ def run_label(
     out_dir.mkdir(parents=True, exist_ok=True)
     tasks, done, skipped = plan_tasks(objects_dir, parts_dir, out_dir, gripper, sampler, sim, params)
     results: dict[str, LabelResult] = {}
-    for task, res in run_tasks(
-        label_object, tasks, params.executor, params.workers, "label", params.ray_address or None, progress
-    ):
-        results[task.record.id] = res
+    try:
+        for task, res in run_tasks(
+            label_object, tasks, params.executor, params.workers, "label", params.ray_address or None, progress
+        ):
+            results[task.record.id] = res
+    except KeyboardInterrupt:
+        kept = len(done) + sum(not r.error for r in results.values())
+        total = len(done) + len(tasks)
+        raise Interrupted(f"label: interrupted; {kept} of {total} objects have their shard in {out_dir} "
+                          f"(kept), {total - kept} left: run the stage again to resume") from None
     errors = {k: r.error for k, r in results.items() if r.error}
     report = {
         "sim_params_hash": sim_params_hash(gripper, sim),

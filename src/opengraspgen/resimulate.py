@@ -21,17 +21,18 @@ from pathlib import Path
 
 import numpy as np
 
-from opengraspgen import __version__
 from opengraspgen.config import stable_hash
 from opengraspgen.decompose import load_parts
-from opengraspgen.executors import run_tasks
+from opengraspgen.executors import Interrupted, run_tasks
 from opengraspgen.gripper_geometry import MeshGeometry
 from opengraspgen.grippers import GripperDescription
-from opengraspgen.io import file_sha256
+from opengraspgen.io import OWNER_FILE, claim_dir, file_sha256
 from opengraspgen.label import simulate_poses
 from opengraspgen.objects.build import load_object_mesh
 from opengraspgen.objects.manifest import ObjectRecord, read_manifest
+from opengraspgen.provenance import LABEL_LIBRARIES, code_digest, library_versions
 from opengraspgen.shards import (
+    SHARD_FILES,
     SHARD_SUFFIX,
     ShardError,
     ShardMeta,
@@ -124,13 +125,15 @@ def plan(
     sim: SimParams, spacing: float,
 ) -> tuple[list[ResimTask], list[str]]:
     simhash = sim_params_hash(gripper, sim)
+    claim_dir(out_dir, "resimulate", SHARD_FILES)  # a foreign file stops the run, untouched
     records = {r.id: r for r in read_manifest(objects_dir) if r.ok}
     tasks, done, keep = [], [], set()
     for path in list_shards(in_dir):
         oid = path.name[: -len(SHARD_SUFFIX)]
         if oid not in records:
             raise ShardError(f"{path}: object {oid!r} is not in the objects manifest {objects_dir}")
-        key = stable_hash({"in": file_sha256(path), "sim": simhash, "spacing": spacing, "code": __version__})
+        key = stable_hash({"in": file_sha256(path), "sim": simhash, "spacing": spacing,
+                           "code": code_digest("opengraspgen.resimulate"), "libraries": library_versions(LABEL_LIBRARIES)})
         out = out_dir / path.name
         keep.add(out.name)
         src_meta = read_shard_meta(path)
@@ -139,6 +142,7 @@ def plan(
         if out.exists():
             try:
                 if read_shard_meta(out).get("resume_key") == key:
+                    read_shard(out)  # rows checked too: a damaged shard is resimulated
                     done.append(oid)
                     continue
             except ShardError:
@@ -147,7 +151,7 @@ def plan(
                                spacing, meta))
     redo = {Path(t.out_path).name for t in tasks}
     for p in sorted(out_dir.iterdir()):
-        if p.name not in keep or p.name in redo:
+        if p.name != OWNER_FILE and (p.name not in keep or p.name in redo):
             p.unlink()
     return tasks, done
 
@@ -161,7 +165,15 @@ def run_resimulate(
     offline_hash = check_same_simulator(gripper, sim, offline_dir) if offline_dir is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
     tasks, done = plan(in_dir, out_dir, objects_dir, parts_dir, gripper, sim, spacing)
-    results = {t.record.id: r for t, r in run_tasks(resimulate_object, tasks, "local", workers, desc, None, progress)}
+    results: dict[str, ResimResult] = {}
+    try:
+        for t, r in run_tasks(resimulate_object, tasks, "local", workers, desc, None, progress):
+            results[t.record.id] = r
+    except KeyboardInterrupt:
+        kept = len(done) + sum(not r.error for r in results.values())
+        total = len(done) + len(tasks)
+        raise Interrupted(f"{desc}: interrupted; {kept} of {total} objects have their shard in {out_dir} "
+                          f"(kept), {total - kept} left: run the stage again to resume") from None
     errors = {k: r.error for k, r in sorted(results.items()) if r.error}
     n_pos = n = 0
     for p in list_shards(out_dir):
@@ -190,3 +202,7 @@ class ResimulateParams:
     """`resimulate:` section of params.yaml (the simulator itself is the shared `sim:` section)."""
 
     workers: int  # simulation processes; 0 = all cores
+
+    def validate(self) -> None:
+        if self.workers < 0:
+            raise ValueError(f"workers must be >= 0 (0 = all cores), got {self.workers}")

@@ -20,17 +20,20 @@ from tqdm import tqdm
 
 from opengraspgen.distributed import resolve_device
 from opengraspgen.grippers import GripperDescription
-from opengraspgen.io import derive_seed, file_sha256
+from opengraspgen.io import derive_seed, file_sha256, reset_dir
 from opengraspgen.model.checkpoint import WEIGHTS, load_generator
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.model.state import poses_to_state
 from opengraspgen.objects.build import load_object_mesh
 from opengraspgen.objects.manifest import ObjectRecord
 from opengraspgen.pointcloud import CloudParams, NotVisibleError
+from opengraspgen.provenance import MODEL_LIBRARIES
 from opengraspgen.shards import (
     MOTION_COLUMNS,
     NOT_SIMULATED,
+    SHARD_FILES,
     ShardMeta,
+    libraries_json,
     make_table,
     shard_name,
     write_shard,
@@ -124,9 +127,7 @@ def run_sampling(
     if cfg["gripper"] != gripper.name:
         raise ValueError(f"{generator_dir}: generator trained for gripper {cfg['gripper']!r}, params say {gripper.name!r}")
     meta_common = (("generator", file_sha256(Path(generator_dir) / WEIGHTS)), ("seed", str(p.seed)))
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for old in out_dir.iterdir():
-        old.unlink()
+    reset_dir(out_dir, "sample_on_generator", SHARD_FILES)
     report = {"n_objects": 0, "n_grasps": 0, "objects_without_partial_view": []}
     for rec in tqdm(records, desc="sample generator", disable=not progress, unit="obj"):
         mesh = load_object_mesh(objects_dir, rec)
@@ -136,7 +137,8 @@ def run_sampling(
         )
         if len(layout) < len(p.cloud_kinds):
             report["objects_without_partial_view"].append(rec.id)
-        meta = ShardMeta(gripper.name, sim_params_hash(gripper, sim), extra=(*meta_common, ("clouds", ";".join(layout))))
+        meta = ShardMeta(gripper.name, sim_params_hash(gripper, sim), extra=(*meta_common, ("clouds", ";".join(layout))),
+                         libraries=libraries_json(MODEL_LIBRARIES))
         write_shard(out_dir / shard_name(rec.id), unsimulated_table(rec.id, poses, scores), meta)
         report["n_objects"] += 1
         report["n_grasps"] += len(poses)

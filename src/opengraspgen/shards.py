@@ -17,15 +17,19 @@ A shard holds the grasps of ONE object. Columns (see `SCHEMA`):
 | score | float32 (nullable) | generator/discriminator score where there is one |
 
 File metadata (Parquet key-value): `opengraspgen.schema_version`, `gripper`, `sim_params_hash`,
-`code_version`, `outcome_names` (JSON), `pose_layout`, plus any `extra` keys a stage adds (e.g.
-the sampler-params hash used for resuming). Files are written atomically and deterministically
+`code_version`, `libraries` (JSON: the versions of the libraries that shape the rows, see
+`opengraspgen.provenance`), `outcome_names` (JSON), `pose_layout`, `rows_sha256` (a checksum of
+the rows, verified at every read: a shard overwritten mid-file with its footer intact is refused,
+not kept), plus any `extra` keys a stage adds (e.g. the resume key). Files are written atomically and deterministically
 (same rows + metadata => same bytes). Readable without this package by pandas, polars and DuckDB.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -35,9 +39,11 @@ import pyarrow.parquet as pq
 from opengraspgen import __version__
 from opengraspgen.io import atomic_path
 from opengraspgen.outcomes import OUTCOME_NAMES
+from opengraspgen.provenance import LABEL_LIBRARIES, library_versions
 
-SCHEMA_VERSION = "1"
+SCHEMA_VERSION = "2"  # 2: libraries + rows_sha256 in the metadata
 SHARD_SUFFIX = ".parquet"
+SHARD_FILES = ("*" + SHARD_SUFFIX,)  # what a shard-writing stage owns in its folder (opengraspgen.io.claim_dir)
 SOURCES = ("offline", "on_generator", "imported")
 POSE_LAYOUT = "4x4 row-major: gripper base frame in the object mesh frame (metres)"
 
@@ -85,12 +91,19 @@ def list_shards(folder: str | Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.suffix == SHARD_SUFFIX and not p.name.startswith("."))
 
 
+def libraries_json(names: tuple[str, ...] = LABEL_LIBRARIES) -> str:
+    """The `libraries` metadata value: the versions that shaped the rows (default: labelling's)."""
+    return json.dumps(library_versions(names), sort_keys=True)
+
+
 @dataclass(frozen=True)
 class ShardMeta:
     gripper: str
     sim_params_hash: str
     code_version: str = __version__
     extra: tuple[tuple[str, str], ...] = ()  # stage-specific keys, e.g. ("sampler_hash", "...")
+    libraries: str = field(default_factory=libraries_json)  # JSON {distribution: version}
+    rows_sha256: str = ""  # filled in by write_shard; checked by read_shard
 
     def to_kv(self) -> dict[bytes, bytes]:
         kv = {
@@ -98,8 +111,10 @@ class ShardMeta:
             "gripper": self.gripper,
             "sim_params_hash": self.sim_params_hash,
             "code_version": self.code_version,
+            "libraries": self.libraries,
             "outcome_names": json.dumps(OUTCOME_NAMES, sort_keys=True),
             "pose_layout": POSE_LAYOUT,
+            "rows_sha256": self.rows_sha256,
         }
         for k, v in sorted(self.extra):
             kv[k] = v
@@ -110,12 +125,16 @@ class ShardMeta:
         d = {k.decode()[len(_META_PREFIX):]: v.decode() for k, v in kv.items() if k.startswith(_META_PREFIX.encode())}
         if d.get("schema_version") != SCHEMA_VERSION:
             raise ShardError(f"{where}: shard schema version {d.get('schema_version')!r}, expected {SCHEMA_VERSION!r}")
-        fixed = {"schema_version", "gripper", "sim_params_hash", "code_version", "outcome_names", "pose_layout"}
-        missing = sorted({"gripper", "sim_params_hash", "code_version"} - set(d))
+        fixed = {"schema_version", "gripper", "sim_params_hash", "code_version", "outcome_names", "pose_layout",
+                 "libraries", "rows_sha256"}
+        missing = sorted({"gripper", "sim_params_hash", "code_version", "libraries", "rows_sha256"} - set(d))
         if missing:
             raise ShardError(f"{where}: shard metadata lacks {missing}")
         extra = tuple(sorted((k, v) for k, v in d.items() if k not in fixed))
-        return cls(d["gripper"], d["sim_params_hash"], d["code_version"], extra)
+        return cls(d["gripper"], d["sim_params_hash"], d["code_version"], extra, d["libraries"], d["rows_sha256"])
+
+    def library_versions(self) -> dict[str, str]:
+        return json.loads(self.libraries)
 
     def get(self, key: str, default: str | None = None) -> str | None:
         return dict(self.extra).get(key, default)
@@ -158,11 +177,30 @@ def make_table(
     return pa.table(cols, schema=SCHEMA)
 
 
+def rows_digest(table: pa.Table) -> str:
+    """sha256 of a shard table's values, column by column in schema order (independent of how
+    the table is chunked, so the written and the read-back table give the same digest)."""
+    h = hashlib.sha256()
+    for name in SCHEMA.names:
+        col = table.column(name).combine_chunks()
+        h.update(name.encode() + b"\0")
+        if name == "pose":
+            h.update(np.ascontiguousarray(col.flatten().to_numpy(), "<f8").tobytes())
+        elif pa.types.is_string(col.type):
+            h.update("\0".join(col.to_pylist()).encode())
+        else:
+            h.update(col.is_null().to_numpy(zero_copy_only=False).tobytes())
+            filled = col.fill_null(0) if col.null_count else col
+            h.update(np.ascontiguousarray(filled.to_numpy(zero_copy_only=False)).tobytes())
+    return h.hexdigest()
+
+
 def write_shard(path: str | Path, table: pa.Table, meta: ShardMeta) -> Path:
     """Validate and write one shard atomically and deterministically."""
     path = Path(path)
     if not table.schema.equals(SCHEMA):
         raise ShardError(f"{path}: table schema does not match the shard schema")
+    meta = dataclasses.replace(meta, rows_sha256=rows_digest(table))
     table = table.replace_schema_metadata(meta.to_kv())
     with atomic_path(path) as tmp:
         # Fixed writer options: same rows => same bytes (no timestamps in Parquet files).
@@ -197,6 +235,8 @@ def read_shard(path: str | Path) -> tuple[pa.Table, ShardMeta]:
         raise ShardError(f"{path}: outcome codes outside {NOT_SIMULATED}..{len(OUTCOME_NAMES) - 1}")
     if not np.array_equal(table.column("label").to_numpy(zero_copy_only=False), outcome == 0):
         raise ShardError(f"{path}: label column disagrees with outcome == held")
+    if rows_digest(table) != meta.rows_sha256:
+        raise ShardError(f"{path}: rows do not match the checksum in the file's metadata (overwritten or corrupt)")
     return table, meta
 
 

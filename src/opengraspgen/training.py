@@ -10,6 +10,7 @@ import torch
 from opengraspgen import distributed as ddp
 from opengraspgen.model.checkpoint import save_checkpoint
 from opengraspgen.plots import write_csv
+from opengraspgen.provenance import MODEL_LIBRARIES, library_versions
 
 
 def cosine_lr(step: int, lr: float, steps: int, warmup_steps: int, final_fraction: float) -> float:
@@ -58,6 +59,7 @@ def finish(d, out_dir, kind: str, model, model_config, info: dict, plots_dir, lo
     """End of a training stage: rank 0 writes the checkpoint and the curves; every rank waits and
     leaves the process group. Returns whether this rank reports (rank 0)."""
     if d.main:
+        info = {**info, "libraries": library_versions(MODEL_LIBRARIES)}  # what trained these weights
         save_checkpoint(out_dir, kind, model, model_config, info)
         write_csv(plots_dir / "loss.csv", loss_rows)
         write_csv(plots_dir / "val.csv", val_rows)

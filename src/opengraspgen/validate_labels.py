@@ -36,6 +36,7 @@ from opengraspgen.config import ParamsError, from_dict, load_section, load_yaml,
 from opengraspgen.decompose import DecomposeParams, cache_key, decompose_mesh
 from opengraspgen.grippers import GripperDescription, GripperParams
 from opengraspgen.io import atomic_path, file_sha256, write_json
+from opengraspgen.objects.repair import recentre
 from opengraspgen.outcomes import OUTCOME_NAMES
 from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, TrialBatch, sim_params_hash
 
@@ -103,9 +104,16 @@ def agreement_report(reference: np.ndarray, batch: TrialBatch, clearance: np.nda
 
 @dataclass(frozen=True)
 class LoadedObject:
-    mesh: trimesh.Trimesh  # scaled, metres
+    mesh: trimesh.Trimesh  # scaled, metres, recentred on its bounding box (see `origin`)
     sim_object: SimObject
     mass_check: dict  # ours vs the file's stored mass properties
+    origin: np.ndarray  # (3,) the recentred frame's origin in the file's (scaled) frame
+
+    def from_file_frame(self, poses: np.ndarray) -> np.ndarray:
+        """ACRONYM's poses (the file's frame) in the recentred mesh frame we simulate in."""
+        out = np.array(poses, dtype=np.float64, copy=True)
+        out[:, :3, 3] -= self.origin
+        return out
 
 
 def load_acronym_object(grasps: AcronymGrasps, mesh_root: Path, decompose: DecomposeParams,
@@ -118,6 +126,8 @@ def load_acronym_object(grasps: AcronymGrasps, mesh_root: Path, decompose: Decom
     mesh.apply_scale(grasps.scale)
     if not mesh.is_watertight:
         raise AcronymError(f"{path}: mesh is not watertight, mass properties would be wrong")
+    mesh, origin = recentre(mesh)  # as the objects stage does: MuJoCo is precise near the origin only
+    origin = np.asarray(origin)
     mesh.density = grasps.density
     parts = _parts(mesh, path, grasps.scale, decompose, parts_cache)
     obj = SimObject(Path(path).stem, parts, float(mesh.mass), np.asarray(mesh.center_mass), np.asarray(mesh.moment_inertia))
@@ -125,17 +135,17 @@ def load_acronym_object(grasps: AcronymGrasps, mesh_root: Path, decompose: Decom
         "mass": round(float(mesh.mass), 9),
         "reference_mass": round(grasps.mass, 9),
         "mass_relative_error": round(abs(mesh.mass - grasps.mass) / grasps.mass, 6),
-        "com_error_m": round(float(np.linalg.norm(mesh.center_mass - grasps.com)), 9),
+        "com_error_m": round(float(np.linalg.norm(mesh.center_mass + origin - grasps.com)), 9),
         "inertia_relative_error": round(float(np.abs(mesh.moment_inertia - grasps.inertia).max()
                                               / np.abs(grasps.inertia).max()), 6),
     }
-    return LoadedObject(mesh, obj, check)
+    return LoadedObject(mesh, obj, check, origin)
 
 
 def _parts(mesh: trimesh.Trimesh, path: Path, scale: float, params: DecomposeParams, cache: Path | None) -> list:
     if cache is None:
         return decompose_mesh(mesh, params).parts
-    key = cache_key(file_sha256(path, 64), params) + f"-s{scale:.12g}"
+    key = cache_key(file_sha256(path, 64), params) + f"-s{scale:.12g}-recentred"
     f = cache / f"{key}.pkl"
     if f.is_file():
         return pickle.loads(f.read_bytes())
@@ -218,7 +228,7 @@ def validate(h5: Path, meshes: Path, params_path: Path, limit: int | None = None
         raise AcronymError(f"{h5}: grasps are for gripper {grasps.gripper!r}; params use {gripper.name!r} (need panda/franka_panda)")
     obj = load_acronym_object(grasps, meshes, dec_p, parts_cache)
     idx = subset(len(grasps), limit, subset_seed)
-    poses = grasps.transforms[idx]
+    poses = obj.from_file_frame(grasps.transforms[idx])
     t0 = time.perf_counter()
     batch = simulate(gripper, sim_p, obj.sim_object, poses, workers)
     wall = time.perf_counter() - t0

@@ -33,11 +33,18 @@ from opengraspgen.interop.graspgen import (
     write_object_mesh,
 )
 from opengraspgen.io import reset_dir
-from opengraspgen.objects.build import assign_splits
+from opengraspgen.objects.build import OBJECTS_FILES, assign_splits
 from opengraspgen.objects.folder import safe_name
 from opengraspgen.objects.manifest import ObjectRecord, write_manifest
-from opengraspgen.objects.repair import mass_properties, read_mesh, repair_mesh
-from opengraspgen.shards import MOTION_COLUMNS, ShardMeta, make_table, shard_name, write_shard
+from opengraspgen.objects.repair import mass_properties, read_mesh, recentre, repair_mesh
+from opengraspgen.shards import (
+    MOTION_COLUMNS,
+    SHARD_FILES,
+    ShardMeta,
+    make_table,
+    shard_name,
+    write_shard,
+)
 
 SIM_HASH = "imported:acronym"
 IMPORTED_FAILURE = 1  # Outcome.DROPPED_DURING_SHAKE
@@ -68,7 +75,8 @@ def import_acronym(
     if dup:
         raise ValueError(f"two .h5 files give the object id {dup[0]!r}; list each file once")
     _check_outputs([*paths, Path(mesh_root)], [Path(objects_out), Path(shards_out)])
-    objects_out, shards_out = reset_dir(objects_out), reset_dir(shards_out)
+    objects_out = reset_dir(objects_out, "import_acronym", OBJECTS_FILES)
+    shards_out = reset_dir(shards_out, "import_acronym", SHARD_FILES)
     records: list[ObjectRecord] = []
     accepted = []
     for oid, path in zip(ids, paths):
@@ -82,13 +90,16 @@ def import_acronym(
         except Exception as e:  # noqa: BLE001 - one bad file never stops the import
             records.append(_empty_record(oid, "acronym", name, 0.0, _reason(e)))
             continue
+        # ACRONYM's meshes sit metres from their origin: recentre as the objects stage does, and
+        # move the file's COM and grasps into that frame (record.origin maps them back).
+        mesh, origin = recentre(mesh)
         mp = mass_properties(mesh, g.density)  # volume and extents of the mesh we write
         rel = write_object_mesh(objects_out, oid, mesh)
         rec = ObjectRecord(
             id=oid, source="acronym", name=name, file=rel, scale=g.scale, density=g.density,
-            mass=g.mass, volume=mp.volume, com=tuple(float(c) for c in g.com),
+            mass=g.mass, volume=mp.volume, com=tuple(float(c - o) for c, o in zip(g.com, origin)),
             inertia=tuple(tuple(float(v) for v in row) for row in g.inertia), extents=mp.extents,
-            split="", status="ok", reason="; ".join(notes),
+            split="", status="ok", reason="; ".join(notes), origin=origin,
         )
         accepted.append((rec, g))
     splits = assign_splits([r.id for r, _ in accepted], seed, test_fraction)
@@ -99,7 +110,9 @@ def import_acronym(
                                            g.shaking_linear, g.shaking_angular)))
         outcome = np.where(g.labels, 0, IMPORTED_FAILURE).astype(np.int8)
         nan = np.full(n, np.nan)
-        table = make_table(rec.id, g.transforms, outcome, motion, nan, nan, "imported")
+        poses = np.array(g.transforms, dtype=np.float64)
+        poses[:, :3, 3] -= np.asarray(rec.origin)
+        table = make_table(rec.id, poses, outcome, motion, nan, nan, "imported")
         extra = (("imported_from", Path(g.path).name), ("acronym_gripper", g.gripper),
                  ("acronym_object_file", g.object_file))
         write_shard(shards_out / shard_name(rec.id), table, ShardMeta(gripper_name, SIM_HASH, extra=extra))

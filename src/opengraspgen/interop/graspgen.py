@@ -68,12 +68,13 @@ import numpy as np
 import trimesh.transformations as tra
 
 from opengraspgen.io import atomic_path, reset_dir, write_bytes
-from opengraspgen.objects.build import MESH_DIR, assign_splits, ply_bytes
+from opengraspgen.objects.build import MESH_DIR, OBJECTS_FILES, assign_splits, ply_bytes
 from opengraspgen.objects.folder import safe_name
 from opengraspgen.objects.manifest import ObjectRecord, read_manifest, write_manifest
 from opengraspgen.objects.repair import MeshRejected, mass_properties, read_mesh, repair_mesh
 from opengraspgen.shards import (
     MOTION_COLUMNS,
+    SHARD_FILES,
     ShardMeta,
     list_shards,
     make_table,
@@ -362,7 +363,7 @@ def shards_to_graspgen(
         raise GraspGenFormatError(f"{shards_dir}: no shards to export")
     inv = invert_offset(offset)
     _check_outputs([Path(shards_dir), Path(objects_dir)], [Path(out_dir)])
-    out = reset_dir(out_dir)
+    out = reset_dir(out_dir, "export_graspgen", (f"{GRASP_DIR}/*", f"{SPLIT_DIR}/*.txt"))
     grasp_dir = out / GRASP_DIR
     lists: dict[str, list[str]] = {SPLIT_FILES[s]: [] for s in ("train", "test")}
     uuid_map: dict[str, str] = {}
@@ -547,7 +548,8 @@ def graspgen_to_shards(
     stems = [os.path.splitext(o.key)[0] if isinstance(o, GraspGenObject) else f.stem
              for o, f in zip(parsed, files)]
     ids = _unique_ids(stems, "graspgen")
-    objects_out, shards_out = reset_dir(objects_out), reset_dir(shards_out)
+    objects_out = reset_dir(objects_out, "import_graspgen", OBJECTS_FILES)
+    shards_out = reset_dir(shards_out, "import_graspgen", SHARD_FILES)
     records: list[ObjectRecord] = []
     pending: list[tuple[ObjectRecord, GraspGenObject]] = []
     for oid, obj, f in zip(ids, parsed, files):

@@ -36,12 +36,14 @@ from opengraspgen.objects.repair import (
     mass_properties,
     min_width,
     read_mesh,
+    recentre,
     repair_mesh,
     simplify,
     validate_mesh,
 )
 
 MESH_DIR = "meshes"
+OBJECTS_FILES = ("manifest.json", f"{MESH_DIR}/*.ply")  # what a folder of objects holds
 
 
 @dataclass(frozen=True)
@@ -174,7 +176,10 @@ def _record(job: _Job, status: str, reason: str, **props) -> ObjectRecord:
 def process_job(job: _Job, ctx: _Context) -> _Result:
     """Load, repair, simplify and check one object. Never raises for a bad mesh."""
     try:
-        mesh, notes = repair_mesh(_source_mesh(job, ctx), ctx.min_size, ctx.max_size)
+        # Recentre before the repair (manifold3d and the hole filling are precise near the origin
+        # only) and again after it (dropping fragments moves the bounding box).
+        mesh, origin = recentre(_source_mesh(job, ctx))
+        mesh, notes = repair_mesh(mesh, ctx.min_size, ctx.max_size)
         mesh, note = simplify(mesh, ctx.max_faces)
         validate_mesh(mesh, ctx.min_size, ctx.max_size)
         width = min_width(mesh)
@@ -182,6 +187,8 @@ def process_job(job: _Job, ctx: _Context) -> _Result:
             raise MeshRejected(
                 f"too wide for gripper: min extent {width:.3f} m > {ctx.object_width} m"
             )
+        mesh, shift = recentre(mesh)
+        origin = tuple(float(a + b) for a, b in zip(origin, shift))
     except MeshRejected as e:
         return _Result(_record(job, "rejected", e.reason), None, None)
     except Exception as e:  # noqa: BLE001 - one bad mesh never stops the run; reason says what
@@ -192,7 +199,7 @@ def process_job(job: _Job, ctx: _Context) -> _Result:
     record = _record(
         job, "ok", "; ".join([*notes, note] if note else notes),
         file=f"{MESH_DIR}/{job.id}.ply", density=ctx.density, mass=mp.mass, volume=mp.volume,
-        com=mp.com, inertia=mp.inertia, extents=mp.extents,
+        com=mp.com, inertia=mp.inertia, extents=mp.extents, origin=origin,
     )
     return _Result(record, np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64))
 
@@ -279,7 +286,7 @@ def build_objects(
     ctx = _Context(
         params.density, params.max_faces, params.min_size, params.max_size, gripper.object_width
     )
-    out_dir = reset_dir(out_dir)
+    out_dir = reset_dir(out_dir, "objects", OBJECTS_FILES)
     with tqdm(total=len(jobs), desc="objects", unit="obj", disable=not progress) as bar:
         results = _run_all(jobs, ctx, params, bar.update)
         bar.total = bar.n  # a YCB limit can end the run early

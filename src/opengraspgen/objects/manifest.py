@@ -11,9 +11,13 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
 from opengraspgen.io import write_json
+from opengraspgen.provenance import OBJECT_LIBRARIES, library_versions
 
 MANIFEST_NAME = "manifest.json"
+SPLITS = ("train", "test")  # the object splits the objects stage and the importers assign
 MANIFEST_VERSION = 1
 
 
@@ -37,10 +41,22 @@ class ObjectRecord:
     split: str  # "train" | "test"
     status: str  # "ok" | "rejected"
     reason: str  # why rejected / what was repaired ("" when nothing to say)
+    # Where the mesh frame's origin lies in the source file's frame (after `scale`, metres): every
+    # mesh is recentred on its bounding-box centre, since MuJoCo labels a mesh far from its origin
+    # wrongly (a 5 cm box held 48/48 at the origin, 31/48 at 1 m, 0/48 at 10 m). A pose in the
+    # mesh frame is `translate(origin) @ pose` in the file's frame (`to_source_frame`).
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+
+def to_source_frame(record: ObjectRecord, poses):
+    """(N, 4, 4) poses in the object mesh frame -> the same poses in the source file's frame."""
+    out = np.array(poses, dtype=np.float64, copy=True)
+    out[..., :3, 3] += np.asarray(record.origin, dtype=np.float64)
+    return out
 
 
 def write_manifest(objects_dir: str | Path, records: list[ObjectRecord]) -> Path:
@@ -49,7 +65,8 @@ def write_manifest(objects_dir: str | Path, records: list[ObjectRecord]) -> Path
     if len(set(ids)) != len(ids):
         raise ManifestError(f"{path}: duplicate object ids")
     rows = [asdict(r) for r in sorted(records, key=lambda r: r.id)]
-    write_json(path, {"schema_version": MANIFEST_VERSION, "objects": rows})
+    libraries = library_versions(OBJECT_LIBRARIES)  # what shaped the meshes and their mass properties
+    write_json(path, {"schema_version": MANIFEST_VERSION, "libraries": libraries, "objects": rows})
     return path
 
 
@@ -70,6 +87,7 @@ def read_manifest(objects_dir: str | Path) -> list[ObjectRecord]:
             row["com"] = tuple(row["com"])
             row["extents"] = tuple(row["extents"])
             row["inertia"] = tuple(tuple(r) for r in row["inertia"])
+            row["origin"] = tuple(row.get("origin", (0.0, 0.0, 0.0)))
             out.append(ObjectRecord(**row))
         except (TypeError, KeyError) as e:
             raise ManifestError(f"{path}: objects[{i}] is malformed ({e})") from None

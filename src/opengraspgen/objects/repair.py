@@ -289,3 +289,21 @@ def mass_properties(mesh: trimesh.Trimesh, density: float) -> MassProperties:
         inertia=tuple(tuple(_clean_float(v) for v in row) for row in mp.inertia),
         extents=tuple(_clean_float(e) for e in mesh.extents),
     )
+
+
+# A grid far below any physical size (1 nm): recentred coordinates are snapped to it, so a mesh
+# placed anywhere gives the same recentred vertices (float error of the shift: ~1e-14 m at 100 m).
+RECENTRE_GRID_M = 1e-9
+
+
+def recentre(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, tuple[float, float, float]]:
+    """The mesh moved so its bounding-box centre is the origin, and that centre in the input frame
+    (the offset to keep: input = recentred + origin). Simulation precision then does not depend on
+    where a CAD or scan file happened to put the object."""
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    if len(v) == 0 or not np.isfinite(v).all():
+        return mesh, (0.0, 0.0, 0.0)  # left to the checks, which reject it with the reason
+    origin = (v.min(axis=0) + v.max(axis=0)) / 2.0
+    moved = np.round((v - origin) / RECENTRE_GRID_M) * RECENTRE_GRID_M + 0.0  # + 0.0: no -0.0
+    out = trimesh.Trimesh(moved, np.asarray(mesh.faces), process=False)
+    return out, (float(origin[0]), float(origin[1]), float(origin[2]))

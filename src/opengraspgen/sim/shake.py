@@ -25,7 +25,10 @@ import numpy as np
 from opengraspgen import se3
 from opengraspgen.config import stable_hash, to_dict
 from opengraspgen.grippers.description import GripperDescription
+from opengraspgen.grippers.user_mjcf import model_file
+from opengraspgen.io import file_sha256
 from opengraspgen.outcomes import Outcome
+from opengraspgen.provenance import code_digest
 from opengraspgen.sim.model import ModelIndex, SimObject, build_model
 from opengraspgen.sim.params import SimParams
 
@@ -64,11 +67,19 @@ class TrialBatch:
 
 
 def sim_params_hash(gripper: GripperDescription, params: SimParams) -> str:
-    """Identity of the labelling protocol: gripper geometry + every simulator parameter."""
+    """Identity of the labelling protocol: gripper geometry, every simulator parameter, the
+    simulator's code and the MuJoCo release that runs it. Labels of another identity are not
+    mixed with ours (`resimulate` refuses them): a MuJoCo upgrade alone moves labels (4.0.1 ->
+    4.1.0 changes 2000 ACRONYM-mug labels from kappa 0.537 to 0.405)."""
     # fields that are None (`cup` of a parallel jaw) are left out: adding an optional field to the
     # description does not change the identity of the protocols that do not use it
     g = {k: v for k, v in to_dict(gripper).items() if k not in ("source", "extra") and v is not None}
-    return stable_hash({"gripper": g, "sim": to_dict(params), "version": 1})
+    ident = {"gripper": g, "sim": to_dict(params), "version": 2, "mujoco": mujoco.__version__,
+             "code": code_digest("opengraspgen.sim")}
+    xml = model_file(gripper)
+    if xml is not None:  # a user's MuJoCo hand: its mjcf block and the model file's bytes
+        ident["mjcf"] = {"block": gripper.extra["mjcf"], "file_sha256": file_sha256(xml) if xml.is_file() else ""}
+    return stable_hash(ident)
 
 
 @dataclass(frozen=True)
