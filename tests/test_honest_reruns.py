@@ -149,3 +149,39 @@ def test_a_run_where_every_object_fails_exits_non_zero(workspace, tmp_path):  # 
     assert res.exit_code == 1, res.output
     assert "label: every one of 4 units failed" in res.output and "no convex parts" in res.output
     assert json.loads((tmp_path / "r.json").read_text())["n_objects"] == 0  # the report still says why
+
+
+def test_labels_of_another_mujoco_release_are_refused(workspace, tmp_path, monkeypatch):  # noqa: F811
+    """The simulator identity includes the MuJoCo version: offline labels made with another
+    release are not mixed with on-generator labels made with this one."""
+    import mujoco
+
+    from opengraspgen.config import load_section
+    from opengraspgen.grippers import GripperParams
+    from opengraspgen.resimulate import SimulatorMismatch, check_same_simulator
+    from opengraspgen.sim import SimParams
+
+    out = tmp_path / "shards"
+    _run(workspace, out)
+    p = workspace / "params.yaml"
+    gripper, sim = load_section(p, "gripper", GripperParams).load(), load_section(p, "sim", SimParams)
+    assert check_same_simulator(gripper, sim, out)
+    monkeypatch.setattr(mujoco, "__version__", "0.0.1-other")
+    with pytest.raises(SimulatorMismatch, match="differ from those of the offline labels"):
+        check_same_simulator(gripper, sim, out)
+
+
+def test_artefacts_record_the_library_versions_that_shaped_them(workspace, tmp_path):  # noqa: F811
+    import importlib.metadata
+
+    from opengraspgen.shards import read_shard_meta
+
+    manifest = json.loads((workspace / "objects" / "manifest.json").read_text())
+    assert manifest["libraries"]["trimesh"] == importlib.metadata.version("trimesh")
+    assert set(manifest["libraries"]) >= {"trimesh", "manifold3d", "numpy"} and "torch" not in manifest["libraries"]
+    report = json.loads((workspace / "parts" / "report.json").read_text())
+    assert report["libraries"]["coacd"] == importlib.metadata.version("coacd")
+    out = tmp_path / "shards"
+    _run(workspace, out)
+    libs = read_shard_meta(list_shards(out)[0]).library_versions()
+    assert libs["mujoco"] == importlib.metadata.version("mujoco") and "torch" not in libs
