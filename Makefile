@@ -76,3 +76,10 @@ validate-labels: install ## agreement with ACRONYM labels: make validate-labels 
 
 clean: ## remove pipeline outputs and caches (keeps .venv)
 	rm -rf data reports/bench .cache .dvc/cache .dvc/tmp
+
+.PHONY: serve bench-serve
+serve: install ## grasp server on GraspGen's ZMQ protocol, models loaded once: make serve [PORT=5556] [HOST=127.0.0.1] (docs/serving.md)
+	$(BIN)/python -m opengraspgen.serve --host "$(or $(HOST),127.0.0.1)" --port "$(or $(PORT),5556)"
+
+bench-serve: install ## the grasp server under load on loopback: latency, throughput, RSS soak, bad clients (~3 min) -> reports/bench/serve.json
+	$(BIN)/python -m opengraspgen.bench.serve --params params.yaml --out reports/bench/serve.json
