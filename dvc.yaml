@@ -1,4 +1,7 @@
 # The pipeline DAG. Every data path appears here once, in `cmd`, mirrored in deps/outs.
+# Except the `--timings reports/*/timings.json` files: wall-clock measurements of a run, not
+# artefacts. They are neither outputs nor metrics, so dvc.lock depends only on inputs and code
+# and a fresh clone reproduces it exactly (git-ignored; the README says which command measures what).
 # Hyperparameters live in params.yaml, one section per stage (+ shared: gripper, sampler, sim).
 stages:
   objects:
@@ -42,9 +45,6 @@ stages:
       - decompose
     outs:
       - data/decompose
-    metrics:
-      - reports/decompose/timings.json:
-          cache: false
 
   label:
     cmd: >-
@@ -83,9 +83,6 @@ stages:
       - data/label/shards:
           persist: true
       - data/label/report.json
-    metrics:
-      - reports/label/timings.json:
-          cache: false
 
   kappa:
     cmd: >-
@@ -151,8 +148,6 @@ stages:
       - data/train_generator
     metrics:
       - reports/train_generator/metrics.json:
-          cache: false
-      - reports/train_generator/timings.json:
           cache: false
     plots:
       - reports/train_generator/plots:
@@ -238,9 +233,6 @@ stages:
       - data/resimulate/shards:
           persist: true
       - data/resimulate/report.json
-    metrics:
-      - reports/resimulate/timings.json:
-          cache: false
 
   train_discriminator_on_generator:
     cmd: >-
@@ -281,8 +273,6 @@ stages:
       - data/train_discriminator/on_generator
     metrics:
       - reports/train_discriminator/on_generator/metrics.json:
-          cache: false
-      - reports/train_discriminator/on_generator/timings.json:
           cache: false
     plots:
       - reports/train_discriminator/on_generator/plots:
@@ -326,8 +316,6 @@ stages:
       - data/train_discriminator/offline
     metrics:
       - reports/train_discriminator/offline/metrics.json:
-          cache: false
-      - reports/train_discriminator/offline/timings.json:
           cache: false
     plots:
       - reports/train_discriminator/offline/plots:

@@ -55,6 +55,9 @@ def test_stage_module_is_a_dep_and_its_paths_are_declared(name):
     declared = set(deps) | set(_paths(st.get("outs", []))) | set(_paths(st.get("metrics", [])))
     declared |= set(_paths(st.get("plots", [])))
     for path in re.findall(r"(?:data|reports)/[\w./-]+", st["cmd"]):
+        if path.endswith("/timings.json"):  # wall-clock measurements: never outputs (dvc.yaml header)
+            assert path not in declared, f"{name}: {path} is declared; dvc.lock would vary run to run"
+            continue
         assert path in declared, f"{name}: {path} is in cmd but not in deps/outs/metrics"
     app = importlib.import_module(module).app
     res = CliRunner().invoke(app, ["--help"])
