@@ -11,7 +11,7 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install lock test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer bench-filter infer validate-labels clean
+.PHONY: help install lock test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer bench-filter bench-torsion infer validate-labels label-sanity clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
@@ -73,6 +73,13 @@ H5 ?= ../shared/reference/acronym/grasps/Mug_10f6e09036350e92b3f21f1137c3c347_0.
 MESHES ?= ../shared/reference/acronym
 validate-labels: install ## agreement with ACRONYM labels: make validate-labels H5=<.h5> MESHES=<mesh root> OUT=<report.json>
 	$(BIN)/python -m opengraspgen.validate_labels --params params.yaml --h5 "$(H5)" --meshes "$(MESHES)" --out "$(or $(OUT),reports/validate/mug.json)"
+
+label-sanity: install ## held share per default object vs mass, size, grasp width; the 20 % YCB bar (label stage's shards) -> reports/validate/sanity.json + .png
+	source $(BIN)/activate && dvc repro label && \
+	python -m opengraspgen.label_sanity --params params.yaml --out reports/validate/sanity.json
+
+bench-torsion: install ## how much twist about the grasp axis the simulated pads resist (condim 3 vs 4, ~10 s) -> reports/bench/torsion.json
+	$(BIN)/python -m opengraspgen.bench.torsion --params params.yaml --out reports/bench/torsion.json
 
 clean: ## remove pipeline outputs and caches (keeps .venv)
 	rm -rf data reports/bench .cache .dvc/cache .dvc/tmp

@@ -69,7 +69,7 @@ sampler:                      # ACRONYM's antipodal sampler (DESIGN §7), checke
   max_rounds: 20              # rounds before giving up and returning fewer than n_grasps
   suction_cone_half_angle: 0.3  # rad, suction grippers only: approach uniform within this angle of the inward normal
 
-sim:                          # the shake test (DESIGN §9), calibrated on ACRONYM (round 3): docs/calibration.md
+sim:                          # the shake test (DESIGN §9), round 4: a motion a Franka arm can make + gravity-level tugs (docs/calibration.md)
   timestep: 0.002             # s, physics step (0.004 breaks the labels, see the doc)
   integrator: implicitfast
   solver: Newton
@@ -79,10 +79,10 @@ sim:                          # the shake test (DESIGN §9), calibrated on ACRON
   cone: elliptic              # friction cone
   impratio: 10.0              # frictional/normal impedance ratio (less slip)
   multiccd: true              # multi-point convex contacts (contact patches)
-  condim: 3                   # 3 = sliding friction only
+  condim: 4                   # 4 = sliding + torsional friction (a rubber pad resists twisting)
   friction: 1.0               # sliding friction of the object and the finger pads (ACRONYM: 1.0)
   finger_friction: 0.3        # sliding friction of the finger outside its rubber pad (body below it, tip band)
-  torsional_friction: 0.02    # m, used when condim >= 4
+  contact_patch_radius: 0.005 # m, rubber pad on a curved object at 20 N (Hertz, E* ~ 4 MPa, R ~ 3 cm); torsion (3 pi/16) mu a
   solref_timeconst: 0.004     # s, contact stiffness time constant (>= 2 * timestep)
   solref_dampratio: 1.0       # contact damping ratio
   solimp: [0.95, 0.99, 0.001] # contact impedance d0, dwidth, width (m)
@@ -91,23 +91,28 @@ sim:                          # the shake test (DESIGN §9), calibrated on ACRON
   fingertip_radius: 0.0       # m, rounding of the fingers' inner tip edge
   pad_edge: 0.005             # m, band at each end of the pad that is finger body (finger_friction), not rubber
   finger_recess: 0.0          # m, set-back of the inner finger face below the pad
-  finger_kp: 2000.0           # N/m, finger position-actuator gain
-  finger_force_limit: 20.0    # N, per-finger force limit (a plausible Panda grip; the real hand does 70 N continuous)
+  finger_kp: 5000.0           # N/m, finger servo gain: full force 4 mm past contact (omega dt = 1.15; above ~15000 the explicit servo is unstable at this dt)
+  finger_force_limit: 20.0    # N, per-finger force limit (within the hand's rating: Franka Hand 70 N continuous)
   finger_damping: 2.0         # N s/m, finger slide-joint damping
-  closing_speed: 0.1          # m/s, finger target ramp speed
+  closing_speed: 0.05         # m/s per finger (the Franka Hand's width speed 0.1 m/s)
   stall_speed: 0.002          # m/s; closing ends once both fingers touch, push at the force limit and move slower than this; 0 = always close_time
   penetration_tolerance: 0.005  # m, open-gripper penetration at t=0 beyond this => initial collision
   depenetration_steps: 10     # steps resolving shallow convex-part overlap (object velocity zeroed)
-  close_time: 0.55            # s, longest closing phase (ends early once gripping, see stall_speed)
+  close_time: 0.9             # s, longest closing phase (ends early once gripping, see stall_speed)
   hold_time: 0.025            # s, hold after closing
-  shake_translation_amplitude: 0.008   # m, along the approach axis (peak 7.9 m/s^2 at 5 Hz, one cycle: 0.2 s)
-  shake_translation_frequency: 5.0     # Hz
+  shake_translation_amplitude: 0.0065  # m, out and back along the approach axis: peak 0.20 m/s, 12.8 m/s^2 at 10 Hz (arm: 1.7 m/s, 13 m/s^2)
+  shake_translation_frequency: 10.0    # Hz (one cycle: 0.1 s)
   shake_translation_cycles: 1
-  shake_rotation_amplitude: 0.62       # rad, about the x line through the pad centre (peak 15.6 rad/s, 392 rad/s^2 at 4 Hz)
-  shake_rotation_frequency: 4.0        # Hz (one cycle: 0.25 s; a test signal, faster than a real wrist, see docs/calibration.md)
-  shake_rotation_cycles: 1
-  settle_time: 0.025          # s, still hand after the shake
-  max_shake_rotation: 0.149   # rad; held also needs object rotation in the hand during the shake < this; null = off
+  shake_rotation_amplitude: 0.14       # rad, out and back about the x line through the pad centre: peak 1.3 rad/s, 24.9 rad/s^2 at 3 Hz (arm: 2.5, 25)
+  shake_rotation_frequency: 3.0        # Hz
+  shake_rotation_cycles: 0             # off: at the arm's 25 rad/s^2 it changed 0.3 % of the mug's labels (docs/calibration.md)
+  tug_acceleration: 9.81      # m/s^2: each tug pulls the object's centre of mass with its own weight
+  tug_directions: ["+z", "+y", "-y", "+x", "-x"]  # hand frame; +z pulls the object out of the fingers (GraspDataGen's five)
+  tug_ramp_time: 0.015        # s, smooth ramp up and down of each tug
+  tug_hold_time: 0.02         # s, full weight (each tug 0.05 s)
+  settle_time: 0.025          # s, still hand after the disturbances
+  max_slip_rotation: 0.26     # rad (15 deg); held also needs the object's rotation in the hand over the disturbances < this; null = off
+  max_slip_translation: 0.02  # m; likewise for its displacement (the object ends where the grasp put it); null = off
   lost_time: 0.05             # s without finger contact after closing => lost, stop the trial
   check_every: 5              # steps between outcome checks
   max_speed: 1000.0           # m/s or rad/s; above => unstable

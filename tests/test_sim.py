@@ -3,31 +3,19 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
-from opengraspgen.config import ParamsError, from_dict
+from opengraspgen.config import ParamsError, from_dict, read_params
 from opengraspgen.grippers import GripperParams
 from opengraspgen.outcomes import Outcome
 from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, sim_params_hash
 
-# The calibrated protocol (docs/calibration.md, round 3), as merged into params.yaml `sim:`.
-SIM = {
-    "timestep": 0.002, "integrator": "implicitfast", "solver": "Newton", "iterations": 50,
-    "ls_iterations": 20, "tolerance": 1.0e-8, "cone": "elliptic", "impratio": 10.0,
-    "multiccd": True, "condim": 3, "friction": 1.0, "finger_friction": 0.3, "torsional_friction": 0.02,
-    "solref_timeconst": 0.004, "solref_dampratio": 1.0, "solimp": [0.95, 0.99, 0.001],
-    "contact_margin": 0.0, "weld_timeconst": 0.004, "fingertip_radius": 0.0, "pad_edge": 0.005,
-    "finger_recess": 0.0, "finger_kp": 2000.0, "finger_force_limit": 20.0, "finger_damping": 2.0,
-    "closing_speed": 0.1, "stall_speed": 0.002, "penetration_tolerance": 0.005, "depenetration_steps": 10,
-    "close_time": 0.55, "hold_time": 0.025, "shake_translation_amplitude": 0.008,
-    "shake_translation_frequency": 5.0, "shake_translation_cycles": 1,
-    "shake_rotation_amplitude": 0.62, "shake_rotation_frequency": 4.0, "shake_rotation_cycles": 1,
-    "settle_time": 0.025, "max_shake_rotation": 0.149, "lost_time": 0.05, "check_every": 5,
-    "max_speed": 1000.0,
-}
+# The shipped protocol: params.yaml's `sim:` section (docs/calibration.md, round 4).
+SIM = read_params(Path(__file__).resolve().parents[1] / "params.yaml")["sim"]
 
 
 def params(**over) -> SimParams:
@@ -120,15 +108,19 @@ def test_grasp_starting_inside_the_object_is_initial_collision(box_sim, gripper)
     assert r.initial_penetration[0] > 0.005 and r.steps[0] == 0
 
 
-def test_box_off_the_pads_slips(box_sim, gripper):
-    # a 4 cm box touched only by the last 2 mm of the fingertips (low-friction tip band) is lost
-    r = box_sim.run(centred_at_pads(gripper, (0.0, 0.0, 0.0088 + 0.018))[None])
-    assert r.outcome[0] != Outcome.HELD
+def test_a_heavy_box_on_the_fingertips_slips_out_but_not_on_the_pads(gripper):
+    # 3 kg: its weight (29 N) is more than the low-friction tip band holds (2 x 0.3 x 20 N = 12 N)
+    # but less than the rubber pads do (2 x 1.0 x 20 N = 40 N): the +z tug pulls it off the tips
+    heavy = ShakeSimulator(gripper, params(), box_object(mass=3.0))
+    tips = heavy.run(centred_at_pads(gripper, (0.0, 0.0, 0.0088 + 0.018))[None])
+    pads = heavy.run(centred_at_pads(gripper)[None])
+    assert tips.outcome[0] == Outcome.DROPPED_DURING_SHAKE and pads.outcome[0] == Outcome.HELD
 
 
 def test_exploding_simulation_is_unstable_not_a_crash(gripper):
     # explicit Euler with an unlimited 1e9 N/m finger servo diverges within a few steps
-    sim = ShakeSimulator(gripper, params(integrator="Euler", finger_kp=1e9, finger_force_limit=1e9), box_object())
+    unrated = dataclasses.replace(gripper, rating=None)  # 1e9 N is beyond any hand's rating
+    sim = ShakeSimulator(unrated, params(integrator="Euler", finger_kp=1e9, finger_force_limit=1e9), box_object())
     r = sim.run(np.stack([centred_at_pads(gripper), np.full((4, 4), np.nan)]))
     assert list(r.outcome) == [Outcome.UNSTABLE, Outcome.UNSTABLE]
 

@@ -211,7 +211,7 @@ def test_menagerie_panda_keeps_its_excludes_tendon_and_equality(tmp_path):
     for xml, expected in ((panda_hand(), [0.01, 0.01]), (panda_hand(equality=""), [0.02, 0.0])):
         (tmp_path / "run").mkdir(exist_ok=True)
         g = GripperParams(str(describe(tmp_path / "run", xml))).load()
-        model = ShakeSimulator(g, params(), box_object()).model
+        model = ShakeSimulator(g, params(finger_kp=2000.0), box_object()).model  # both servos below their force limit
         d = mujoco.MjData(model)
         d.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, J, "object_free")]] = 1.0  # object 1 m away
         d.ctrl[:] = [0.02, 0.0]  # actuators finger_pos_act, finger_neg_act

@@ -66,6 +66,26 @@ class SuctionCup:
 
 
 @dataclass(frozen=True)
+class ArmLimits:
+    """The Cartesian motion envelope of the arm that carries the hand: the shake test may not
+    move the hand faster than this (`opengraspgen.sim.envelope`). Default: the Franka Panda's
+    Cartesian limits as libfranka publishes them (`franka/rate_limiting.h`)."""
+
+    max_linear_speed: float = 1.7  # m/s
+    max_linear_acceleration: float = 13.0  # m/s^2
+    max_angular_speed: float = 2.5  # rad/s
+    max_angular_acceleration: float = 25.0  # rad/s^2
+
+
+@dataclass(frozen=True)
+class HandRating:
+    """What the hand's actuator is rated for, per finger: the simulated grip may not exceed it."""
+
+    max_grip_force: float  # N, continuous force one finger may push with
+    max_closing_speed: float  # m/s, fastest a finger closes
+
+
+@dataclass(frozen=True)
 class GripperDescription:
     name: str
     kind: str  # "parallel_jaw" (shake-labelled) or "suction" (analytic)
@@ -81,6 +101,8 @@ class GripperDescription:
     extra: dict = field(default_factory=dict, compare=False, hash=False)
     source: str = ""
     cup: SuctionCup | None = None  # suction grippers only
+    arm: ArmLimits = ArmLimits()  # the arm's Cartesian limits (`arm:` block; default Franka)
+    rating: HandRating | None = None  # the hand's actuator rating (`rating:` block), if known
 
     @property
     def symmetry(self) -> bool | str:
@@ -165,7 +187,7 @@ def parse_description(raw: dict, source: str) -> GripperDescription:
     gc = tuple(float(v) for v in raw["grasp_center"])
     if len(gc) != 3:
         raise GripperError(f"{source}: grasp_center must have 3 numbers")
-    known = set(_REQUIRED) | set(_PARALLEL_REQUIRED)
+    known = set(_REQUIRED) | set(_PARALLEL_REQUIRED) | {"arm", "rating"}
     extra = {k: v for k, v in raw.items() if k not in known}
     if "object_width" in raw and not 0 < float(raw["object_width"]) < 1.0:
         raise GripperError(f"{source}: object_width {raw['object_width']} m is not in (0, 1)")
@@ -201,7 +223,28 @@ def parse_description(raw: dict, source: str) -> GripperDescription:
         pad_z=(pad[0], pad[1]),
         extra=extra,
         source=source,
+        arm=_numbers_block(raw, "arm", ArmLimits, source, optional_fields=True) or ArmLimits(),
+        rating=_numbers_block(raw, "rating", HandRating, source),
     )
+
+
+def _numbers_block(raw: dict, key: str, cls: type, source: str, optional_fields: bool = False):
+    """A mapping of positive numbers (`arm:`, `rating:`) as `cls`; None when the key is absent.
+    `optional_fields`: keys left out keep the dataclass default."""
+    if key not in raw:
+        return None
+    d = raw[key]
+    names = [f.name for f in fields(cls)]
+    if not isinstance(d, dict):
+        raise GripperError(f"{source}: {key}: expected a mapping with keys {names}, got {d!r}")
+    unknown = sorted(set(d) - set(names))
+    missing = [] if optional_fields else sorted(set(names) - set(d))
+    if unknown or missing:
+        raise GripperError(f"{source}: {key}: unknown key(s) {unknown}, missing key(s) {missing} (keys: {names})")
+    for k, v in d.items():
+        if not _is_number(v) or v <= 0:
+            raise GripperError(f"{source}: {key}.{k}: expected a positive number, got {v!r}")
+    return cls(**{k: float(v) for k, v in d.items()})
 
 
 def _cup(raw: dict, source: str) -> SuctionCup:

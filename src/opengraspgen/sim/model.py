@@ -58,7 +58,7 @@ class ModelIndex:
 def _contact(geom: mujoco.MjsGeom, p: SimParams, bits: tuple[int, int]) -> None:
     geom.contype, geom.conaffinity = bits
     geom.condim = p.condim
-    geom.friction = [p.friction, p.torsional_friction, 0.0001]
+    geom.friction = [p.friction, p.torsional_friction(p.friction), 0.0001]
     geom.solref = [p.solref_timeconst, p.solref_dampratio]
     geom.solimp = [p.solimp[0], p.solimp[1], p.solimp[2], 0.5, 2.0]
     geom.margin = p.contact_margin
@@ -131,7 +131,7 @@ def _add_finger_pairs(spec: mujoco.MjSpec, p: SimParams, n_parts: int) -> None:
             pair = spec.add_pair()
             pair.geomname1, pair.geomname2 = geom.name, f"part{k}"
             pair.condim = p.condim
-            pair.friction = [mu, mu, p.torsional_friction, 0.0001, 0.0001]
+            pair.friction = [mu, mu, p.torsional_friction(mu), 0.0001, 0.0001]
             pair.solref = [p.solref_timeconst, p.solref_dampratio]
             pair.solimp = [p.solimp[0], p.solimp[1], p.solimp[2], 0.5, 2.0]
             pair.margin = p.contact_margin

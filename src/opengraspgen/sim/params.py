@@ -6,6 +6,7 @@ Strict (no defaults): the calibrated values live in params.yaml and nowhere else
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -26,7 +27,8 @@ class SimParams:
     condim: int  # 3 = sliding only, 4 = + torsional, 6 = + rolling
     friction: float  # sliding friction coefficient of the object and the finger pads (ACRONYM: 1.0)
     finger_friction: float  # sliding friction of the finger outside its pad (body, tip band)
-    torsional_friction: float  # m, torsional friction ~ contact patch diameter
+    contact_patch_radius: float  # m, radius of the rubber's contact patch on a curved surface:
+    #   with condim >= 4 each contact resists twisting up to (3 pi / 16) mu a N (Hertz pressure)
     solref_timeconst: float  # s, contact stiffness time constant (>= 2 * timestep)
     solref_dampratio: float  # contact damping ratio (1 = critical)
     solimp: tuple[float, float, float]  # impedance d0, dwidth, width (m)
@@ -49,15 +51,25 @@ class SimParams:
     #   the solver push the object out of a shallow hull overlap without launching it
     close_time: float  # s, longest closing phase (ends early once gripping, see stall_speed)
     hold_time: float  # s, hold after closing
+    # the arm's shake: out and back, x(t) = A (1 - cos 2 pi f t) / 2, peak speed A pi f, peak
+    #   acceleration 2 A (pi f)^2; both must lie within the gripper description's `arm:` limits
     shake_translation_amplitude: float  # m, along the approach axis (z)
     shake_translation_frequency: float  # Hz
     shake_translation_cycles: int
     shake_rotation_amplitude: float  # rad, about the x line through the pad centre
     shake_rotation_frequency: float  # Hz
     shake_rotation_cycles: int
-    settle_time: float  # s, still hand after the shake
+    # gravity-level tugs: a force of mass x tug_acceleration on the object's centre of mass, one
+    #   direction (in the hand frame) at a time, ramped up, held, ramped down
+    tug_acceleration: float  # m/s^2 (9.81 = the object's own weight)
+    tug_directions: tuple[str, ...]  # e.g. ("+z", "+y", "-y", "+x", "-x")
+    tug_ramp_time: float  # s, raised-cosine ramp up and down of each tug
+    tug_hold_time: float  # s, full force of each tug
+    settle_time: float  # s, still hand after the disturbances
     # --- labelling rule and early termination ---
-    max_shake_rotation: float | None  # rad; held also needs object rotation (shake) below it; null = off
+    max_slip_rotation: float | None  # rad; held also needs the object's rotation in the hand over
+    #   the disturbances (shakes and tugs) below it; null = off
+    max_slip_translation: float | None  # m; likewise for its displacement; null = off
     lost_time: float  # s without any finger contact after closing => object lost, stop the trial
     check_every: int  # steps between outcome checks (contacts, NaN, fingers shut)
     max_speed: float  # m/s or rad/s; any velocity above it => unstable
@@ -80,3 +92,20 @@ class SimParams:
             raise ValueError("closing_speed, close_time must be > 0 and check_every >= 1")
         if min(self.shake_translation_cycles, self.shake_rotation_cycles) < 0:
             raise ValueError("shake cycle counts must be >= 0")
+        bad = [d for d in self.tug_directions if d not in TUG_DIRECTIONS]
+        if bad:
+            raise ValueError(f"tug_directions: unknown direction(s) {bad}; use {sorted(TUG_DIRECTIONS)}")
+        if self.tug_acceleration < 0 or self.tug_ramp_time < 0 or self.tug_hold_time < 0:
+            raise ValueError("tug_acceleration, tug_ramp_time and tug_hold_time must be >= 0")
+        if self.contact_patch_radius < 0:
+            raise ValueError("contact_patch_radius must be >= 0")
+
+    def torsional_friction(self, mu: float) -> float:
+        """MuJoCo's torsional coefficient (m) for sliding friction mu: a Hertz contact patch of
+        radius a resists twisting up to (3 pi / 16) mu a N."""
+        return 3 * math.pi / 16 * mu * self.contact_patch_radius
+
+
+# unit vectors of the tug directions in the hand frame (+z: along the approach, out of the hand)
+TUG_DIRECTIONS = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0),
+                  "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}

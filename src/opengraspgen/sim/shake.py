@@ -1,13 +1,17 @@
-"""The shake test (DESIGN §9): one compiled model per object, one trial per grasp pose.
+"""The shake test (DESIGN §9, docs/calibration.md round 4): one compiled model per object, one
+trial per grasp pose.
 
 Trial: place the object at inv(grasp) in the gripper frame; if the open gripper penetrates it
 beyond a tolerance, stop (initial collision). Otherwise close the fingers (ramped position
 targets, limited force) until both grip the object (touching, at rest, at the force limit; at most
-`close_time`), hold, shake along the approach axis, rotate about the x line through the pad
-centre, settle, and call the grasp held iff both fingers still touch the object (and,
-optionally, the object turned in the hand by less than `max_shake_rotation` during the shake).
-A trial stops as soon as its outcome is decided: fingers shut on nothing, object out of touch for
-`lost_time`, or a NaN / runaway velocity (=> unstable, never an exception).
+`close_time`) and hold. Then disturb the grasp as a robot and gravity would: the arm shakes the
+hand along the approach axis and turns it about the x line through the pad centre, within the
+arm's Cartesian limits (`sim/envelope.py`), and the object is tugged by its own weight in each
+of `tug_directions` (hand frame) in turn; settle. Gravity is off throughout: no direction is
+special between the tugs. The grasp is held iff both fingers still touch the object and it
+moved in the hand by less than `max_slip_rotation` / `max_slip_translation` over the
+disturbances. A trial stops as soon as its outcome is decided: fingers shut on nothing, object
+out of touch for `lost_time`, or a NaN / runaway velocity (=> unstable, never an exception).
 
 Speed without changing a label: gravity is off, so until a finger reaches the object nothing but
 the hand moves. The hand's own closing motion is simulated once per model (`_FreeClosing`), and a
@@ -18,6 +22,7 @@ which neither finger can have reached it yet (`_skip_free_closing`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -30,7 +35,8 @@ from opengraspgen.io import file_sha256
 from opengraspgen.outcomes import Outcome
 from opengraspgen.provenance import code_digest
 from opengraspgen.sim.model import ModelIndex, SimObject, build_model
-from opengraspgen.sim.params import SimParams
+from opengraspgen.sim.envelope import check_envelope
+from opengraspgen.sim.params import TUG_DIRECTIONS, SimParams
 
 # What a contact between two geoms is, as bit flags (gripper geoms only ever touch object geoms,
 # see model._GRIPPER_BITS): the +x finger, the -x finger or the palm on the object.
@@ -42,6 +48,18 @@ _SHUT_EPS = 0.0005
 # A closing that skips free space stops this far (m) short of where a finger could first touch
 # the object (covers the hand's micrometre sway on its weld and GJK's 1e-6 m tolerance).
 _SKIP_MARGIN = 0.00025
+
+
+class Trial(NamedTuple):
+    """One trial's result (a row of `TrialBatch`)."""
+
+    outcome: int  # Outcome code
+    closing_linear: float  # m
+    closing_angular: float  # rad
+    shaking_linear: float  # m, NaN if the trial never reached the disturbances
+    shaking_angular: float  # rad, likewise
+    initial_penetration: float  # m
+    steps: int  # physics steps simulated
 
 
 @dataclass
@@ -90,11 +108,13 @@ class _Schedule:
     n_hold: int
     n_trans: int
     n_rot: int
+    n_tug: int  # steps of one tug (ramp up, hold, ramp down)
+    n_tugs: int  # number of tugs
     n_settle: int
 
     @property
     def n_total(self) -> int:
-        return self.n_close + self.n_hold + self.n_trans + self.n_rot + self.n_settle
+        return self.n_close + self.n_hold + self.n_trans + self.n_rot + self.n_tug * self.n_tugs + self.n_settle
 
 
 def _schedule(p: SimParams) -> _Schedule:
@@ -104,8 +124,28 @@ def _schedule(p: SimParams) -> _Schedule:
         n(p.hold_time),
         n(p.shake_translation_cycles / p.shake_translation_frequency) if p.shake_translation_cycles else 0,
         n(p.shake_rotation_cycles / p.shake_rotation_frequency) if p.shake_rotation_cycles else 0,
+        n(2 * p.tug_ramp_time + p.tug_hold_time),
+        len(p.tug_directions) if p.tug_acceleration > 0 else 0,
         n(p.settle_time),
     )
+
+
+def _out_and_back(amplitude: float, frequency: float, t: np.ndarray) -> np.ndarray:
+    """x(t) = A (1 - cos 2 pi f t) / 2: starts and ends at rest (sim/envelope.py's peaks)."""
+    return amplitude * 0.5 * (1.0 - np.cos(2 * np.pi * frequency * t))
+
+
+def _tug_profile(p: SimParams, n: int) -> np.ndarray:
+    """Share of the full tug force at each of the n steps of one tug: raised-cosine ramp up,
+    hold, raised-cosine ramp down."""
+    t = np.arange(1, n + 1) * p.timestep
+    r, h = p.tug_ramp_time, p.tug_hold_time
+    w = np.ones(n)
+    if r > 0:
+        up, down = t < r, t > r + h
+        w[up] = 0.5 * (1 - np.cos(np.pi * t[up] / r))
+        w[down] = 0.5 * (1 + np.cos(np.pi * np.clip(t[down] - r - h, 0, r) / r))
+    return w
 
 
 @dataclass(frozen=True)
@@ -152,6 +192,7 @@ class ShakeSimulator:
 
     def __init__(self, gripper: GripperDescription, params: SimParams, obj: SimObject, skip_free_closing: bool = True):
         self.gripper, self.params, self.obj = gripper, params, obj
+        check_envelope(gripper, params)
         self.model, self.ix = build_model(gripper, params, obj)
         self.data = mujoco.MjData(self.model)
         self.sched = _schedule(params)
@@ -166,21 +207,32 @@ class ShakeSimulator:
         self._free = self._free_closing() if skip_free_closing else None
 
     # --- the hand's scripted motion -------------------------------------------------------
-    def _mocap_track(self) -> tuple[np.ndarray, np.ndarray]:
-        """Mocap position (T, 3) and quaternion (T, 4) for every step after the hold."""
+    def _mocap_track(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For every step after the hold: mocap position (T, 3), quaternion (T, 4) and the
+        force on the object's centre of mass (T, 3), world = hand frame at rest."""
         p, s = self.params, self.sched
         dt = p.timestep
         t_tr = np.arange(1, s.n_trans + 1) * dt
         pos_tr = np.zeros((s.n_trans, 3))
-        pos_tr[:, 2] = p.shake_translation_amplitude * np.sin(2 * np.pi * p.shake_translation_frequency * t_tr)
+        pos_tr[:, 2] = _out_and_back(p.shake_translation_amplitude, p.shake_translation_frequency, t_tr)
         t_rot = np.arange(1, s.n_rot + 1) * dt
-        ang = p.shake_rotation_amplitude * np.sin(2 * np.pi * p.shake_rotation_frequency * t_rot)
+        ang = _out_and_back(p.shake_rotation_amplitude, p.shake_rotation_frequency, t_rot)
         R = se3.so3_exp(ang[:, None] * np.array([1.0, 0.0, 0.0]))
         # rotate about the x line through the pad centre c: x -> R (x - c) + c
         pos_rot = self._pad_centre - R @ self._pad_centre
-        pos = np.concatenate([pos_tr, pos_rot, np.zeros((s.n_settle, 3))])
-        quat = np.concatenate([np.tile([1.0, 0, 0, 0], (s.n_trans, 1)), se3.mat_to_quat(R), np.tile([1.0, 0, 0, 0], (s.n_settle, 1))])
-        return pos, quat
+        n_still = s.n_tug * s.n_tugs + s.n_settle
+        pos = np.concatenate([pos_tr, pos_rot, np.zeros((n_still, 3))])
+        still = np.tile([1.0, 0, 0, 0], (n_still, 1))
+        quat = np.concatenate([np.tile([1.0, 0, 0, 0], (s.n_trans, 1)), se3.mat_to_quat(R), still])
+        force = np.zeros((len(pos), 3))
+        if s.n_tugs:
+            w = _tug_profile(p, s.n_tug)
+            weight = float(self.model.body_mass[self.ix.object_body]) * p.tug_acceleration
+            k0 = s.n_trans + s.n_rot
+            for i, name in enumerate(p.tug_directions):
+                a = k0 + i * s.n_tug
+                force[a : a + s.n_tug] = weight * w[:, None] * np.asarray(TUG_DIRECTIONS[name])
+        return pos, quat, force
 
     def _ctrl_track(self) -> tuple[list[float], int]:
         """Finger target before every step (ramped at closing_speed up to past the closed stop),
@@ -216,12 +268,14 @@ class ShakeSimulator:
         have reached the object: a finger slid by s moves no closer than s, so it cannot touch
         before it has slid its distance to the object. Returns the step to continue from."""
         f, m, d, ix = self._free, self.model, self.data, self.ix
-        reach = max(f.travel[-1]) + _SKIP_MARGIN
+        # a contact starts once the surfaces are within the contact margin (the pads' skin)
+        skin = self.params.contact_margin + _SKIP_MARGIN
+        reach = max(f.travel[-1]) + skin
         gaps = [
             min(mujoco.mj_geomDistance(m, d, int(a), int(b), reach, None) for a in geoms for b in ix.object_geoms)
             for geoms in ix.finger_geoms
         ]
-        k = min(int(np.searchsorted(f.travel[:, i], gaps[i] - _SKIP_MARGIN, side="right")) - 1 for i in range(2))
+        k = min(int(np.searchsorted(f.travel[:, i], gaps[i] - skin, side="right")) - 1 for i in range(2))
         k = max(k, 0)  # row 0: after the depenetration steps, before closing
         d.qpos[f.hand_qpos] = f.qpos[k, f.hand_qpos]
         d.qvel[f.hand_dof] = f.qvel[k, f.hand_dof]
@@ -322,12 +376,12 @@ class ShakeSimulator:
                 break
         return None, step, ever
 
-    def _trial(self, pose: np.ndarray) -> tuple[int, float, float, float, float, float, int]:
+    def _trial(self, pose: np.ndarray) -> Trial:
         p, s, d, m = self.params, self.sched, self.data, self.model
         self._reset(pose)
         pen = self._penetration()
         if pen > p.penetration_tolerance:
-            return int(Outcome.INITIAL_COLLISION), np.nan, np.nan, np.nan, np.nan, pen, 0
+            return Trial(int(Outcome.INITIAL_COLLISION), np.nan, np.nan, np.nan, np.nan, pen, 0)
         if self._free is not None and d.ncon == 0:
             # nothing touches at t = 0, so nothing but the hand moves until a finger arrives:
             # continue from the recorded free closing (its depenetration steps moved nothing)
@@ -341,15 +395,16 @@ class ShakeSimulator:
         out, step, ever_touched = self._close(start)
         if out is not None:
             lin, ang = _motion(rel0, self._relative_pose(d)) if out != int(Outcome.UNSTABLE) else (np.nan, np.nan)
-            return out, lin, ang, np.nan, np.nan, pen, step - offset
+            return Trial(out, lin, ang, np.nan, np.nan, pen, step - offset)
         lost_checks = max(1, int(round(p.lost_time / (p.timestep * p.check_every))))
-        track_pos, track_quat = self._mocap
+        track_pos, track_quat, track_force = self._mocap
         closed_at = step + s.n_hold  # closing (ended early once gripping) + hold
         n_total = closed_at + len(track_pos)
         untouched, rel_shake0, cl = 0, None, (np.nan, np.nan)
         # the per-step work of the loop below is kept to plain indexing: it runs ~300 times a trial
         ctrl, n_ramp, every, mj_step = self._ctrl, self._n_ramp, p.check_every, mujoco.mj_step
         mocap_pos, mocap_quat = d.mocap_pos, d.mocap_quat  # views into d
+        force = d.xfrc_applied[self.ix.object_body]  # a view: the first 3 entries are the force
         while step < n_total:
             if step < n_ramp:  # the target stays where it is once ramped to the end
                 d.ctrl[:] = ctrl[step]
@@ -357,6 +412,7 @@ class ShakeSimulator:
                 k = step - closed_at
                 mocap_pos[0] = track_pos[k]
                 mocap_quat[0] = track_quat[k]
+                force[:3] = track_force[k]
             mj_step(m, d)
             step += 1
             if step == closed_at:
@@ -365,23 +421,25 @@ class ShakeSimulator:
             if (step - closed_at) % every and step != closed_at and step != n_total:
                 continue
             if self._unstable():
-                return int(Outcome.UNSTABLE), np.nan, np.nan, np.nan, np.nan, pen, step - offset
+                return Trial(int(Outcome.UNSTABLE), np.nan, np.nan, np.nan, np.nan, pen, step - offset)
             tpos, tneg = self._touch()
             ever_touched |= tpos or tneg
             if step <= closed_at:
                 if self._fingers_shut() or (step == closed_at and not (tpos and tneg)):
                     out = Outcome.LOST_DURING_CLOSING if ever_touched else Outcome.NO_CONTACT
                     lin, ang = _motion(rel0, self._relative_pose(d))
-                    return int(out), lin, ang, np.nan, np.nan, pen, step - offset
+                    return Trial(int(out), lin, ang, np.nan, np.nan, pen, step - offset)
                 continue
             untouched = 0 if (tpos or tneg) else untouched + 1
             if untouched >= lost_checks or self._fingers_shut() or step == n_total:
                 held = tpos and tneg and not self._fingers_shut()
                 sl, sa = _motion(rel_shake0, self._relative_pose(d))
-                if held and p.max_shake_rotation is not None:
-                    held = sa < p.max_shake_rotation
+                if held and p.max_slip_rotation is not None:
+                    held = sa < p.max_slip_rotation
+                if held and p.max_slip_translation is not None:
+                    held = sl < p.max_slip_translation
                 out = Outcome.HELD if held and step == n_total else Outcome.DROPPED_DURING_SHAKE
-                return int(out), cl[0], cl[1], sl, sa, pen, step - offset
+                return Trial(int(out), cl[0], cl[1], sl, sa, pen, step - offset)
         raise AssertionError("unreachable: the loop returns at the last step")
 
     def _relative_pose(self, d: mujoco.MjData) -> np.ndarray:
@@ -398,9 +456,9 @@ class ShakeSimulator:
                 out.outcome[i] = int(Outcome.UNSTABLE)
                 continue
             r = self._trial(pose)
-            out.outcome[i] = r[0]
-            out.closing_linear[i], out.closing_angular[i] = r[1], r[2]
-            out.shaking_linear[i], out.shaking_angular[i] = r[3], r[4]
-            out.initial_penetration[i] = r[5]
-            out.steps[i] = r[6]
+            out.outcome[i] = r.outcome
+            out.closing_linear[i], out.closing_angular[i] = r.closing_linear, r.closing_angular
+            out.shaking_linear[i], out.shaking_angular[i] = r.shaking_linear, r.shaking_angular
+            out.initial_penetration[i] = r.initial_penetration
+            out.steps[i] = r.steps
         return out

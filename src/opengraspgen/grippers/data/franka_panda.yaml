@@ -20,3 +20,11 @@ finger:                    # the +x finger at full opening; the -x finger is its
   z: [0.0585, 0.1122]
 pad_z: [0.0946, 0.1122]    # the part of the inner finger face that is a contact pad
 graspgen_control_points: {width: 0.10537, depth: 0.10527}
+arm:                       # the Panda arm's Cartesian limits (libfranka, franka/rate_limiting.h)
+  max_linear_speed: 1.7          # m/s
+  max_linear_acceleration: 13.0  # m/s^2
+  max_angular_speed: 2.5         # rad/s
+  max_angular_acceleration: 25.0 # rad/s^2
+rating:                    # the Franka Hand (franka_gripper Grasp action: force in [0, 70] N; width speed 0.1 m/s)
+  max_grip_force: 70.0     # N, continuous grasp force
+  max_closing_speed: 0.05  # m/s per finger (the width closes at 0.1 m/s)

@@ -26,3 +26,6 @@ finger:                    # linkage envelope + pad of the +x finger at full ope
   z: [0.125, 0.2100]
 pad_z: [0.1800, 0.2100]
 graspgen_control_points: {width: 0.136, depth: 0.195}
+rating:                    # Robotiq 2F-140 datasheet: grip force 10-125 N, closing speed 30-250 mm/s
+  max_grip_force: 125.0    # N
+  max_closing_speed: 0.125 # m/s per finger (the stroke closes at 250 mm/s)
