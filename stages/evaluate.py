@@ -54,8 +54,9 @@ def main(
         sim = load_section(params, "sim", SimParams)
         sampler = load_section(params, "sampler", SamplerParams)
         m, points, report = run_evaluate(
-            objects, parts, offline, generator, {"on_generator": disc_on_generator, "offline": disc_offline},
-            work, clouds, gripper, sim, sampler.surface_spacing, ep,
+            objects_dir=objects, parts_dir=parts, offline_dir=offline, generator_dir=generator,
+            disc_dirs={"on_generator": disc_on_generator, "offline": disc_offline}, work_dir=work, clouds=clouds,
+            gripper=gripper, sim=sim, spacing=sampler.surface_spacing, p=ep,
         )
         write_json(metrics, m)
         reset_dir(curves, "evaluate", ("*.json",))

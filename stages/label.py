@@ -63,7 +63,8 @@ def main(
                 raise ValueError(f"--executor must be 'local' or 'ray', got {lp.executor!r}")
             if lp.workers < 0:
                 raise ValueError(f"--workers must be >= 0 (0 = all cores), got {lp.workers}")
-        rep, tim = run_label(objects, parts, out, gripper, sampler, sim, lp)
+        rep, tim = run_label(objects_dir=objects, parts_dir=parts, out_dir=out, gripper=gripper, sampler=sampler, sim=sim,
+                             params=lp)
         write_json(report, rep)
         write_json(timings, tim)
     exit_if_all_failed("label", rep["n_objects"], {**rep["objects_failed"], **rep["objects_skipped"]}, report)

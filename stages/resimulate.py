@@ -43,8 +43,8 @@ def main(
         gripper = load_section(params, "gripper", GripperParams).load()
         sim = load_section(params, "sim", SimParams)
         sampler = load_section(params, "sampler", SamplerParams)
-        rep, tim = run_resimulate(grasps, out, objects, parts, offline, gripper, sim, sampler.surface_spacing,
-                                  rp.workers)
+        rep, tim = run_resimulate(in_dir=grasps, out_dir=out, objects_dir=objects, parts_dir=parts, offline_dir=offline,
+                                  gripper=gripper, sim=sim, spacing=sampler.surface_spacing, workers=rp.workers)
         write_json(report, rep)
         write_json(timings, tim)
     exit_if_all_failed("resimulate", rep["n_objects"], rep["objects_failed"], report)

@@ -35,7 +35,8 @@ def main(
         clouds = load_section(params, "clouds", CloudParams)
         gripper = load_section(params, "gripper", GripperParams).load()
         sim = load_section(params, "sim", SimParams)
-        rep = run_sampling(records_of(objects, ("train",)), objects, generator, out, clouds, gripper, sim, sp)
+        rep = run_sampling(records=records_of(objects, ("train",)), objects_dir=objects, generator_dir=generator,
+                           out_dir=out, clouds=clouds, gripper=gripper, sim=sim, p=sp)
         write_json(report, rep)
     typer.echo(f"sample_on_generator: {rep['n_grasps']} grasps on {rep['n_objects']} objects")
 

@@ -50,8 +50,9 @@ def main(
         clouds = load_section(params, "clouds", CloudParams)
         reset_dir(out, f"train_discriminator_{variant}", CHECKPOINT_FILES)
         result, tim = train_discriminator(
-            variant, objects, offline, on_generator if variant == "on_generator" else None, generator, clouds, tp,
-            out, plots,
+            variant=variant, objects_dir=objects, offline_dir=offline,
+            on_generator_dir=on_generator if variant == "on_generator" else None, generator_dir=generator,
+            clouds=clouds, p=tp, out_dir=out, plots_dir=plots,
         )
         if result:
             write_json(metrics, result)

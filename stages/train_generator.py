@@ -54,7 +54,8 @@ def main(
             raise FileNotFoundError(f"{kappa}: kappa JSON not found (run the kappa stage)")
         k = float(json.loads(kappa.read_text())["kappa"])
         reset_dir(out, "train_generator", CHECKPOINT_FILES)
-        result, tim = train_generator(objects, shards, k, gripper, clouds, tp, out, plots)
+        result, tim = train_generator(objects_dir=objects, shards_dir=shards, kappa=k, gripper=gripper, clouds=clouds, p=tp,
+                                      out_dir=out, plots_dir=plots)
         if result:
             write_json(metrics, result)
             write_json(timings, tim)

@@ -21,6 +21,7 @@ from opengraspgen.model.checkpoint import (
     HASH_KEY,
     WEIGHTS,
     CheckpointError,
+    CheckpointInfo,
     load_discriminator,
     load_generator,
     save_checkpoint,
@@ -30,7 +31,7 @@ from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscrimin
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 from tests.test_generator import SCHED, SMALL_ENCODER
 
-INFO = {"kappa": 4.0, "num_points": 256, "gripper": "franka_panda"}
+INFO = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
 
 
 def _gen_config(hidden: int = 32) -> GeneratorConfig:

@@ -89,8 +89,8 @@ def runs(objects_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[st
     out: dict[str, Any] = {"root": root, "timings": {}}
     plan = [("fresh", "a", PARAMS), ("fresh2", "b", two), ("cached", "a", PARAMS)]
     for name, cache, params in plan:
-        _, timings = run_decompose(objects_dir, root / name, root / f"cache_{cache}", params,
-                                   progress=False)
+        _, timings = run_decompose(objects_dir=objects_dir, out_dir=root / name, cache_dir=root / f"cache_{cache}",
+                                   params=params, progress=False)
         out[name], out["timings"][name] = root / name, timings
     return out
 
@@ -188,7 +188,7 @@ def test_corrupt_cache_entry_is_recomputed(objects_dir: Path, runs: dict[str, Pa
     for e in entries:
         e.write_bytes(b"garbage")
     out = runs["root"] / "recomputed"
-    _, timings = run_decompose(objects_dir, out, cache, PARAMS, progress=False)
+    _, timings = run_decompose(objects_dir=objects_dir, out_dir=out, cache_dir=cache, params=PARAMS, progress=False)
     assert timings["summary"]["cache_hits"] == 0
     assert _tree_bytes(out) == _tree_bytes(runs["fresh"])
     assert all(read_parts(e).parts for e in entries)  # the cache was repaired

@@ -16,6 +16,7 @@ from opengraspgen.config import from_dict, load_section, to_dict
 from opengraspgen.metrics import coverage_matrix
 from opengraspgen.model.checkpoint import (
     CheckpointError,
+    CheckpointInfo,
     load_discriminator,
     load_generator,
     save_checkpoint,
@@ -60,12 +61,13 @@ def test_state_round_trip():
 def test_checkpoint_round_trip_weights_only(tmp_path):
     torch.manual_seed(0)
     model = GraspGenerator(small_config())
-    save_checkpoint(tmp_path / "g", "generator", model, model.cfg, {"kappa": 3.0})
-    loaded, cfg = load_generator(tmp_path / "g")
-    assert cfg["kappa"] == 3.0 and cfg["model"]["hidden"] == 128
+    info = CheckpointInfo(kappa=3.0, num_points=256, gripper="franka_panda", val_objects=("a", "b"))
+    save_checkpoint(tmp_path / "g", "generator", model, model.cfg, info)
+    loaded, got = load_generator(tmp_path / "g")
+    assert got == info and loaded.cfg.hidden == 128
     for (k, a), (_, b) in zip(model.state_dict().items(), loaded.state_dict().items()):
         assert torch.equal(a, b), k
-    save_checkpoint(tmp_path / "g2", "generator", model, model.cfg, {"kappa": 3.0})
+    save_checkpoint(tmp_path / "g2", "generator", model, model.cfg, info)
     assert (tmp_path / "g" / "weights.pt").read_bytes() == (tmp_path / "g2" / "weights.pt").read_bytes()
     with pytest.raises(CheckpointError, match="kind"):
         load_discriminator(tmp_path / "g")

@@ -17,8 +17,8 @@ from opengraspgen.cloud_io import InputError, load_points
 from opengraspgen.config import from_dict
 from opengraspgen.grippers import load_description
 from opengraspgen.infer import app
-from opengraspgen.inference import GraspPredictor
-from opengraspgen.model.checkpoint import save_checkpoint
+from opengraspgen.predictor import GraspPredictor
+from opengraspgen.model.checkpoint import CheckpointInfo, save_checkpoint
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 from tests.test_generator import SCHED, SMALL_ENCODER
@@ -34,7 +34,7 @@ def ckpt(tmp_path_factory):
                                        "translation_schedule": SCHED, "rotation_schedule": SCHED}, "t")
     g = GraspGenerator(gcfg)
     disc = GraspDiscriminator(DiscriminatorConfig(gcfg.encoder, 32, 1, 2), encoder=g.encoder)
-    info = {"kappa": 4.0, "num_points": 256, "gripper": "franka_panda"}
+    info = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
     save_checkpoint(d / "gen", "generator", g, gcfg, info)
     save_checkpoint(d / "disc", "discriminator", disc, disc.cfg, info)
     return d

@@ -52,7 +52,8 @@ def workspace(tmp_path_factory):
     p = ws / "params.yaml"
     gripper = load_section(p, "gripper", GripperParams).load()
     build_objects(load_section(p, "objects", ObjectsParams), gripper, ws / "objects")
-    run_decompose(ws / "objects", ws / "parts", ws / "cache", load_section(p, "decompose", DecomposeParams))
+    run_decompose(objects_dir=ws / "objects", out_dir=ws / "parts", cache_dir=ws / "cache",
+                  params=load_section(p, "decompose", DecomposeParams))
     return ws
 
 
@@ -60,13 +61,13 @@ def _run(ws: Path, out: Path, **label_overrides):
     p = ws / "params.yaml"
     lp = dataclasses.replace(load_section(p, "label", LabelParams), **label_overrides)
     return run_label(
-        ws / "objects",
-        ws / "parts",
-        out,
-        load_section(p, "gripper", GripperParams).load(),
-        load_section(p, "sampler", SamplerParams),
-        load_section(p, "sim", SimParams),
-        lp,
+        objects_dir=ws / "objects",
+        parts_dir=ws / "parts",
+        out_dir=out,
+        gripper=load_section(p, "gripper", GripperParams).load(),
+        sampler=load_section(p, "sampler", SamplerParams),
+        sim=load_section(p, "sim", SimParams),
+        params=lp,
         progress=False,
     )
 
@@ -226,7 +227,8 @@ def test_a_mesh_anywhere_in_its_file_gets_the_same_labels(tmp_path):
         p = ws / "params.yaml"
         gripper = load_section(p, "gripper", GripperParams).load()
         build_objects(load_section(p, "objects", ObjectsParams), gripper, ws / "objects")
-        run_decompose(ws / "objects", ws / "parts", ws / "cache", load_section(p, "decompose", DecomposeParams))
+        run_decompose(objects_dir=ws / "objects", out_dir=ws / "parts", cache_dir=ws / "cache",
+                  params=load_section(p, "decompose", DecomposeParams))
         _run(ws, ws / "shards", splits=("train", "test"))
         (rec,) = read_manifest(ws / "objects")
         assert rec.origin == pytest.approx((d, -d / 2, d / 3), abs=1e-12)

@@ -251,14 +251,13 @@ def easy_objects(n_obj=6, g=10):
     return objs, good, bad
 
 
-def test_bootstrap_interval_generic():
-    vals = np.arange(20, dtype=float)
-    r = M.bootstrap_interval(vals, np.mean, n_boot=500, rng=1)
-    assert r["estimate"] == pytest.approx(9.5)
-    assert r["low"] < 9.5 < r["high"]
-    assert r == M.bootstrap_interval(vals, np.mean, n_boot=500, rng=1)
-    const = M.bootstrap_interval([2.0] * 7, lambda v: float(np.mean(v)), n_boot=50)
-    assert const == {"estimate": 2.0, "low": 2.0, "high": 2.0}
+def test_bootstrap_auc_interval_brackets_the_auc_and_is_seeded():
+    objs, good, bad = easy_objects()
+    a = M.bootstrap_auc_interval(objs, good, 200, 0, 0.01)
+    assert a == M.bootstrap_auc_interval(objs, good, 200, 0, 0.01)
+    assert 0.0 <= a["low"] <= a["high"] <= 1.0
+    b = M.bootstrap_auc_interval(objs, bad, 200, 0, 0.01)
+    assert b["high"] < a["low"]  # a good ranking's interval lies above a reversed one's
 
 
 def test_bootstrap_auc_difference_self_and_easy():

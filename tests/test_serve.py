@@ -22,7 +22,7 @@ import zmq
 from typer.testing import CliRunner
 
 from opengraspgen.bench.serve import ServerProcess
-from opengraspgen.inference import GraspPredictor
+from opengraspgen.predictor import GraspPredictor
 from opengraspgen.serve import app as serve_app
 from tests.test_infer import ckpt  # noqa: F401 - the fixture: small checkpoints saved for real
 

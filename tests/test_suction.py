@@ -15,10 +15,10 @@ import trimesh
 
 from opengraspgen.grippers import GripperError, load_description
 from opengraspgen.grippers.description import parse_description
-from opengraspgen.label import simulate_poses
+from opengraspgen.label import sample_grasps, simulate_poses
 from opengraspgen.objects.manifest import ObjectRecord
 from opengraspgen.outcomes import Outcome
-from opengraspgen.sampler import SamplerParams, sample_grasps
+from opengraspgen.sampler import SamplerParams
 from opengraspgen.suction import SealTester, sample_suction, seal_test, suction_poses
 
 CUP = load_description("suction_30mm")

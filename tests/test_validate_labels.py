@@ -11,8 +11,8 @@ import yaml
 from typer.testing import CliRunner
 
 from opengraspgen.acronym import AcronymError, read_acronym, resolve_mesh
-from opengraspgen.validate_labels import app, cohen_kappa
-
+from opengraspgen.validate_labels import cohen_kappa
+from opengraspgen.validate_labels_cli import app
 from tests.test_sim import SIM
 
 REF = Path(__file__).resolve().parents[2] / "shared/reference/acronym"

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 import torch.distributed as dist
@@ -38,14 +39,17 @@ class Dist:
         return list(range(self.rank, n, self.world))
 
 
-def resolve_device(device: str) -> torch.device:
+Device = Literal["cpu", "cuda", "auto"]  # params' `device`: auto = cuda when available, else cpu
+
+
+def resolve_device(device: Device | str) -> torch.device:
     """params' `device`: cpu | cuda | auto (cuda when available, else cpu)."""
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
     return torch.device(device)
 
 
-def setup(device: str = "cpu") -> Dist:
+def setup(device: Device | str = "cpu") -> Dist:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     dev = resolve_device(device)
@@ -62,10 +66,6 @@ def wrap(model: torch.nn.Module, d: Dist) -> torch.nn.Module:
         return model
     ids = [d.device.index] if d.device.type == "cuda" else None
     return torch.nn.parallel.DistributedDataParallel(model, device_ids=ids)
-
-
-def unwrap(model: torch.nn.Module) -> torch.nn.Module:
-    return model.module if isinstance(model, torch.nn.parallel.DistributedDataParallel) else model
 
 
 def mean_across(value: float, d: Dist) -> float:

@@ -33,7 +33,7 @@ import torch
 
 from opengraspgen import metrics
 from opengraspgen.cloud_filter import CloudFilterParams, filter_grasps
-from opengraspgen.distributed import resolve_device
+from opengraspgen.distributed import Device, resolve_device
 from opengraspgen.graspdata import load_objects
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import derive_seed
@@ -49,7 +49,7 @@ from opengraspgen.sample_on_generator import (
     object_cloud,
     run_sampling,
 )
-from opengraspgen.shards import list_shards, poses_of, read_shard, read_shard_meta
+from opengraspgen.shards import list_shards, object_id_of, poses_of, read_shard, read_shard_meta
 from opengraspgen.sim import SimParams
 
 RANKINGS = ("on_generator", "offline", "no_discriminator", "random", "oracle")
@@ -68,7 +68,7 @@ class EvaluateParams:
     bootstrap: int  # resamples over evaluation units for the intervals
     workers: int  # simulation processes; 0 = all cores
     threads: int  # torch CPU threads; 0 = all cores
-    device: str  # cpu | cuda | auto
+    device: Device  # cpu | cuda | auto (a GPU when there is one)
     cloud_filter: CloudFilterParams  # the deploy-time filter behind the filtered/... keys
 
     def validate(self) -> None:
@@ -108,20 +108,8 @@ def _subset(objects: list, rankings: dict, keeps: list[np.ndarray]) -> tuple[lis
     return objs, {n: [s[k] for s, k in zip(v, keeps)] for n, v in rankings.items()}
 
 
-def _auc_interval(objects, scores, n_boot: int, seed: int, trans_radius: float) -> dict:
-    cms = metrics.object_coverage_matrices(objects, trans_radius)
-    tab = metrics.curve_table(objects, scores, coverage_matrices=cms)
-    W = metrics.resample_weights(len(objects), n_boot, np.random.default_rng(seed))
-    p, c, _ = tab.weighted(W)
-    vals = np.array([metrics.auc({"precision": p[i], "coverage": c[i], "thresholds": tab.thresholds})
-                     for i in range(n_boot)])
-    vals = vals[np.isfinite(vals)]
-    if not vals.size:
-        return {"low": math.nan, "high": math.nan}
-    return {"low": float(np.percentile(vals, 2.5)), "high": float(np.percentile(vals, 97.5))}
-
-
 def run_evaluate(
+    *,
     objects_dir: Path, parts_dir: Path, offline_dir: Path, generator_dir: Path, disc_dirs: dict[str, Path],
     work_dir: Path, clouds: CloudParams, gripper: GripperDescription, sim: SimParams, spacing: float,
     p: EvaluateParams, progress: bool = True,
@@ -135,18 +123,20 @@ def run_evaluate(
         raise ValueError(f"{offline_dir}: no labelled test-split object to evaluate on")
     gen_dir, sim_dir = work_dir / "generated", work_dir / "simulated"
     sp = SampleParams(p.seed, p.grasps_per_cloud, p.cloud_kinds, p.score_draws, p.threads, p.device)
-    run_sampling(records, objects_dir, generator_dir, gen_dir, clouds, gripper, sim, sp, progress)
-    sim_report, _ = run_resimulate(gen_dir, sim_dir, objects_dir, parts_dir, offline_dir, gripper, sim, spacing,
-                                   p.workers, progress, desc="simulate test grasps")
+    run_sampling(records=records, objects_dir=objects_dir, generator_dir=generator_dir, out_dir=gen_dir, clouds=clouds,
+                 gripper=gripper, sim=sim, p=sp, progress=progress)
+    sim_report, _ = run_resimulate(in_dir=gen_dir, out_dir=sim_dir, objects_dir=objects_dir, parts_dir=parts_dir,
+                                   offline_dir=offline_dir, gripper=gripper, sim=sim, spacing=spacing, workers=p.workers,
+                                   progress=progress, desc="simulate test grasps")
     device = resolve_device(p.device)
     discs = {name: load_discriminator(d, device) for name, d in disc_dirs.items()}
-    kappas = {float(cfg["kappa"]) for _, cfg in discs.values()}
+    kappas = {info.kappa for _, info in discs.values()}
     if len(kappas) != 1:
         raise ValueError(f"the discriminators were trained with different kappa: {sorted(kappas)}")
     kappa = kappas.pop()
     gen_scores = {}
     for path in list_shards(gen_dir):
-        gen_scores[path.name[: -len(".parquet")]] = read_shard(path)[0].column("score").to_numpy(zero_copy_only=False)
+        gen_scores[object_id_of(path)] = read_shard(path)[0].column("score").to_numpy(zero_copy_only=False)
     objects, rankings, kinds, sources, keeps = [], {r: [] for r in RANKINGS}, [], [], []
     for oid, kind, rows, poses, success in _units(list(test), sim_dir):
         o = test[oid]
@@ -185,7 +175,7 @@ def run_evaluate(
             out[prefix + "kept_fraction"] = float(np.concatenate(kept).mean())
             out[prefix + "units_without_grasps"] = float(sum(not k.any() for k in kept))
     for name in RANKINGS:
-        iv = _auc_interval(objects, rankings[name], p.bootstrap, p.seed, p.trans_radius)
+        iv = metrics.bootstrap_auc_interval(objects, rankings[name], p.bootstrap, p.seed, p.trans_radius)
         out[f"auc_ci95_low/{name}"], out[f"auc_ci95_high/{name}"] = iv["low"], iv["high"]
     for a, b in (("on_generator", "offline"), ("offline", "no_discriminator"), ("on_generator", "no_discriminator")):
         d = metrics.bootstrap_auc_difference(objects, rankings[a], rankings[b], p.bootstrap, p.seed,

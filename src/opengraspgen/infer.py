@@ -31,7 +31,7 @@ from opengraspgen.cli import OptionError, check_out_dir, user_errors
 from opengraspgen.cloud_filter import DEFAULT
 from opengraspgen.cloud_io import load_points
 from opengraspgen.grippers import GripperParams
-from opengraspgen.inference import GraspPredictor, Prediction
+from opengraspgen.predictor import GraspPredictor, Prediction
 from opengraspgen.io import write_bytes, write_json
 from opengraspgen.se3 import mat_to_quat
 

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+import trimesh
 
 from opengraspgen.config import stable_hash
 from opengraspgen.decompose import load_parts
@@ -29,22 +30,22 @@ from opengraspgen.objects.build import load_object_mesh
 from opengraspgen.objects.manifest import SPLITS, ObjectRecord, read_manifest
 from opengraspgen.outcomes import OUTCOME_NAMES, Outcome
 from opengraspgen.provenance import LABEL_LIBRARIES, code_digest, library_versions
-from opengraspgen.sampler import SamplerParams, sample_grasps
+from opengraspgen.sampler import SampleResult, SamplerParams, sample_antipodal
 from opengraspgen.shards import (
     MOTION_COLUMNS,
     SHARD_FILES,
-    SHARD_SUFFIX,
     ShardError,
     ShardMeta,
     list_shards,
     make_table,
+    object_id_of,
     read_shard,
     read_shard_meta,
     shard_name,
     write_shard,
 )
 from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, sim_params_hash
-from opengraspgen.suction import seal_test
+from opengraspgen.suction import sample_suction, seal_test
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,20 @@ class LabelResult:
     steps: int
     seconds: float
     error: str = ""
+
+
+def sample_grasps(
+    mesh: trimesh.Trimesh,
+    gripper: GripperDescription,
+    params: SamplerParams,
+    rng: np.random.Generator,
+) -> SampleResult:
+    """The candidates of the gripper's kind: antipodal pairs for a parallel jaw
+    (`opengraspgen.sampler`), approaches along the surface normal for a suction cup
+    (`opengraspgen.suction.sample_suction`)."""
+    if gripper.kind == "suction":
+        return sample_suction(mesh, gripper, params.n_grasps, params.suction_cone_half_angle, rng)
+    return sample_antipodal(mesh, gripper, params, rng)
 
 
 def sim_object(record: ObjectRecord, parts: list[tuple[np.ndarray, np.ndarray]]) -> SimObject:
@@ -248,7 +263,7 @@ def summarize_shards(out_dir: Path) -> dict:
         counts = _outcome_counts(outcome)
         for k, v in counts.items():
             totals[k] += v
-        per_object[path.name[: -len(SHARD_SUFFIX)]] = {
+        per_object[object_id_of(path)] = {
             "n": int(len(outcome)),
             "success_rate": round(float(np.mean(outcome == Outcome.HELD)), 4) if len(outcome) else None,
             "outcomes": counts,
@@ -264,6 +279,7 @@ def summarize_shards(out_dir: Path) -> dict:
 
 
 def run_label(
+    *,
     objects_dir: Path,
     parts_dir: Path,
     out_dir: Path,

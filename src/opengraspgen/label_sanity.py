@@ -27,11 +27,11 @@ from opengraspgen.config import load_section, to_dict
 from opengraspgen.decompose import load_parts
 from opengraspgen.grippers import GripperDescription, GripperParams
 from opengraspgen.io import derive_seed, write_json
-from opengraspgen.label import LabelParams, simulate_poses
+from opengraspgen.label import LabelParams, sample_grasps, simulate_poses
 from opengraspgen.objects.build import load_object_mesh
 from opengraspgen.objects.manifest import ObjectRecord, read_manifest
 from opengraspgen.outcomes import OUTCOME_NAMES, Outcome
-from opengraspgen.sampler import SamplerParams, sample_grasps
+from opengraspgen.sampler import SamplerParams
 from opengraspgen.shards import list_shards, read_shard
 from opengraspgen.sim import SimParams, sim_params_hash
 

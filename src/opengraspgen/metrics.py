@@ -92,7 +92,7 @@ default seed 0), so every function is deterministic given it.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -518,30 +518,24 @@ def _percentiles(values: np.ndarray, ci: float) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def bootstrap_interval(
-    values_per_object: Sequence[Any] | np.ndarray,
-    statistic: Callable[[Any], float],
-    n_boot: int = 1000,
-    ci: float = 0.95,
-    rng: np.random.Generator | int | None = 0,
+def bootstrap_auc_interval(
+    objects: Sequence[ObjectEval],
+    scores: Sequence[np.ndarray],
+    n_boot: int,
+    seed: int,
+    trans_radius: float,
 ) -> dict[str, float]:
-    """Percentile bootstrap over objects: {"estimate", "low", "high"}.
-
-    ``statistic`` receives a resample of ``values_per_object`` (an array indexed along axis 0, or
-    a list for any other sequence) and returns a float; non-finite resampled values are ignored.
-    """
-    rng = _as_rng(rng)
-    n = len(values_per_object)
-    if n == 0:
-        return {"estimate": math.nan, "low": math.nan, "high": math.nan}
-    is_array = isinstance(values_per_object, np.ndarray)
-
-    def take(idx: np.ndarray) -> Any:
-        return values_per_object[idx] if is_array else [values_per_object[i] for i in idx]
-
-    boot = np.array([float(statistic(take(rng.integers(0, n, size=n)))) for _ in range(n_boot)])
-    low, high = _percentiles(boot, ci)
-    return {"estimate": float(statistic(take(np.arange(n)))), "low": low, "high": high}
+    """95 % percentile interval {"low", "high"} of the precision-coverage AUC, resampling the
+    objects with replacement: one curve table, `n_boot` weight vectors (`resample_weights`)."""
+    cms = object_coverage_matrices(objects, trans_radius)
+    tab = curve_table(objects, scores, coverage_matrices=cms)
+    W = resample_weights(len(objects), n_boot, np.random.default_rng(seed))
+    p, c, _ = tab.weighted(W)
+    vals = np.array([auc({"precision": p[i], "coverage": c[i], "thresholds": tab.thresholds}) for i in range(n_boot)])
+    vals = vals[np.isfinite(vals)]
+    if not vals.size:
+        return {"low": math.nan, "high": math.nan}
+    return {"low": float(np.percentile(vals, 2.5)), "high": float(np.percentile(vals, 97.5))}
 
 
 def bootstrap_auc_difference(

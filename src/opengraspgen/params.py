@@ -10,16 +10,16 @@ from pathlib import Path
 
 from opengraspgen.config import ParamsError, from_dict, read_params
 from opengraspgen.decompose import DecomposeParams
+from opengraspgen.evaluate import EvaluateParams
+from opengraspgen.graspdata import DataParams
 from opengraspgen.grippers import GripperParams
 from opengraspgen.kappa import KappaParams
 from opengraspgen.label import LabelParams
 from opengraspgen.objects.build import ObjectsParams
-from opengraspgen.sampler import SamplerParams
-from opengraspgen.evaluate import EvaluateParams
-from opengraspgen.graspdata import DataParams
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.resimulate import ResimulateParams
 from opengraspgen.sample_on_generator import SampleParams
+from opengraspgen.sampler import SamplerParams
 from opengraspgen.sim import SimParams
 from opengraspgen.train_discriminator import TrainDiscriminatorParams
 from opengraspgen.train_generator import TrainGeneratorParams

@@ -358,29 +358,3 @@ def remove_outliers(
     # column 0 is the point itself (distance 0; a duplicate point is an equally good stand-in)
     mask = d[:, 1:].mean(1) < threshold
     return pts[mask], mask
-
-
-# --- training --------------------------------------------------------------------------------
-
-
-def training_cloud(
-    mesh: trimesh.Trimesh, params: CloudParams, rng: np.random.Generator, partial: bool
-) -> tuple[np.ndarray, PartialView | None]:
-    """`num_points` float32 points in the mesh frame with outlier augmentation, and the view
-    for a partial cloud (None for a complete one). Complete: surface samples plus offset
-    outliers; partial: one view (retried), resampled, plus silhouette outliers. The caller does
-    the rotation augmentation and centring, together with the grasps."""
-    n = params.num_points
-    if not partial:
-        pts, face = _sample_surface(mesh, n, rng)
-        pts = add_offset_outliers(
-            pts, params.outlier_fraction, params.outlier_max_offset, rng,
-            normals=np.asarray(mesh.face_normals)[face],
-        )
-        return pts.astype(np.float32), None
-    view = partial_cloud_retry(mesh, params, rng)
-    pts = resample(view.points, n, rng)
-    pts = add_silhouette_outliers(
-        pts, view, params.outlier_fraction, params.outlier_max_offset, rng
-    )
-    return pts.astype(np.float32), view

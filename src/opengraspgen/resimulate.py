@@ -33,10 +33,10 @@ from opengraspgen.objects.manifest import ObjectRecord, read_manifest
 from opengraspgen.provenance import LABEL_LIBRARIES, code_digest, library_versions
 from opengraspgen.shards import (
     SHARD_FILES,
-    SHARD_SUFFIX,
     ShardError,
     ShardMeta,
     list_shards,
+    object_id_of,
     poses_of,
     read_shard,
     read_shard_meta,
@@ -129,7 +129,7 @@ def plan(
     records = {r.id: r for r in read_manifest(objects_dir) if r.ok}
     tasks, done, keep = [], [], set()
     for path in list_shards(in_dir):
-        oid = path.name[: -len(SHARD_SUFFIX)]
+        oid = object_id_of(path)
         if oid not in records:
             raise ShardError(f"{path}: object {oid!r} is not in the objects manifest {objects_dir}")
         key = stable_hash({"in": file_sha256(path), "sim": simhash, "spacing": spacing,
@@ -157,6 +157,7 @@ def plan(
 
 
 def run_resimulate(
+    *,
     in_dir: Path, out_dir: Path, objects_dir: Path, parts_dir: Path, offline_dir: Path | None,
     gripper: GripperDescription, sim: SimParams, spacing: float, workers: int, progress: bool = True,
     desc: str = "resimulate",

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from opengraspgen.distributed import resolve_device
+from opengraspgen.distributed import Device, resolve_device
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import derive_seed, file_sha256, reset_dir
 from opengraspgen.model.checkpoint import WEIGHTS, load_generator
@@ -54,7 +54,7 @@ class SampleParams:
     cloud_kinds: tuple[CloudKind, ...]  # which clouds to sample from, in grasp-index order
     score_draws: int  # noise draws per timestep for the generator's denoising score
     threads: int  # torch CPU threads; 0 = all cores
-    device: str  # cpu | cuda | auto
+    device: Device  # cpu | cuda | auto (a GPU when there is one)
 
     def validate(self) -> None:
         if self.grasps_per_cloud < 1 or not self.cloud_kinds:
@@ -115,6 +115,7 @@ def unsimulated_table(object_id: str, poses: np.ndarray, scores: np.ndarray):
 
 
 def run_sampling(
+    *,
     records: list[ObjectRecord], objects_dir: Path, generator_dir: Path, out_dir: Path, clouds: CloudParams,
     gripper: GripperDescription, sim: SimParams, p: SampleParams, progress: bool = True,
 ) -> dict:
@@ -123,9 +124,9 @@ def run_sampling(
         torch.set_num_threads(p.threads)
     device = resolve_device(p.device)
     model, cfg = load_generator(generator_dir, device)
-    kappa = float(cfg["kappa"])
-    if cfg["gripper"] != gripper.name:
-        raise ValueError(f"{generator_dir}: generator trained for gripper {cfg['gripper']!r}, params say {gripper.name!r}")
+    kappa = cfg.kappa
+    if cfg.gripper != gripper.name:
+        raise ValueError(f"{generator_dir}: generator trained for gripper {cfg.gripper!r}, params say {gripper.name!r}")
     meta_common = (("generator", file_sha256(Path(generator_dir) / WEIGHTS)), ("seed", str(p.seed)))
     reset_dir(out_dir, "sample_on_generator", SHARD_FILES)
     report = {"n_objects": 0, "n_grasps": 0, "objects_without_partial_view": []}

@@ -89,21 +89,6 @@ class SampleResult:
     stats: dict[str, int]  # draw counts and why candidates were dropped
 
 
-def sample_grasps(
-    mesh: trimesh.Trimesh,
-    gripper: GripperDescription,
-    params: SamplerParams,
-    rng: np.random.Generator,
-) -> SampleResult:
-    """The candidates of the gripper's kind: antipodal pairs for a parallel jaw, approaches along
-    the surface normal for a suction cup (`opengraspgen.suction.sample_suction`)."""
-    if gripper.kind == "suction":
-        from opengraspgen.suction import sample_suction
-
-        return sample_suction(mesh, gripper, params.n_grasps, params.suction_cone_half_angle, rng)
-    return sample_antipodal(mesh, gripper, params, rng)
-
-
 def check_sampling_mesh(mesh: trimesh.Trimesh) -> None:
     """Every sampler's precondition: a mesh with faces and a positive (outward-normal) volume."""
     if len(mesh.faces) == 0 or not mesh.volume > 0:

@@ -349,7 +349,7 @@ def main(
         import torch
 
         from opengraspgen.grippers import GripperParams
-        from opengraspgen.inference import GraspPredictor
+        from opengraspgen.predictor import GraspPredictor
 
         torch.set_num_threads(torch_threads)
         predictor = GraspPredictor.load(generator, discriminator)

@@ -83,6 +83,14 @@ def shard_name(object_id: str) -> str:
     return object_id + SHARD_SUFFIX
 
 
+def object_id_of(path: str | Path) -> str:
+    """The object id a shard file is named after (the inverse of `shard_name`)."""
+    name = Path(path).name
+    if not name.endswith(SHARD_SUFFIX):
+        raise ValueError(f"{path}: not a shard file (expected a name ending in {SHARD_SUFFIX})")
+    return name[: -len(SHARD_SUFFIX)]
+
+
 def list_shards(folder: str | Path) -> list[Path]:
     """Sorted shard paths in a folder (temp files excluded)."""
     folder = Path(folder)

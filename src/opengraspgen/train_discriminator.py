@@ -32,7 +32,7 @@ from opengraspgen import distributed as ddp
 from opengraspgen.config import to_dict
 from opengraspgen.graspdata import ObjectGrasps, load_objects
 from opengraspgen.io import derive_seed, finite_or_none
-from opengraspgen.model.checkpoint import load_generator
+from opengraspgen.model.checkpoint import CheckpointInfo, load_generator
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.state import poses_to_state
 from opengraspgen.pointcloud import CloudParams
@@ -81,7 +81,7 @@ class TrainDiscriminatorParams:
     val_every: int
     log_every: int
     threads: int  # torch CPU threads; 0 = all cores
-    device: str  # cpu | cuda | auto
+    device: ddp.Device  # cpu | cuda | auto (a GPU when there is one)
 
     def validate(self) -> None:
         if not 0 < self.hard_mining_keep <= 1:
@@ -230,6 +230,7 @@ def validate(
 
 
 def train_discriminator(
+    *,
     variant: Variant, objects_dir: Path, offline_dir: Path, on_generator_dir: Path | None, generator_dir: Path,
     clouds: CloudParams, p: TrainDiscriminatorParams, out_dir: Path, plots_dir: Path, progress: bool = True,
 ) -> tuple[dict, dict]:
@@ -238,7 +239,7 @@ def train_discriminator(
     if p.threads:
         torch.set_num_threads(p.threads)
     generator, gcfg = load_generator(generator_dir, d.device)
-    kappa = float(gcfg["kappa"])
+    kappa = gcfg.kappa
     dirs = {"offline": offline_dir}
     if variant == "on_generator":
         if on_generator_dir is None:
@@ -288,8 +289,7 @@ def train_discriminator(
         **{f"train_{c}": len(pools[c].obj) for c in CATEGORIES[:4]},
         **{k: val for k, val in (val_rows[-1] if val_rows else {}).items() if k != "step"},
     }
-    info = {"kappa": kappa, "num_points": clouds.num_points, "gripper": gcfg["gripper"], "variant": variant,
-            "clouds": to_dict(clouds), "train": to_dict(p)}
+    info = CheckpointInfo(kappa, clouds.num_points, gcfg.gripper, to_dict(clouds), to_dict(p), variant=variant)
     if not finish(d, out_dir, "discriminator", model, cfg, info, plots_dir, curve.rows, val_rows):
         return {}, {}  # only rank 0 reports
     return result, {"seconds_prepare": round(t_prep, 2), "seconds_train": round(t_train, 2), "processes": d.world}

@@ -29,6 +29,7 @@ from opengraspgen.config import to_dict
 from opengraspgen.graspdata import ObjectGrasps, load_objects, split_validation
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import derive_seed, finite_or_none
+from opengraspgen.model.checkpoint import CheckpointInfo
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 from opengraspgen.model.state import state_to_poses
 from opengraspgen.pointcloud import CloudParams
@@ -62,7 +63,7 @@ class TrainGeneratorParams:
     log_every: int  # steps between loss-curve points
     partial_views: int  # partial renders per object, drawn from during training
     threads: int  # torch CPU threads; 0 = all cores
-    device: str  # cpu | cuda | auto
+    device: ddp.Device  # cpu | cuda | auto (a GPU when there is one)
     model: GeneratorConfig
 
     def validate(self) -> None:
@@ -164,6 +165,7 @@ def validate(
 
 
 def train_generator(
+    *,
     objects_dir: Path,
     shards_dir: Path,
     kappa: float,
@@ -216,8 +218,8 @@ def train_generator(
         "n_val_objects": len(val),
         **{k: v for k, v in (val_rows[-1] if val_rows else {}).items() if k != "step"},
     }
-    info = {"kappa": kappa, "num_points": clouds.num_points, "gripper": gripper.name, "clouds": to_dict(clouds),
-            "train": {k: v for k, v in to_dict(p).items() if k != "model"}, "val_objects": [o.id for o in val]}
+    info = CheckpointInfo(kappa, clouds.num_points, gripper.name, to_dict(clouds),
+                          {k: v for k, v in to_dict(p).items() if k != "model"}, val_objects=tuple(o.id for o in val))
     if not finish(d, out_dir, "generator", model, p.model, info, plots_dir, curve.rows, val_rows):
         return {}, {}  # only rank 0 reports
     timings = {

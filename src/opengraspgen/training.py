@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import torch
 
 from opengraspgen import distributed as ddp
-from opengraspgen.model.checkpoint import save_checkpoint
+from opengraspgen.model.checkpoint import CheckpointInfo, save_checkpoint
 from opengraspgen.plots import write_csv
 from opengraspgen.provenance import MODEL_LIBRARIES, library_versions
 
@@ -55,11 +56,11 @@ class LossCurve:
         return self.rows[-1]
 
 
-def finish(d, out_dir, kind: str, model, model_config, info: dict, plots_dir, loss_rows, val_rows) -> bool:
+def finish(d, out_dir, kind: str, model, model_config, info: CheckpointInfo, plots_dir, loss_rows, val_rows) -> bool:
     """End of a training stage: rank 0 writes the checkpoint and the curves; every rank waits and
     leaves the process group. Returns whether this rank reports (rank 0)."""
     if d.main:
-        info = {**info, "libraries": library_versions(MODEL_LIBRARIES)}  # what trained these weights
+        info = dataclasses.replace(info, libraries=library_versions(MODEL_LIBRARIES))  # what trained these weights
         save_checkpoint(out_dir, kind, model, model_config, info)
         write_csv(plots_dir / "loss.csv", loss_rows)
         write_csv(plots_dir / "val.csv", val_rows)

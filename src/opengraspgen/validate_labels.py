@@ -24,18 +24,16 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
 
 import numpy as np
 import trimesh
-import typer
 
 from opengraspgen import se3
 from opengraspgen.acronym import AcronymError, AcronymGrasps, read_acronym, resolve_mesh
 from opengraspgen.config import ParamsError, from_dict, load_section, load_yaml, read_params
 from opengraspgen.decompose import DecomposeParams, cache_key, decompose_mesh
 from opengraspgen.grippers import GripperDescription, GripperParams
-from opengraspgen.io import atomic_path, file_sha256, write_json
+from opengraspgen.io import atomic_path, file_sha256
 from opengraspgen.objects.repair import recentre
 from opengraspgen.outcomes import OUTCOME_NAMES
 from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, TrialBatch, sim_params_hash
@@ -246,37 +244,7 @@ def validate(h5: Path, meshes: Path, params_path: Path, limit: int | None = None
     return report
 
 
-app = typer.Typer(add_completion=False, help=__doc__)
+if __name__ == "__main__":  # the CLI lives in validate_labels_cli
+    from opengraspgen.validate_labels_cli import app
 
-
-@app.command()
-def main(
-    h5: Annotated[Path, typer.Option(help="ACRONYM grasp file (.h5)")],
-    meshes: Annotated[Path, typer.Option(help="ACRONYM mesh root (the folder that holds meshes/<Category>/... or <Category>/...)")],
-    out: Annotated[Path, typer.Option(help="report JSON to write")],
-    params: Annotated[Path, typer.Option(help="params.yaml with sim, gripper and decompose sections")] = Path("params.yaml"),
-    limit: Annotated[int | None, typer.Option(help="simulate a fixed random subset of this many grasps")] = None,
-    subset_seed: Annotated[int, typer.Option(help="seed of that subset")] = 0,
-    workers: Annotated[int, typer.Option(help="simulation processes")] = 1,
-    parts_cache: Annotated[Path | None, typer.Option(help="folder caching the convex parts between runs")] = None,
-    set_: Annotated[list[str] | None, typer.Option("--set", help="override a sim key, e.g. --set finger_force_limit=20 (repeatable)")] = None,
-    jitter_mm: Annotated[float, typer.Option(help="also re-label each grasp moved this far (mm) and report label repeatability")] = 0.0,
-    jitter_deg: Annotated[float, typer.Option(help="... and turned this much (degrees)")] = 0.0,
-) -> None:
-    jitter = (jitter_mm, jitter_deg) if (jitter_mm or jitter_deg) else None
-    try:
-        report = validate(h5, meshes, params, limit, subset_seed, workers, parts_cache, set_, jitter)
-    except (AcronymError, ParamsError) as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from None
-    write_json(out, report)
-    typer.echo(f"n={report['n']} accuracy={report['accuracy']:.3f} kappa={report['cohen_kappa']:.3f} "
-               f"success={report['success_rate']:.3f} reference={report['reference_success_rate']:.3f} -> {out}")
-    if "jitter" in report:
-        j = report["jitter"]
-        typer.echo(f"moved {jitter_mm} mm / {jitter_deg} deg: own labels kept {j['self_agreement']:.3f} "
-                   f"(kappa {j['self_kappa']:.3f}), accuracy vs FleX {j['accuracy']:.3f}")
-
-
-if __name__ == "__main__":
     app()

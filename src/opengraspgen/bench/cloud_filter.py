@@ -34,7 +34,7 @@ from opengraspgen.io import derive_seed, write_json
 from opengraspgen.outcomes import Outcome
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.sample_on_generator import cloud_layout, object_cloud
-from opengraspgen.shards import list_shards, poses_of, read_shard
+from opengraspgen.shards import list_shards, object_id_of, poses_of, read_shard
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
@@ -79,7 +79,7 @@ def main(
         inside = {m: [] for m in margins}
         between, success, outcome = [], [], []
         for path in tqdm(paths, desc="cloud filter", unit="obj"):
-            oid = path.name[: -len(".parquet")]
+            oid = object_id_of(path)
             table, meta = read_shard(path)
             poses = poses_of(table)
             seed = derive_seed(int(meta.get("seed", 0)), oid)

@@ -29,7 +29,7 @@ import trimesh
 import typer
 
 from opengraspgen.config import load_section, to_dict
-from opengraspgen.inference import GraspPredictor
+from opengraspgen.predictor import GraspPredictor
 from opengraspgen.io import write_json
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GraspGenerator

@@ -60,6 +60,52 @@ def _per_object_rate(mesh, parts, rec, gripper, sampler, sim, seed):
 
 
 @app.command()
+def _single_core(recs, objects: Path, parts: Path, gripper, sampler, sim, repeats: int) -> tuple[list, list]:
+    """Per object: sample + simulate in this process, `repeats` identical passes; the fastest and
+    the first pass's rate."""
+    per_object, first_pass = [], []
+    for rec in recs:
+        mesh, p = load_object_mesh(objects, rec), load_parts(parts, rec.id)
+        passes = [_per_object_rate(mesh, p, rec, gripper, sampler, sim, derive_seed(0, rec.id)) for _ in range(repeats)]
+        first_pass.append(passes[0]["grasps_per_second"])
+        best = max(passes, key=lambda r: r["grasps_per_second"])  # identical work; the fastest is the least disturbed
+        per_object.append({**best, "passes_grasps_per_second": [r["grasps_per_second"] for r in passes]})
+        typer.echo(f"  {rec.id}: {best['grasps_per_second']} grasps/s (passes {per_object[-1]['passes_grasps_per_second']})")
+    return per_object, first_pass
+
+
+def _parallel_walls(recs, objects: Path, parts: Path, gripper, sampler, sim, repeats: int) -> dict[int, float]:
+    """Wall seconds of the same label tasks through the real executor with 1 and 2 processes."""
+    tmp = Path(tempfile.mkdtemp(prefix="bench-label-"))
+    meta = ShardMeta(gripper.name, sim_params_hash(gripper, sim))
+    walls: dict[int, float] = {}
+    try:
+        for workers in (1, 2):
+            tasks = [
+                LabelTask(r, str(objects), str(parts), str(tmp / f"{workers}-{r.id}.parquet"), gripper, sampler, sim,
+                          derive_seed(0, r.id), meta)
+                for r in recs
+            ]
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                for _ in run_tasks(label_object, tasks, "local", workers, f"{workers} proc", progress=False):
+                    pass
+                walls[workers] = min(walls.get(workers, np.inf), time.perf_counter() - t0)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return walls
+
+
+def _coacd_times(recs, objects: Path, dec: DecomposeParams) -> list[dict]:
+    """A fresh (uncached) decomposition of each mesh: seconds, method, parts, hull-volume ratio."""
+    coacd = []
+    for rec in recs:
+        d = decompose_mesh(load_object_mesh(objects, rec), dec)
+        coacd.append({"id": rec.id, "seconds": round(d.seconds, 2), "method": d.method, "n_parts": len(d.parts),
+                      "hull_volume_ratio": round(d.hull_volume_ratio, 3)})
+    return coacd
+
+
 def main(
     params: Annotated[Path, typer.Option(help="params.yaml")] = Path("params.yaml"),
     objects: Annotated[Path, typer.Option(help="objects stage output")] = Path("data/objects"),
@@ -83,40 +129,9 @@ def main(
     if max_objects:
         recs = recs[:max_objects]
 
-    per_object, first_pass = [], []
-    for rec in recs:
-        mesh, p = load_object_mesh(objects, rec), load_parts(parts, rec.id)
-        passes = [_per_object_rate(mesh, p, rec, gripper, sampler, sim, derive_seed(0, rec.id)) for _ in range(repeats)]
-        first_pass.append(passes[0]["grasps_per_second"])
-        best = max(passes, key=lambda r: r["grasps_per_second"])  # identical work; the fastest is the least disturbed
-        per_object.append({**best, "passes_grasps_per_second": [r["grasps_per_second"] for r in passes]})
-        typer.echo(f"  {rec.id}: {best['grasps_per_second']} grasps/s (passes {per_object[-1]['passes_grasps_per_second']})")
-
-    # 1 vs 2 processes through the real executor on the same tasks.
-    par = recs[:parallel_objects]
-    tmp = Path(tempfile.mkdtemp(prefix="bench-label-"))
-    meta = ShardMeta(gripper.name, sim_params_hash(gripper, sim))
-    walls = {}
-    try:
-        for workers in (1, 2):
-            tasks = [
-                LabelTask(r, str(objects), str(parts), str(tmp / f"{workers}-{r.id}.parquet"), gripper, sampler, sim,
-                          derive_seed(0, r.id), meta)
-                for r in par
-            ]
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                for _ in run_tasks(label_object, tasks, "local", workers, f"{workers} proc", progress=False):
-                    pass
-                walls[workers] = min(walls.get(workers, np.inf), time.perf_counter() - t0)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-
-    coacd = []
-    for rec in recs[: coacd_objects or len(recs)]:
-        d = decompose_mesh(load_object_mesh(objects, rec), dec)
-        coacd.append({"id": rec.id, "seconds": round(d.seconds, 2), "method": d.method, "n_parts": len(d.parts),
-                      "hull_volume_ratio": round(d.hull_volume_ratio, 3)})
+    per_object, first_pass = _single_core(recs, objects, parts, gripper, sampler, sim, repeats)
+    walls = _parallel_walls(recs[:parallel_objects], objects, parts, gripper, sampler, sim, repeats)
+    coacd = _coacd_times(recs[: coacd_objects or len(recs)], objects, dec)
 
     rates = [o["grasps_per_second"] for o in per_object]
     result = {

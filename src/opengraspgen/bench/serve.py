@@ -113,10 +113,10 @@ def checkpoints(params: Path, gen: Path, disc: Path, tmp: Path) -> tuple[Path, P
     if (gen / "weights.pt").is_file() and (disc / "weights.pt").is_file():
         return gen, disc, "trained"
     from opengraspgen.bench.infer import predictor
-    from opengraspgen.model.checkpoint import save_checkpoint
+    from opengraspgen.model.checkpoint import CheckpointInfo, save_checkpoint
 
     pred, _ = predictor(params, gen, disc, "cpu")
-    info = {"kappa": pred.kappa, "num_points": pred.num_points, "gripper": pred.gripper}
+    info = CheckpointInfo(kappa=pred.kappa, num_points=pred.num_points, gripper=pred.gripper)
     save_checkpoint(tmp / "gen", "generator", pred.generator, pred.generator.cfg, info)
     save_checkpoint(tmp / "disc", "discriminator", pred.disc, pred.disc.cfg, info)
     return tmp / "gen", tmp / "disc", "untrained (random init)"

@@ -16,7 +16,6 @@ for a Hertz contact patch of radius a (Johnson, Contact Mechanics, 1985, §5.7).
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 from typing import Annotated
 

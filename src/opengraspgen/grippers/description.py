@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import yaml
@@ -88,7 +89,7 @@ class HandRating:
 @dataclass(frozen=True)
 class GripperDescription:
     name: str
-    kind: str  # "parallel_jaw" (shake-labelled) or "suction" (analytic)
+    kind: Literal["parallel_jaw", "suction"]  # shake-labelled or analytic
     max_opening: float
     depth: float
     grasp_center: tuple[float, float, float]

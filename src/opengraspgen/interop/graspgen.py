@@ -78,6 +78,7 @@ from opengraspgen.shards import (
     ShardMeta,
     list_shards,
     make_table,
+    object_id_of,
     poses_of,
     read_shard,
     shard_name,
@@ -371,7 +372,7 @@ def shards_to_graspgen(
     for path in paths:
         table, meta = read_shard(path)
         ids = set(table.column("object_id").to_pylist())
-        object_id = next(iter(ids)) if len(ids) == 1 else path.name[: -len(".parquet")]
+        object_id = next(iter(ids)) if len(ids) == 1 else object_id_of(path)
         if len(ids) > 1:
             raise GraspGenFormatError(f"{path}: shard holds several objects {sorted(ids)}")
         rec = records.get(object_id)
@@ -539,15 +540,7 @@ def graspgen_to_shards(
         raise GraspGenFormatError(f"{graspgen_dir}: no GraspGen grasp JSON files found")
     _check_outputs([Path(graspgen_dir), Path(mesh_root)], [Path(objects_out), Path(shards_out)])
     split_lists = read_graspgen_splits(graspgen_dir)
-    parsed: list[GraspGenObject | BaseException] = []
-    for f in files:
-        try:
-            parsed.append(read_graspgen_object(f))
-        except GraspGenFormatError as e:
-            parsed.append(e)
-    stems = [os.path.splitext(o.key)[0] if isinstance(o, GraspGenObject) else f.stem
-             for o, f in zip(parsed, files)]
-    ids = _unique_ids(stems, "graspgen")
+    parsed, ids = _parse_all(files)
     objects_out = reset_dir(objects_out, "import_graspgen", OBJECTS_FILES)
     shards_out = reset_dir(shards_out, "import_graspgen", SHARD_FILES)
     records: list[ObjectRecord] = []
@@ -556,41 +549,72 @@ def graspgen_to_shards(
         if not isinstance(obj, GraspGenObject):
             records.append(_empty_record(oid, "graspgen", f.stem, 1.0, _reason(obj)))
             continue
-        name = Path(obj.key).stem or obj.key
-        try:
-            mesh, notes = repair_mesh(read_mesh(resolve_graspgen_mesh(obj.key, mesh_root), obj.scale),
-                                      MIN_SIZE, MAX_SIZE)
-        except Exception as e:  # noqa: BLE001 - one bad object never stops the import
-            records.append(_empty_record(oid, "graspgen", name, obj.scale, _reason(e)))
-            continue
-        mp = mass_properties(mesh, density)
-        rel = write_object_mesh(objects_out, oid, mesh)
-        rec = ObjectRecord(id=oid, source="graspgen", name=name, file=rel, scale=obj.scale,
-                           density=density, mass=mp.mass, volume=mp.volume, com=mp.com,
-                           inertia=mp.inertia, extents=mp.extents, split="", status="ok",
-                           reason="; ".join(notes))
-        pending.append((rec, obj))
+        rec = _import_mesh(oid, obj, mesh_root, objects_out, density)
+        if rec.ok:
+            pending.append((rec, obj))
+        else:
+            records.append(rec)
     hashed = assign_splits([r.id for r, _ in pending], seed, test_fraction)
     for rec, obj in pending:
-        split = hashed[rec.id]
-        if split_lists is not None:
-            if obj.key in split_lists["train"]:
-                split = "train"
-            elif obj.key in split_lists["valid"]:
-                split = "test"
-            else:
-                note = "not in the dataset's split files: split by hash"
-                rec = dataclasses.replace(rec, reason="; ".join(s for s in (rec.reason, note) if s))
-        rec = dataclasses.replace(rec, split=split)
-        off = offset if offset is not None else obj.offset
-        poses = apply_offset(obj.transforms, off)
-        n = len(poses)
-        nan = np.full(n, np.nan)
-        outcome = np.where(obj.success, 0, IMPORTED_FAILURE).astype(np.int8)
-        table = make_table(rec.id, poses, outcome, {c: nan for c in MOTION_COLUMNS}, nan, nan,
-                           "imported")
-        extra = (("imported_from", Path(obj.path).name), ("graspgen_key", obj.key))
-        write_shard(shards_out / shard_name(rec.id), table, ShardMeta(gripper_name, SIM_HASH, extra=extra))
+        rec = _with_split(rec, obj, hashed[rec.id], split_lists)
+        _write_grasps(rec, obj, offset if offset is not None else obj.offset, shards_out, gripper_name)
         records.append(rec)
     write_manifest(objects_out, records)
     return sorted(records, key=lambda r: r.id)
+
+
+def _parse_all(files: list[Path]) -> tuple[list[GraspGenObject | BaseException], list[str]]:
+    """Each JSON file parsed (or the reason it could not be) and a unique object id for each."""
+    parsed: list[GraspGenObject | BaseException] = []
+    for f in files:
+        try:
+            parsed.append(read_graspgen_object(f))
+        except GraspGenFormatError as e:
+            parsed.append(e)
+    stems = [os.path.splitext(o.key)[0] if isinstance(o, GraspGenObject) else f.stem
+             for o, f in zip(parsed, files)]
+    return parsed, _unique_ids(stems, "graspgen")
+
+
+def _import_mesh(oid: str, obj: GraspGenObject, mesh_root: str | Path, objects_out: Path,
+                 density: float) -> ObjectRecord:
+    """The object's mesh repaired, scaled and written; its record (split not yet assigned), or a
+    rejected record with the reason."""
+    name = Path(obj.key).stem or obj.key
+    try:
+        mesh, notes = repair_mesh(read_mesh(resolve_graspgen_mesh(obj.key, mesh_root), obj.scale),
+                                  MIN_SIZE, MAX_SIZE)
+    except Exception as e:  # noqa: BLE001 - one bad object never stops the import
+        return _empty_record(oid, "graspgen", name, obj.scale, _reason(e))
+    mp = mass_properties(mesh, density)
+    rel = write_object_mesh(objects_out, oid, mesh)
+    return ObjectRecord(id=oid, source="graspgen", name=name, file=rel, scale=obj.scale,
+                        density=density, mass=mp.mass, volume=mp.volume, com=mp.com,
+                        inertia=mp.inertia, extents=mp.extents, split="", status="ok",
+                        reason="; ".join(notes))
+
+
+def _with_split(rec: ObjectRecord, obj: GraspGenObject, hashed: str,
+                split_lists: dict[str, set[str]] | None) -> ObjectRecord:
+    """The dataset's own split when its lists name the object (valid -> test), else the hash's."""
+    split = hashed
+    if split_lists is not None:
+        if obj.key in split_lists["train"]:
+            split = "train"
+        elif obj.key in split_lists["valid"]:
+            split = "test"
+        else:
+            note = "not in the dataset's split files: split by hash"
+            rec = dataclasses.replace(rec, reason="; ".join(s for s in (rec.reason, note) if s))
+    return dataclasses.replace(rec, split=split)
+
+
+def _write_grasps(rec: ObjectRecord, obj: GraspGenObject, offset: np.ndarray | None, shards_out: Path,
+                  gripper_name: str) -> None:
+    """The object's grasps as an "imported" shard (outcome 0 = success, 1 = failure)."""
+    poses = apply_offset(obj.transforms, offset)
+    nan = np.full(len(poses), np.nan)
+    outcome = np.where(obj.success, 0, IMPORTED_FAILURE).astype(np.int8)
+    table = make_table(rec.id, poses, outcome, {c: nan for c in MOTION_COLUMNS}, nan, nan, "imported")
+    extra = (("imported_from", Path(obj.path).name), ("graspgen_key", obj.key))
+    write_shard(shards_out / shard_name(rec.id), table, ShardMeta(gripper_name, SIM_HASH, extra=extra))

@@ -12,8 +12,11 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import re
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import torch
 
@@ -34,9 +37,49 @@ class CheckpointError(ValueError):
     the file."""
 
 
-def save_checkpoint(folder: str | Path, kind: str, model: torch.nn.Module, model_config, info: dict) -> Path:
-    """Write weights + config JSON. `info`: kappa, num_points, gripper and other conventions.
-    config.json records the sha256 of the weights bytes; both files are deterministic."""
+@dataclass(frozen=True)
+class CheckpointInfo:
+    """The data conventions a network was trained under, stored in config.json beside its
+    `model` config. Written by `save_checkpoint` and read by `load_generator` /
+    `load_discriminator` only: every other module gets this object, never the raw keys."""
+
+    kappa: float  # the translation scale of its training data (opengraspgen.kappa)
+    num_points: int  # points per input cloud
+    gripper: str  # the gripper description's name
+    clouds: dict = field(default_factory=dict)  # the `clouds:` section it was trained with
+    train: dict = field(default_factory=dict)  # its training section
+    libraries: dict = field(default_factory=dict)  # the library versions that trained it
+    variant: Literal["offline", "on_generator"] | None = None  # discriminators only
+    val_objects: tuple[str, ...] | None = None  # generators only: the held-out validation objects
+
+    def to_json(self) -> dict:
+        """The config.json entries (fields that are None are left out)."""
+        return {k: v for k, v in to_dict(self).items() if v is not None}
+
+    @classmethod
+    def from_config(cls, cfg: dict, path: Path) -> CheckpointInfo:
+        """From a config.json mapping; a missing or mistyped entry is a CheckpointError naming `path`."""
+        missing = [k for k in ("kappa", "num_points", "gripper") if k not in cfg]
+        if missing:
+            raise CheckpointError(f"{path}: missing key(s) {missing}; {_RESTORE}")
+        kappa, n, gripper = cfg["kappa"], cfg["num_points"], cfg["gripper"]
+        if isinstance(kappa, bool) or not isinstance(kappa, (int, float)) or not math.isfinite(kappa) or kappa <= 0:
+            raise CheckpointError(f"{path}: kappa must be a positive number, got {kappa!r}; {_RESTORE}")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise CheckpointError(f"{path}: num_points must be a positive integer, got {n!r}; {_RESTORE}")
+        if not isinstance(gripper, str):
+            raise CheckpointError(f"{path}: gripper must be a name, got {gripper!r}; {_RESTORE}")
+        variant = cfg.get("variant")
+        if variant not in (None, "offline", "on_generator"):
+            raise CheckpointError(f"{path}: variant must be 'offline' or 'on_generator', got {variant!r}")
+        val = cfg.get("val_objects")
+        return cls(float(kappa), n, gripper, dict(cfg.get("clouds") or {}), dict(cfg.get("train") or {}),
+                   dict(cfg.get("libraries") or {}), variant, None if val is None else tuple(val))
+
+
+def save_checkpoint(folder: str | Path, kind: str, model: torch.nn.Module, model_config, info: CheckpointInfo) -> Path:
+    """Write weights + config JSON (the network's config, then `info`'s conventions). config.json
+    records the sha256 of the weights bytes; both files are deterministic."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
@@ -47,7 +90,7 @@ def save_checkpoint(folder: str | Path, kind: str, model: torch.nn.Module, model
     data = buf.getvalue()
     write_bytes(folder / WEIGHTS, data)
     write_json(folder / CONFIG, {"format_version": FORMAT_VERSION, "kind": kind, "model": to_dict(model_config),
-                                 **info, HASH_KEY: hashlib.sha256(data).hexdigest()})
+                                 **info.to_json(), HASH_KEY: hashlib.sha256(data).hexdigest()})
     return folder
 
 
@@ -152,14 +195,15 @@ def _load(folder: str | Path, kind: str, config_cls, model_cls, device: str | to
         mc = from_dict(config_cls, cfg["model"], f"{folder / CONFIG}: model")
     except ParamsError as e:
         raise CheckpointError(str(e)) from None
+    info = CheckpointInfo.from_config(cfg, folder / CONFIG)
     model = model_cls(mc).to(device)
     _weights(folder, model, device, cfg)
-    return model.eval(), cfg
+    return model.eval(), info
 
 
-def load_generator(folder: str | Path, device: str | torch.device = "cpu") -> tuple[GraspGenerator, dict]:
+def load_generator(folder: str | Path, device: str | torch.device = "cpu") -> tuple[GraspGenerator, CheckpointInfo]:
     return _load(folder, "generator", GeneratorConfig, GraspGenerator, device)
 
 
-def load_discriminator(folder: str | Path, device: str | torch.device = "cpu") -> tuple[GraspDiscriminator, dict]:
+def load_discriminator(folder: str | Path, device: str | torch.device = "cpu") -> tuple[GraspDiscriminator, CheckpointInfo]:
     return _load(folder, "discriminator", DiscriminatorConfig, GraspDiscriminator, device)

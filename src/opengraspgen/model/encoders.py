@@ -31,18 +31,26 @@ EncoderKind = Literal["pointnet2", "ptv3"]
 @dataclass(frozen=True)
 class EncoderConfig:
     kind: EncoderKind
-    pointnet2: PointNet2Config
-    ptv3: PTv3Config
+    pointnet2: PointNet2Config | None = None  # needed when kind is pointnet2
+    ptv3: PTv3Config | None = None  # needed when kind is ptv3
+
+    @property
+    def active(self) -> PointNet2Config | PTv3Config:
+        """The block of the chosen kind."""
+        return self.pointnet2 if self.kind == "pointnet2" else self.ptv3
 
     @property
     def out_dim(self) -> int:
-        return self.pointnet2.out_dim if self.kind == "pointnet2" else self.ptv3.out_dim
+        return self.active.out_dim
 
     def validate(self) -> None:
         if self.kind not in ("pointnet2", "ptv3"):
             raise ValueError(f"encoder kind must be 'pointnet2' or 'ptv3', got {self.kind!r}")
-        self.pointnet2.validate()
-        self.ptv3.validate()
+        if self.active is None:
+            raise ValueError(f"encoder kind {self.kind!r} needs its `{self.kind}:` block")
+        for block in (self.pointnet2, self.ptv3):  # a block written for the other kind is still checked
+            if block is not None:
+                block.validate()
 
 
 DEFAULT_ENCODER_CONFIG = EncoderConfig(

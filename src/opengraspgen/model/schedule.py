@@ -34,10 +34,10 @@ Kind = Literal["cosine", "linear", "scaled_linear", "log_snr_linear"]
 class ScheduleConfig:
     kind: Kind
     num_steps: int  # T: diffusion steps at train and sample time (GraspGen: 10)
-    beta_start: float  # linear kinds only
-    beta_end: float  # linear kinds only
-    cosine_s: float  # cosine kind only: small offset keeping beta_0 away from 0 (0.008)
-    max_beta: float  # cap on any beta (cosine's last beta would otherwise be 1)
+    beta_start: float | None = None  # linear kinds only (needed there)
+    beta_end: float | None = None  # linear kinds only (needed there)
+    cosine_s: float | None = None  # cosine kind only (needed there): small offset keeping beta_0 away from 0 (0.008)
+    max_beta: float = 0.999  # cap on any beta (cosine's last beta would otherwise be 1)
     logsnr_max: float = 9.0  # log_snr_linear only: log SNR at t = 0
     logsnr_min: float = -9.0  # log_snr_linear only: log SNR at t = T - 1
 
@@ -48,6 +48,10 @@ class ScheduleConfig:
             raise ValueError(f"max_beta must be in (0, 1], got {self.max_beta}")
         if self.kind == "log_snr_linear" and not self.logsnr_min < self.logsnr_max:
             raise ValueError(f"need logsnr_min < logsnr_max, got {self.logsnr_min}, {self.logsnr_max}")
+        if self.kind in ("linear", "scaled_linear") and (self.beta_start is None or self.beta_end is None):
+            raise ValueError(f"kind {self.kind!r} needs beta_start and beta_end")
+        if self.kind == "cosine" and self.cosine_s is None:
+            raise ValueError("kind 'cosine' needs cosine_s")
         if self.kind in ("linear", "scaled_linear") and not 0 < self.beta_start < self.beta_end < 1:
             raise ValueError(f"need 0 < beta_start < beta_end < 1, got {self.beta_start}, {self.beta_end}")
 

@@ -34,15 +34,6 @@ def state_to_poses(x: np.ndarray | torch.Tensor, kappa: float) -> np.ndarray:
     return se3.make_pose(se3.so3_exp(x[:, 3:] * math.pi), x[:, :3] / kappa)
 
 
-def centring_transform(points: np.ndarray) -> np.ndarray:
-    """4x4 transform from the mesh frame to the cloud frame (a pure shift by -mean(points)).
-
-    pose_cloud = T @ pose_mesh, p_cloud = p_mesh - mean; back: pose_mesh = inv(T) @ pose_cloud."""
-    T = np.eye(4)
-    T[:3, 3] = -np.asarray(points, dtype=np.float64).mean(0)
-    return T
-
-
 def apply_transform(T: np.ndarray, points: np.ndarray | None = None, poses: np.ndarray | None = None):
     """Move points (N, 3) and/or poses (G, 4, 4) by the 4x4 transform T (either may be None)."""
     p = None if points is None else (np.asarray(points, np.float64) @ T[:3, :3].T + T[:3, 3])

@@ -34,8 +34,8 @@ from opengraspgen.grippers.user_mjcf import model_file
 from opengraspgen.io import file_sha256
 from opengraspgen.outcomes import Outcome
 from opengraspgen.provenance import code_digest
-from opengraspgen.sim.model import ModelIndex, SimObject, build_model
 from opengraspgen.sim.envelope import check_envelope
+from opengraspgen.sim.model import ModelIndex, SimObject, build_model
 from opengraspgen.sim.params import TUG_DIRECTIONS, SimParams
 
 # What a contact between two geoms is, as bit flags (gripper geoms only ever touch object geoms,

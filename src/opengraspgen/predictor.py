@@ -24,8 +24,8 @@ from opengraspgen.cloud_filter import CloudFilterParams, filter_grasps
 from opengraspgen.cloud_io import MIN_POINTS, InputError, check_points
 from opengraspgen.grippers.description import GripperDescription
 from opengraspgen.model.checkpoint import (
-    CONFIG,
     CheckpointError,
+    CheckpointInfo,
     load_discriminator,
     load_generator,
 )
@@ -49,26 +49,22 @@ def _same_encoder(g: GraspGenerator, d: GraspDiscriminator) -> bool:
 
 
 class GraspPredictor:
-    def __init__(self, generator: GraspGenerator, gcfg: dict, disc: GraspDiscriminator, dcfg: dict,
+    def __init__(self, generator: GraspGenerator, gcfg: CheckpointInfo, disc: GraspDiscriminator, dcfg: CheckpointInfo,
                  device: str | torch.device = "cpu"):
-        gk, dk = float(gcfg["kappa"]), float(dcfg["kappa"])
+        gk, dk = gcfg.kappa, dcfg.kappa
         if abs(gk - dk) > 1e-9:
             raise CheckpointError(f"generator and discriminator were trained with different kappa ({gk:g} vs {dk:g}): "
                                   "pass the discriminator trained on this generator")
         self.generator, self.disc, self.device = generator.eval(), disc.eval(), torch.device(device)
-        self.kappa = float(gcfg["kappa"])
-        self.num_points = int(gcfg["num_points"])
-        self.gripper = gcfg["gripper"]
+        self.kappa = gcfg.kappa
+        self.num_points = gcfg.num_points
+        self.gripper = gcfg.gripper
         self.shared_encoder = _same_encoder(generator, disc)
 
     @classmethod
     def load(cls, generator_dir: str | Path, disc_dir: str | Path, device: str = "cpu") -> GraspPredictor:
         g, gcfg = load_generator(generator_dir, device)
         d, dcfg = load_discriminator(disc_dir, device)
-        for folder, cfg, keys in ((generator_dir, gcfg, ("kappa", "num_points", "gripper")), (disc_dir, dcfg, ("kappa",))):
-            missing = [k for k in keys if k not in cfg]
-            if missing:
-                raise CheckpointError(f"{Path(folder) / CONFIG}: missing key(s) {missing}; retrain or restore it")
         return cls(g, gcfg, d, dcfg, device)
 
     @torch.no_grad()
