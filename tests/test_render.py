@@ -1,4 +1,4 @@
-"""Grasp pictures: wireframe geometry, non-blank PNGs, self-contained deterministic HTML, CLI."""
+"""Grasp pictures: marker geometry, readable defaults, non-blank PNGs, deterministic HTML, CLI."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 import trimesh
 from typer.testing import CliRunner
 
-from opengraspgen import render
+from opengraspgen import render, render_cli
 from opengraspgen.grippers import GripperParams
 from opengraspgen.outcomes import OUTCOME_NAMES
 from opengraspgen.shards import MOTION_COLUMNS, ShardMeta, make_table, write_shard
@@ -194,6 +194,111 @@ def test_grasps_figure_sorts_best_last(tmp_path: Path) -> None:
     assert "#1 score 0.950" in text
 
 
+def _capture_png(monkeypatch: pytest.MonkeyPatch) -> list[dict]:
+    """Record the keyword arguments of every render_png call (the PNG is still written)."""
+    calls: list[dict] = []
+    real = render.render_png
+
+    def spy(path, **kw):
+        calls.append(kw)
+        return real(path, **kw)
+
+    monkeypatch.setattr(render, "render_png", spy)
+    return calls
+
+
+def test_grasps_figure_draws_the_best_few_by_default(tmp_path: Path, monkeypatch) -> None:
+    n = 40
+    scores = np.random.default_rng(3).random(n)
+    calls = _capture_png(monkeypatch)
+    box = trimesh.creation.box((0.05, 0.04, 0.1))
+    png, html = render.grasps_figure(
+        tmp_path / "g", mesh=box, poses=_grasps(n), scores=scores, gripper=FRANKA
+    )
+    kw = calls[-1]
+    k = render.DEFAULT_TOP
+    assert 10 <= k <= 20 and len(kw["poses"]) == k
+    drawn = np.sort(scores)[::-1][:k]
+    labels = [name for name, _ in kw["legend"]]
+    assert labels[0] == f"#1  {drawn[0]:.3f} (best)"
+    assert labels[1:] == [f"#{r}  {s:.3f}" for r, s in zip(range(2, k + 1), drawn[1:])]
+    assert kw["best"] == k - 1 and kw["tags"][-1] == "1"  # drawn last, numbered 1
+    np.testing.assert_allclose(kw["colors"][kw["best"]], render.BEST_RGBA)
+    img = _image(png)
+    red = (img[..., 0] > 0.6) & (img[..., 1] < 0.3) & (img[..., 2] < 0.3)
+    assert red.sum() > 100  # the best grasp is there, in red
+    text = html.read_text()
+    traces = _traces(text)
+    assert f'"name":"other grasps: +{n - k} hidden"' in traces
+    assert '"visible":"legendonly"' in traces
+    assert f'"name":"best: #1 score {drawn[0]:.3f}"' in traces
+    assert traces.count('"type":"mesh3d"') == 3  # the object, the best k - 1, the best one
+
+    # top=None: every grasp, nothing hidden
+    render.grasps_figure(tmp_path / "all", mesh=box, poses=_grasps(n), scores=scores,
+                         gripper=FRANKA, top=None)
+    assert len(calls[-1]["poses"]) == n
+    assert "hidden" not in _traces((tmp_path / "all.html").read_text())
+    with pytest.raises(ValueError, match="top"):
+        render.grasps_figure(tmp_path / "x", poses=_grasps(2), scores=[0.1, 0.2], gripper=FRANKA,
+                             top=0)
+
+
+def test_grasps_figure_is_deterministic(tmp_path: Path) -> None:
+    pts = np.random.default_rng(0).uniform(-0.03, 0.03, (800, 3))
+    kw = {"points": pts, "poses": _grasps(25), "scores": np.linspace(0, 1, 25), "gripper": FRANKA}
+    a = render.grasps_figure(tmp_path / "a", **kw)
+    b = render.grasps_figure(tmp_path / "b", **kw)
+    assert a[0].read_bytes() == b[0].read_bytes()
+    assert a[1].read_bytes() == b[1].read_bytes()
+
+
+@pytest.mark.parametrize("name", ["franka_panda", "robotiq_2f_140", "suction_30mm"])
+def test_gripper_marker_follows_the_description(name: str) -> None:
+    g = GripperParams(name).load()
+    m = render.gripper_marker(g)
+    assert m.ndim == 3 and m.shape[1:] == (4, 3)
+    pts = m.reshape(-1, 3)
+    assert pts[:, 2].min() == pytest.approx(0.0)  # from the base origin ...
+    if g.kind == "suction":
+        r = np.linalg.norm(pts[:, :2], axis=1)
+        assert pts[:, 2].max() == pytest.approx(g.depth)  # ... to the lip plane
+        assert r[np.isclose(pts[:, 2], g.depth)] == pytest.approx(g.max_opening / 2)
+        return
+    assert pts[:, 2].max() == pytest.approx(g.finger.hi[2])  # ... to the fingertips
+    inner = g.finger.lo[0]
+    assert np.abs(pts[:, 0]).max() > inner  # fingers have thickness outside the inner faces
+    between = pts[(np.abs(pts[:, 0]) < inner - 1e-9) & (pts[:, 2] > g.finger.lo[2] + 1e-9)]
+    assert len(between) == 0  # nothing in the closing region between the inner faces
+    thick = render.gripper_marker(g, 1.7).reshape(-1, 3)
+    assert np.ptp(thick[:, 1]) > np.ptp(pts[:, 1])  # thicker, same tips
+    assert thick[:, 2].max() == pytest.approx(pts[:, 2].max())
+    quads = render.gripper_quads(g, np.stack([np.eye(4), _rot_z(90)]))
+    assert quads.shape == (2, *m.shape)
+    np.testing.assert_allclose(quads[0], m)
+
+
+def test_height_colors_darker_low() -> None:
+    pts = np.stack([np.zeros(3), np.zeros(3), [0.0, 0.05, 0.1]], 1)
+    c = render.height_colors(pts)[:, :3].sum(axis=1)
+    assert c[0] < c[1] < c[2]
+
+
+def test_select_labelled() -> None:
+    outcome = np.array([0] * 30 + [1] * 2 + [3] * 40 + [4] * 5 + [-1] * 9)
+    keep = render.select_labelled(outcome, 10)
+    assert np.array_equal(keep, render.select_labelled(outcome, 10))  # deterministic
+    assert keep[outcome == 0].sum() == 10
+    assert keep[outcome > 0].sum() == 10
+    assert not keep[outcome < 0].any()
+    assert keep[outcome == 1].sum() == 2 and keep[outcome == 4].sum() >= 3  # every kind shows
+    held = np.flatnonzero(keep & (outcome == 0))
+    assert held[0] == 0 and held[-1] == 29  # spread over the shard, not its first rows
+    few = render.select_labelled(np.array([0, 3, 3, -1]), 10)
+    assert few.tolist() == [True, True, True, False]
+    assert render.select_labelled(outcome, None).all()
+
+
 # --------------------------------------------------------------------------- shards, parts
 
 
@@ -232,6 +337,29 @@ def test_shard_figure(tmp_path: Path) -> None:
     assert "score 0.100" in text  # hover shows the score
 
 
+def test_shard_figure_default_selection(tmp_path: Path, monkeypatch) -> None:
+    n = 120
+    outcome = np.tile(np.array([0, 0, 1, 3, 3, 4, -1, 2], dtype=np.int8), n // 8)
+    table = make_table(
+        "box-002", _grasps(n, seed=2), outcome,
+        motion={c: np.zeros(n) for c in MOTION_COLUMNS},
+        initial_penetration=np.zeros(n), clearance=np.full(n, 0.001), source="offline",
+    )
+    shard = write_shard(tmp_path / "box-002.parquet", table, ShardMeta("franka_panda", "hash"))
+    calls = _capture_png(monkeypatch)
+    box = trimesh.creation.box((0.05, 0.04, 0.1))
+    _, html = render.shard_figure(tmp_path / "s", shard, box, FRANKA)
+    kw = calls[-1]
+    assert len(kw["poses"]) == 2 * render.DEFAULT_SHARD_TOP
+    assert "held (30)" in [name for name, _ in kw["legend"]]  # the legend counts every outcome
+    assert kw["legend_title"] == "drawn: 10 of 30 held, 10 of 75 failed"
+    traces = _traces(html.read_text())
+    assert '"name":"held (30): +20 hidden"' in traces
+    assert '"name":"not_simulated (15): +15 hidden"' in traces
+    render.shard_figure(tmp_path / "all", shard, box, FRANKA, top=None)
+    assert len(calls[-1]["poses"]) == n
+
+
 def _two_boxes() -> list[tuple[np.ndarray, np.ndarray]]:
     a = trimesh.creation.box((0.03, 0.04, 0.08))
     return [
@@ -267,9 +395,20 @@ def _output(result) -> str:
         return result.output
 
 
+def test_python_m_render_runs_the_cli() -> None:
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "opengraspgen.render", "--help"]
+    r = subprocess.run(cmd, check=False, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "shard" in r.stdout and "decomposition" in r.stdout
+
+
 def test_cli_missing_shard(tmp_path: Path) -> None:
     missing = tmp_path / "nope.parquet"
-    result = CliRunner().invoke(render.app, ["shard", str(missing), "--out", str(tmp_path / "x")])
+    args = ["shard", str(missing), "--out", str(tmp_path / "x")]
+    result = CliRunner().invoke(render_cli.app, args)
     assert result.exit_code == 2
     assert str(missing) in _output(result)
 
@@ -299,22 +438,28 @@ def test_cli_shard_and_decomposition(tmp_path: Path) -> None:
     runner = CliRunner()
     out = tmp_path / "figs" / "shard"
     shard_args = ["--objects", str(objects), "--out", str(out)]
-    r = runner.invoke(render.app, ["shard", str(shard), *shard_args])
+    r = runner.invoke(render_cli.app, ["shard", str(shard), *shard_args])
     assert r.exit_code == 0, _output(r)
     assert out.with_suffix(".png").is_file() and out.with_suffix(".html").is_file()
 
     # an object the manifest does not know: exit 2 naming the object
     other, _ = _write_test_shard(tmp_path / "ghost.parquet", object_id="ghost")
-    r = runner.invoke(render.app, ["shard", str(other), *shard_args])
+    r = runner.invoke(render_cli.app, ["shard", str(other), *shard_args])
     assert r.exit_code == 2 and "ghost" in _output(r)
+    assert "Traceback" not in _output(r) and "error: " in _output(r)
+
+    r = runner.invoke(render_cli.app, ["shard", str(shard), *shard_args, "--all"])
+    assert r.exit_code == 0, _output(r)
+    r = runner.invoke(render_cli.app, ["shard", str(shard), *shard_args, "--top", "0"])
+    assert r.exit_code == 2 and "--top" in _output(r)
 
     dec = tmp_path / "decompose"
     write_parts(parts_path(dec / PARTS_DIRNAME, "box-001"), _two_boxes(), {"method": "test"})
     out = tmp_path / "figs" / "dec"
     args = ["decomposition", "box-001", "--objects", objects, "--parts", dec, "--out", out]
     args = [str(a) for a in args]
-    r = runner.invoke(render.app, args)
+    r = runner.invoke(render_cli.app, args)
     assert r.exit_code == 0, _output(r)
     assert out.with_suffix(".png").is_file()
-    r = runner.invoke(render.app, [*args[:1], "nothing", *args[2:]])
+    r = runner.invoke(render_cli.app, [*args[:1], "nothing", *args[2:]])
     assert r.exit_code == 2 and "nothing" in _output(r)
