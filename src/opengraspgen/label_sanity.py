@@ -177,10 +177,11 @@ def draw(report: dict, path: Path) -> None:
         bottom += v
     ax.set_xticks(x, [r["id"].replace("procedural-", "p-").replace("ycb-", "") for r in order], rotation=75, fontsize=7)
     ax.set_ylabel("share of candidates")
-    ax.legend(ncol=6, fontsize=8, loc="upper left")
+    ax.set_ylim(0, 1)
+    ax.legend(ncol=6, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     below = report["bar"]["objects_below"]
     fig.suptitle(f"Label sanity ({report['labels']}): {report['bar']['objects_checked']} YCB objects under the bar's "
-                 f"conditions, {len(below)} held in < {MIN_HELD:.0%} of candidates")
+                 f"conditions, {len(below)} held in < {MIN_HELD:.0%} of candidates", y=0.995)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
