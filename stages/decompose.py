@@ -41,7 +41,9 @@ def main(
     with user_errors():
         check_out_dir(out)
         p = load_section(params, "decompose", DecomposeParams)
-        report, tim = run_decompose(objects_dir=objects, out_dir=out, cache_dir=cache_dir, params=p, progress=progress)
+        report, tim = run_decompose(
+            objects_dir=objects, out_dir=out, cache_dir=cache_dir, params=p, progress=progress
+        )
         write_json(timings, tim)
     s = report["summary"]
     failed = {e["id"]: e["error"] for e in report["objects"] if e["error"]}

@@ -24,29 +24,43 @@ app = typer.Typer(add_completion=False, help=__doc__)
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path("data/objects"),
-    parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path("data/decompose"),
-    offline: Annotated[Path, typer.Option(help="Offline label shards (ground truth).")] = Path("data/label/shards"),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path("data/train_generator"),
-    disc_on_generator: Annotated[Path, typer.Option(help="On-generator discriminator checkpoint.")] = Path(
-        "data/train_discriminator/on_generator"
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
+        "data/objects"
     ),
-    disc_offline: Annotated[Path, typer.Option(help="Offline-only discriminator checkpoint.")] = Path(
-        "data/train_discriminator/offline"
+    parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path(
+        "data/decompose"
     ),
-    work: Annotated[Path, typer.Option(help="Folder this stage owns (generated + simulated shards).")] = Path(
-        "data/evaluate"
+    offline: Annotated[Path, typer.Option(help="Offline label shards (ground truth).")] = Path(
+        "data/label/shards"
     ),
-    metrics: Annotated[Path, typer.Option(help="Metrics JSON.")] = Path("reports/evaluate/metrics.json"),
-    curves: Annotated[Path, typer.Option(help="Folder of precision-coverage curves, one JSON per ranking.")] = Path(
-        "reports/evaluate/curves"
+    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
+        "data/train_generator"
     ),
+    disc_on_generator: Annotated[
+        Path, typer.Option(help="On-generator discriminator checkpoint.")
+    ] = Path("data/train_discriminator/on_generator"),
+    disc_offline: Annotated[
+        Path, typer.Option(help="Offline-only discriminator checkpoint.")
+    ] = Path("data/train_discriminator/offline"),
+    work: Annotated[
+        Path, typer.Option(help="Folder this stage owns (generated + simulated shards).")
+    ] = Path("data/evaluate"),
+    metrics: Annotated[Path, typer.Option(help="Metrics JSON.")] = Path(
+        "reports/evaluate/metrics.json"
+    ),
+    curves: Annotated[
+        Path, typer.Option(help="Folder of precision-coverage curves, one JSON per ranking.")
+    ] = Path("reports/evaluate/curves"),
 ) -> None:
     """Evaluate the trained models on the test split, in simulation."""
     with user_errors():
         check_out_dir(work, "--work")
         check_out_dir(curves, "--curves")
-        for ckpt, kind in ((generator, "generator"), (disc_on_generator, "discriminator"), (disc_offline, "discriminator")):
+        for ckpt, kind in (
+            (generator, "generator"),
+            (disc_on_generator, "discriminator"),
+            (disc_offline, "discriminator"),
+        ):
             verify_checkpoint(ckpt, kind)  # before the hour of sampling and simulating, not after
         ep = load_section(params, "evaluate", EvaluateParams)
         clouds = load_section(params, "clouds", CloudParams)
@@ -54,9 +68,17 @@ def main(
         sim = load_section(params, "sim", SimParams)
         sampler = load_section(params, "sampler", SamplerParams)
         m, points, report = run_evaluate(
-            objects_dir=objects, parts_dir=parts, offline_dir=offline, generator_dir=generator,
-            disc_dirs={"on_generator": disc_on_generator, "offline": disc_offline}, work_dir=work, clouds=clouds,
-            gripper=gripper, sim=sim, spacing=sampler.surface_spacing, p=ep,
+            objects_dir=objects,
+            parts_dir=parts,
+            offline_dir=offline,
+            generator_dir=generator,
+            disc_dirs={"on_generator": disc_on_generator, "offline": disc_offline},
+            work_dir=work,
+            clouds=clouds,
+            gripper=gripper,
+            sim=sim,
+            spacing=sampler.surface_spacing,
+            p=ep,
         )
         write_json(metrics, m)
         reset_dir(curves, "evaluate", ("*.json",))
@@ -65,7 +87,9 @@ def main(
         write_json(work / "report.json", report)
     typer.echo(
         "evaluate: AUC on_generator {a} / offline {b} / no_discriminator {c}; top-10 precision {d}".format(
-            a=m.get("auc/on_generator"), b=m.get("auc/offline"), c=m.get("auc/no_discriminator"),
+            a=m.get("auc/on_generator"),
+            b=m.get("auc/offline"),
+            c=m.get("auc/no_discriminator"),
             d=m.get("precision_top10/on_generator"),
         )
     )

@@ -18,8 +18,12 @@ app = typer.Typer(add_completion=False, help=__doc__)
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path("data/objects"),
-    shards: Annotated[Path, typer.Option(help="Shard folder of the `label` stage.")] = Path("data/label/shards"),
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
+        "data/objects"
+    ),
+    shards: Annotated[Path, typer.Option(help="Shard folder of the `label` stage.")] = Path(
+        "data/label/shards"
+    ),
     out: Annotated[Path, typer.Option(help="kappa metrics JSON this stage writes.")] = Path(
         "reports/kappa/kappa.json"
     ),

@@ -28,17 +28,27 @@ app = typer.Typer(add_completion=False, help=__doc__)
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path("data/objects"),
-    parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path("data/decompose"),
-    out: Annotated[Path, typer.Option(help="Shard folder this stage owns (data/label/shards).")] = Path(
-        "data/label/shards"
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
+        "data/objects"
     ),
-    report: Annotated[Path, typer.Option(help="Deterministic label report JSON.")] = Path("data/label/report.json"),
-    timings: Annotated[Path, typer.Option(help="Throughput metrics JSON (varies run to run).")] = Path(
-        "reports/label/timings.json"
+    parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path(
+        "data/decompose"
     ),
-    workers: Annotated[int | None, typer.Option(help="Override label.workers (0 = all cores).")] = None,
-    executor: Annotated[str | None, typer.Option(help="Override label.executor: local | ray.")] = None,
+    out: Annotated[
+        Path, typer.Option(help="Shard folder this stage owns (data/label/shards).")
+    ] = Path("data/label/shards"),
+    report: Annotated[Path, typer.Option(help="Deterministic label report JSON.")] = Path(
+        "data/label/report.json"
+    ),
+    timings: Annotated[
+        Path, typer.Option(help="Throughput metrics JSON (varies run to run).")
+    ] = Path("reports/label/timings.json"),
+    workers: Annotated[
+        int | None, typer.Option(help="Override label.workers (0 = all cores).")
+    ] = None,
+    executor: Annotated[
+        str | None, typer.Option(help="Override label.executor: local | ray.")
+    ] = None,
 ) -> None:
     """Label the grasps of every object of the selected splits: sample candidates (antipodal
     for a parallel jaw, along the normal for a suction cup), label each (MuJoCo shake test, or
@@ -56,18 +66,30 @@ def main(
         lp = load_section(params, "label", LabelParams)
         if workers is not None or executor is not None:
             lp = LabelParams(
-                lp.seed, executor or lp.executor, lp.workers if workers is None else workers,
-                lp.ray_address, lp.splits,
+                lp.seed,
+                executor or lp.executor,
+                lp.workers if workers is None else workers,
+                lp.ray_address,
+                lp.splits,
             )
             if lp.executor not in ("local", "ray"):
                 raise ValueError(f"--executor must be 'local' or 'ray', got {lp.executor!r}")
             if lp.workers < 0:
                 raise ValueError(f"--workers must be >= 0 (0 = all cores), got {lp.workers}")
-        rep, tim = run_label(objects_dir=objects, parts_dir=parts, out_dir=out, gripper=gripper, sampler=sampler, sim=sim,
-                             params=lp)
+        rep, tim = run_label(
+            objects_dir=objects,
+            parts_dir=parts,
+            out_dir=out,
+            gripper=gripper,
+            sampler=sampler,
+            sim=sim,
+            params=lp,
+        )
         write_json(report, rep)
         write_json(timings, tim)
-    exit_if_all_failed("label", rep["n_objects"], {**rep["objects_failed"], **rep["objects_skipped"]}, report)
+    exit_if_all_failed(
+        "label", rep["n_objects"], {**rep["objects_failed"], **rep["objects_skipped"]}, report
+    )
     typer.echo(
         f"label: {rep['n_objects']} objects, {rep['n_grasps']} grasps, success rate {rep['success_rate']}, "
         f"{len(rep['objects_failed'])} failed, {len(rep['objects_skipped'])} skipped; "

@@ -17,14 +17,18 @@ from opengraspgen.grippers import GripperError, GripperParams
 from opengraspgen.io import OutputDirError
 from opengraspgen.objects.build import ObjectsParams, build_objects, summary
 
-app = typer.Typer(add_completion=False, pretty_exceptions_show_locals=False, rich_markup_mode="markdown")
+app = typer.Typer(
+    add_completion=False, pretty_exceptions_show_locals=False, rich_markup_mode="markdown"
+)
 
 
 @app.command()
 def main(
     out: Annotated[
         Path,
-        typer.Option(help="Output folder (e.g. data/objects); owned by this stage, the stage's own: anything else there is refused."),
+        typer.Option(
+            help="Output folder (e.g. data/objects); owned by this stage, the stage's own: anything else there is refused."
+        ),
     ],
     params: Annotated[
         Path, typer.Option(help="Params YAML with an `objects:` and a `gripper:` section.")
@@ -52,8 +56,12 @@ def main(
     except (ParamsError, GripperError, OutputDirError) as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from None
-    exit_if_all_failed("objects", sum(r.ok for r in records), {r.id: r.reason for r in records if not r.ok},
-                       out / "manifest.json")
+    exit_if_all_failed(
+        "objects",
+        sum(r.ok for r in records),
+        {r.id: r.reason for r in records if not r.ok},
+        out / "manifest.json",
+    )
     typer.echo(f"objects: {summary(records)} -> {out / 'manifest.json'}")
 
 

@@ -22,16 +22,24 @@ app = typer.Typer(add_completion=False, help=__doc__)
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path("data/objects"),
-    parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path("data/decompose"),
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
+        "data/objects"
+    ),
+    parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path(
+        "data/decompose"
+    ),
     grasps: Annotated[Path, typer.Option(help="Unlabelled shards (`sample_on_generator`).")] = Path(
         "data/sample_on_generator/shards"
     ),
-    offline: Annotated[Path, typer.Option(help="Offline label shards, for the simulator-hash check.")] = Path(
-        "data/label/shards"
+    offline: Annotated[
+        Path, typer.Option(help="Offline label shards, for the simulator-hash check.")
+    ] = Path("data/label/shards"),
+    out: Annotated[Path, typer.Option(help="Shard folder this stage owns.")] = Path(
+        "data/resimulate/shards"
     ),
-    out: Annotated[Path, typer.Option(help="Shard folder this stage owns.")] = Path("data/resimulate/shards"),
-    report: Annotated[Path, typer.Option(help="Report JSON.")] = Path("data/resimulate/report.json"),
+    report: Annotated[Path, typer.Option(help="Report JSON.")] = Path(
+        "data/resimulate/report.json"
+    ),
     timings: Annotated[Path, typer.Option(help="Throughput JSON (varies run to run).")] = Path(
         "reports/resimulate/timings.json"
     ),
@@ -43,13 +51,24 @@ def main(
         gripper = load_section(params, "gripper", GripperParams).load()
         sim = load_section(params, "sim", SimParams)
         sampler = load_section(params, "sampler", SamplerParams)
-        rep, tim = run_resimulate(in_dir=grasps, out_dir=out, objects_dir=objects, parts_dir=parts, offline_dir=offline,
-                                  gripper=gripper, sim=sim, spacing=sampler.surface_spacing, workers=rp.workers)
+        rep, tim = run_resimulate(
+            in_dir=grasps,
+            out_dir=out,
+            objects_dir=objects,
+            parts_dir=parts,
+            offline_dir=offline,
+            gripper=gripper,
+            sim=sim,
+            spacing=sampler.surface_spacing,
+            workers=rp.workers,
+        )
         write_json(report, rep)
         write_json(timings, tim)
     exit_if_all_failed("resimulate", rep["n_objects"], rep["objects_failed"], report)
-    typer.echo(f"resimulate: {rep['n_grasps']} grasps, success rate {rep['success_rate']}, "
-               f"{len(rep['objects_failed'])} failed")
+    typer.echo(
+        f"resimulate: {rep['n_grasps']} grasps, success rate {rep['success_rate']}, "
+        f"{len(rep['objects_failed'])} failed"
+    )
 
 
 if __name__ == "__main__":

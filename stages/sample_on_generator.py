@@ -23,10 +23,18 @@ app = typer.Typer(add_completion=False, help=__doc__)
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path("data/objects"),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint folder.")] = Path("data/train_generator"),
-    out: Annotated[Path, typer.Option(help="Shard folder this stage owns.")] = Path("data/sample_on_generator/shards"),
-    report: Annotated[Path, typer.Option(help="Report JSON.")] = Path("data/sample_on_generator/report.json"),
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
+        "data/objects"
+    ),
+    generator: Annotated[Path, typer.Option(help="Generator checkpoint folder.")] = Path(
+        "data/train_generator"
+    ),
+    out: Annotated[Path, typer.Option(help="Shard folder this stage owns.")] = Path(
+        "data/sample_on_generator/shards"
+    ),
+    report: Annotated[Path, typer.Option(help="Report JSON.")] = Path(
+        "data/sample_on_generator/report.json"
+    ),
 ) -> None:
     """Sample N grasps per training object and cloud kind from the generator."""
     with user_errors():
@@ -35,8 +43,16 @@ def main(
         clouds = load_section(params, "clouds", CloudParams)
         gripper = load_section(params, "gripper", GripperParams).load()
         sim = load_section(params, "sim", SimParams)
-        rep = run_sampling(records=records_of(objects, ("train",)), objects_dir=objects, generator_dir=generator,
-                           out_dir=out, clouds=clouds, gripper=gripper, sim=sim, p=sp)
+        rep = run_sampling(
+            records=records_of(objects, ("train",)),
+            objects_dir=objects,
+            generator_dir=generator,
+            out_dir=out,
+            clouds=clouds,
+            gripper=gripper,
+            sim=sim,
+            p=sp,
+        )
         write_json(report, rep)
     typer.echo(f"sample_on_generator: {rep['n_grasps']} grasps on {rep['n_objects']} objects")
 

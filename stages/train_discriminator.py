@@ -25,16 +25,33 @@ app = typer.Typer(add_completion=False, help=__doc__)
 def main(
     variant: Annotated[str, typer.Option(help="on_generator | offline")] = "on_generator",
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path("data/objects"),
-    offline: Annotated[Path, typer.Option(help="Offline label shards.")] = Path("data/label/shards"),
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
+        "data/objects"
+    ),
+    offline: Annotated[Path, typer.Option(help="Offline label shards.")] = Path(
+        "data/label/shards"
+    ),
     on_generator: Annotated[Path, typer.Option(help="Re-simulated on-generator shards.")] = Path(
         "data/resimulate/shards"
     ),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint folder.")] = Path("data/train_generator"),
-    out: Annotated[Path | None, typer.Option(help="Checkpoint folder [data/train_discriminator/<variant>].")] = None,
-    plots: Annotated[Path | None, typer.Option(help="Curves folder [reports/train_discriminator/<variant>/plots].")] = None,
-    metrics: Annotated[Path | None, typer.Option(help="Metrics JSON [reports/train_discriminator/<variant>/metrics.json].")] = None,
-    timings: Annotated[Path | None, typer.Option(help="Timings JSON [reports/train_discriminator/<variant>/timings.json].")] = None,
+    generator: Annotated[Path, typer.Option(help="Generator checkpoint folder.")] = Path(
+        "data/train_generator"
+    ),
+    out: Annotated[
+        Path | None, typer.Option(help="Checkpoint folder [data/train_discriminator/<variant>].")
+    ] = None,
+    plots: Annotated[
+        Path | None,
+        typer.Option(help="Curves folder [reports/train_discriminator/<variant>/plots]."),
+    ] = None,
+    metrics: Annotated[
+        Path | None,
+        typer.Option(help="Metrics JSON [reports/train_discriminator/<variant>/metrics.json]."),
+    ] = None,
+    timings: Annotated[
+        Path | None,
+        typer.Option(help="Timings JSON [reports/train_discriminator/<variant>/timings.json]."),
+    ] = None,
 ) -> None:
     """Train a discriminator and write its checkpoint, curves and metrics."""
     with user_errors():
@@ -50,9 +67,15 @@ def main(
         clouds = load_section(params, "clouds", CloudParams)
         reset_dir(out, f"train_discriminator_{variant}", CHECKPOINT_FILES)
         result, tim = train_discriminator(
-            variant=variant, objects_dir=objects, offline_dir=offline,
-            on_generator_dir=on_generator if variant == "on_generator" else None, generator_dir=generator,
-            clouds=clouds, p=tp, out_dir=out, plots_dir=plots,
+            variant=variant,
+            objects_dir=objects,
+            offline_dir=offline,
+            on_generator_dir=on_generator if variant == "on_generator" else None,
+            generator_dir=generator,
+            clouds=clouds,
+            p=tp,
+            out_dir=out,
+            plots_dir=plots,
         )
         if result:
             write_json(metrics, result)

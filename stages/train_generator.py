@@ -26,19 +26,27 @@ app = typer.Typer(add_completion=False, help=__doc__)
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path("data/objects"),
-    shards: Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")] = Path("data/label/shards"),
-    kappa: Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")] = Path("reports/kappa/kappa.json"),
-    out: Annotated[Path, typer.Option(help="Checkpoint folder this stage owns.")] = Path("data/train_generator"),
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
+        "data/objects"
+    ),
+    shards: Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")] = Path(
+        "data/label/shards"
+    ),
+    kappa: Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")] = Path(
+        "reports/kappa/kappa.json"
+    ),
+    out: Annotated[Path, typer.Option(help="Checkpoint folder this stage owns.")] = Path(
+        "data/train_generator"
+    ),
     plots: Annotated[Path, typer.Option(help="Folder of the loss/validation curves (CSV).")] = Path(
         "reports/train_generator/plots"
     ),
     metrics: Annotated[Path, typer.Option(help="Final training/validation metrics JSON.")] = Path(
         "reports/train_generator/metrics.json"
     ),
-    timings: Annotated[Path, typer.Option(help="Wall-clock timings JSON (varies run to run).")] = Path(
-        "reports/train_generator/timings.json"
-    ),
+    timings: Annotated[
+        Path, typer.Option(help="Wall-clock timings JSON (varies run to run).")
+    ] = Path("reports/train_generator/timings.json"),
 ) -> None:
     """Train the grasp generator and write its checkpoint (weights.pt + config.json).
 
@@ -54,8 +62,16 @@ def main(
             raise FileNotFoundError(f"{kappa}: kappa JSON not found (run the kappa stage)")
         k = float(json.loads(kappa.read_text())["kappa"])
         reset_dir(out, "train_generator", CHECKPOINT_FILES)
-        result, tim = train_generator(objects_dir=objects, shards_dir=shards, kappa=k, gripper=gripper, clouds=clouds, p=tp,
-                                      out_dir=out, plots_dir=plots)
+        result, tim = train_generator(
+            objects_dir=objects,
+            shards_dir=shards,
+            kappa=k,
+            gripper=gripper,
+            clouds=clouds,
+            p=tp,
+            out_dir=out,
+            plots_dir=plots,
+        )
         if result:
             write_json(metrics, result)
             write_json(timings, tim)

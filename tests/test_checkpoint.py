@@ -35,9 +35,19 @@ INFO = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
 
 
 def _gen_config(hidden: int = 32) -> GeneratorConfig:
-    return from_dict(GeneratorConfig, {"encoder": SMALL_ENCODER, "hidden": hidden, "n_res_blocks": 1,
-                                       "time_embed_dim": 16, "fourier_bands": 2,
-                                       "translation_schedule": SCHED, "rotation_schedule": SCHED}, "t")
+    return from_dict(
+        GeneratorConfig,
+        {
+            "encoder": SMALL_ENCODER,
+            "hidden": hidden,
+            "n_res_blocks": 1,
+            "time_embed_dim": 16,
+            "fourier_bands": 2,
+            "translation_schedule": SCHED,
+            "rotation_schedule": SCHED,
+        },
+        "t",
+    )
 
 
 def _save_pair(d):
@@ -140,8 +150,20 @@ def _no_weights(d):
     "breakit, needles",
     [
         (_empty, [WEIGHTS, "empty"]),
-        (_random, [WEIGHTS, "does not match the sha256 in config.json (corrupt or edited); retrain or restore it"]),
-        (_flip_two, [WEIGHTS, "does not match the sha256 in config.json (corrupt or edited); retrain or restore it"]),
+        (
+            _random,
+            [
+                WEIGHTS,
+                "does not match the sha256 in config.json (corrupt or edited); retrain or restore it",
+            ],
+        ),
+        (
+            _flip_two,
+            [
+                WEIGHTS,
+                "does not match the sha256 in config.json (corrupt or edited); retrain or restore it",
+            ],
+        ),
         (_bad_json, [CONFIG, "JSON"]),
         (_json_list, [CONFIG, "expected a JSON object"]),
         (_binary_config, [CONFIG, "JSON"]),
@@ -174,7 +196,9 @@ def test_unhashed_checkpoint_with_bad_bytes_is_one_line_without_torch_advice(bro
     _random(d)
     with pytest.raises(CheckpointError) as e:
         load_generator(d)
-    _one_line(str(e.value), str(d / WEIGHTS), "not a readable PyTorch state dict", "UnpicklingError")
+    _one_line(
+        str(e.value), str(d / WEIGHTS), "not a readable PyTorch state dict", "UnpicklingError"
+    )
     (d / WEIGHTS).write_bytes((d / WEIGHTS).read_bytes()[:100])
     with pytest.raises(CheckpointError) as e:
         load_generator(d)
@@ -187,13 +211,25 @@ def test_wrong_kind_names_the_file(good):
     _one_line(str(e.value), str(good / "gen"), "kind 'generator', expected 'discriminator'")
 
 
-@pytest.mark.parametrize("breakit", [_empty, _random, _flip_two, _bad_json], ids=lambda f: f.__name__.strip("_"))
+@pytest.mark.parametrize(
+    "breakit", [_empty, _random, _flip_two, _bad_json], ids=lambda f: f.__name__.strip("_")
+)
 def test_infer_prints_the_line_and_exits_2(broken, tmp_path, breakit):
     breakit(broken / "gen")
     np.save(tmp_path / "obj.npy", np.random.default_rng(2).uniform(-0.04, 0.04, (500, 3)))
-    res = CliRunner().invoke(infer_app, [str(tmp_path / "obj.npy"), "--out", str(tmp_path / "o"), "--generator",
-                                         str(broken / "gen"), "--discriminator", str(broken / "disc"),
-                                         "--no-pictures"])
+    res = CliRunner().invoke(
+        infer_app,
+        [
+            str(tmp_path / "obj.npy"),
+            "--out",
+            str(tmp_path / "o"),
+            "--generator",
+            str(broken / "gen"),
+            "--discriminator",
+            str(broken / "disc"),
+            "--no-pictures",
+        ],
+    )
     assert res.exit_code == 2, res.output
     assert res.output.startswith("error: ") and res.output.count("\n") == 1, res.output
     _one_line(res.output, str(broken / "gen"))
@@ -204,10 +240,26 @@ def test_evaluate_stage_checks_its_checkpoints_before_any_work(broken, tmp_path)
     from stages.evaluate import app
 
     _flip_two(broken / "disc")
-    res = CliRunner().invoke(app, ["--generator", str(broken / "gen"), "--disc-on-generator", str(broken / "disc"),
-                                   "--disc-offline", str(broken / "disc"), "--work", str(tmp_path / "w"),
-                                   "--metrics", str(tmp_path / "m.json"), "--curves", str(tmp_path / "c")])
+    res = CliRunner().invoke(
+        app,
+        [
+            "--generator",
+            str(broken / "gen"),
+            "--disc-on-generator",
+            str(broken / "disc"),
+            "--disc-offline",
+            str(broken / "disc"),
+            "--work",
+            str(tmp_path / "w"),
+            "--metrics",
+            str(tmp_path / "m.json"),
+            "--curves",
+            str(tmp_path / "c"),
+        ],
+    )
     assert res.exit_code == 2, res.output
     assert res.output.count("\n") == 1
-    _one_line(res.output, f"error: {broken / 'disc'}: weights.pt does not match the sha256 in config.json")
+    _one_line(
+        res.output, f"error: {broken / 'disc'}: weights.pt does not match the sha256 in config.json"
+    )
     assert not (tmp_path / "w").exists()

@@ -49,10 +49,14 @@ def test_counts_and_verdicts_follow_a_rigid_motion_of_cloud_and_grasps():
     rng = np.random.default_rng(1)
     z = grasp_centre_z()
     pts = cube_cloud((0.0, 0.0, z), seed=1)
-    known = np.stack([  # as in the first test: around the cube, palm in it, finger in it, empty
-        np.eye(4), make_pose(np.eye(3), (0.0, 0.0, 0.05)), make_pose(np.eye(3), (0.05, 0.0, 0.0)),
-        make_pose(np.eye(3), (0.0, 0.0, -0.3)),
-    ])
+    known = np.stack(
+        [  # as in the first test: around the cube, palm in it, finger in it, empty
+            np.eye(4),
+            make_pose(np.eye(3), (0.0, 0.0, 0.05)),
+            make_pose(np.eye(3), (0.05, 0.0, 0.0)),
+            make_pose(np.eye(3), (0.0, 0.0, -0.3)),
+        ]
+    )
     # the known-good grasp turned about its approach axis (z) keeps the cube between the pads
     rolled = make_pose(np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]), (0.0, 0.0, 0.0))
     scattered = make_pose(random_rotations(30, rng), rng.normal(size=(30, 3)) * 0.03)
@@ -77,7 +81,9 @@ def test_chunking_does_not_change_the_counts():
     pts = cube_cloud((0.0, 0.0, grasp_centre_z()), seed=2)
     poses = make_pose(random_rotations(150, rng), rng.normal(size=(150, 3)) * 0.03)  # > 2 chunks
     all_at_once = points_in_boxes(pts, poses, PANDA.open_collision_boxes())
-    one_by_one = np.array([points_in_boxes(pts, p[None], PANDA.open_collision_boxes())[0] for p in poses])
+    one_by_one = np.array(
+        [points_in_boxes(pts, p[None], PANDA.open_collision_boxes())[0] for p in poses]
+    )
     assert np.array_equal(all_at_once, one_by_one)
     assert all_at_once.max() > 0 and all_at_once.min() == 0
 

@@ -33,7 +33,13 @@ class Outer:
     flag: bool
 
 
-GOOD = {"name": "x", "mode": "a", "inner": {"dt": 0.002, "steps": 3}, "sizes": [1, 2.5], "flag": True}
+GOOD = {
+    "name": "x",
+    "mode": "a",
+    "inner": {"dt": 0.002, "steps": 3},
+    "sizes": [1, 2.5],
+    "flag": True,
+}
 
 
 def test_parses_nested_and_coerces_ints_to_float():
@@ -77,7 +83,9 @@ def test_stable_hash_is_order_independent_and_sensitive():
 def test_exponent_without_a_dot_is_a_number(tmp_path):
     # PyYAML alone reads `1e-7` as a string; DVC (YAML 1.2) reads it as a float: so must we
     p = tmp_path / "params.yaml"
-    p.write_text("kappa: {name: x, mode: a, inner: {dt: 2e-3, steps: 3}, sizes: [1e-7, -5E+2, 0.5], flag: true}\n")
+    p.write_text(
+        "kappa: {name: x, mode: a, inner: {dt: 2e-3, steps: 3}, sizes: [1e-7, -5E+2, 0.5], flag: true}\n"
+    )
     o = load_section(p, "kappa", Outer)
     assert o.inner.dt == 0.002 and o.sizes == (1e-7, -500.0, 0.5)
     assert load_yaml("a: '1e-7'\nb: 12e\nc: 1_000\n") == {"a": "1e-7", "b": "12e", "c": 1000}
@@ -85,7 +93,9 @@ def test_exponent_without_a_dot_is_a_number(tmp_path):
 
 def test_unknown_top_level_section_is_refused_by_every_loader(tmp_path):
     p = tmp_path / "params.yaml"
-    p.write_text("kappa: {name: x, mode: a, inner: {dt: 0.1, steps: 1}, sizes: [], flag: true}\ntrainn: {steps: 3}\n")
+    p.write_text(
+        "kappa: {name: x, mode: a, inner: {dt: 0.1, steps: 1}, sizes: [], flag: true}\ntrainn: {steps: 3}\n"
+    )
     msg = f"{p}: unknown section 'trainn' (known: {', '.join(KNOWN_SECTIONS)})"
     for load in (lambda: read_params(p), lambda: load_section(p, "kappa", Outer)):
         with pytest.raises(ParamsError) as e:
@@ -99,8 +109,15 @@ def test_known_sections_are_the_registry():
     assert set(SECTIONS) == set(KNOWN_SECTIONS) and len(KNOWN_SECTIONS) == len(set(KNOWN_SECTIONS))
 
 
-@pytest.mark.parametrize("name", ["params.yaml", "smoke-params.yaml", "smoke-suction.yaml",
-                                  "examples/tutorial/params-overrides.yaml"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "params.yaml",
+        "smoke-params.yaml",
+        "smoke-suction.yaml",
+        "examples/tutorial/params-overrides.yaml",
+    ],
+)
 def test_shipped_params_files_use_known_sections(name):
     raw = load_yaml((ROOT / name).read_text())
     check_sections(raw, name)  # overrides files are merged over params.yaml: same sections

@@ -31,13 +31,26 @@ from opengraspgen.objects.manifest import ObjectRecord, write_manifest
 from opengraspgen.parts import PartsError, parts_to_bytes, read_parts
 
 SETTING = CoacdSetting(
-    threshold=0.05, max_convex_hull=8, preprocess_mode="off", preprocess_resolution=30,
-    resolution=500, mcts_iterations=20, mcts_nodes=10, mcts_max_depth=2, merge=True,
-    decimate=False, max_ch_vertex=64, seed=0,
+    threshold=0.05,
+    max_convex_hull=8,
+    preprocess_mode="off",
+    preprocess_resolution=30,
+    resolution=500,
+    mcts_iterations=20,
+    mcts_nodes=10,
+    mcts_max_depth=2,
+    merge=True,
+    decimate=False,
+    max_ch_vertex=64,
+    seed=0,
 )
 PARAMS = DecomposeParams(
-    coacd=SETTING, coarse=dataclasses.replace(SETTING, threshold=0.2, max_convex_hull=2),
-    time_limit_s=60.0, coarse_time_limit_s=60.0, min_part_volume=1e-12, quality_samples=5000,
+    coacd=SETTING,
+    coarse=dataclasses.replace(SETTING, threshold=0.2, max_convex_hull=2),
+    time_limit_s=60.0,
+    coarse_time_limit_s=60.0,
+    min_part_volume=1e-12,
+    quality_samples=5000,
     workers=1,
 )
 
@@ -58,9 +71,20 @@ def offset_box() -> trimesh.Trimesh:
 
 def _record(oid: str, file: str, status: str = "ok") -> ObjectRecord:
     return ObjectRecord(
-        id=oid, source="procedural", name=oid, file=file, scale=1.0, density=150.0, mass=0.1,
-        volume=1e-4, com=(0.0, 0.0, 0.0), inertia=((1e-4, 0, 0), (0, 1e-4, 0), (0, 0, 1e-4)),
-        extents=(0.05, 0.05, 0.05), split="train", status=status, reason="",
+        id=oid,
+        source="procedural",
+        name=oid,
+        file=file,
+        scale=1.0,
+        density=150.0,
+        mass=0.1,
+        volume=1e-4,
+        com=(0.0, 0.0, 0.0),
+        inertia=((1e-4, 0, 0), (0, 1e-4, 0), (0, 0, 1e-4)),
+        extents=(0.05, 0.05, 0.05),
+        split="train",
+        status=status,
+        reason="",
     )
 
 
@@ -71,12 +95,15 @@ def objects_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     offset_box().export(d / "meshes" / "box.ply")
     l_shape().export(d / "meshes" / "ell.ply")
     (d / "meshes" / "broken.ply").write_bytes(b"ply\nthis is not a mesh\n")
-    write_manifest(d, [
-        _record("box", "meshes/box.ply"),
-        _record("ell", "meshes/ell.ply"),
-        _record("broken", "meshes/broken.ply"),
-        _record("rejected", "", status="rejected"),
-    ])
+    write_manifest(
+        d,
+        [
+            _record("box", "meshes/box.ply"),
+            _record("ell", "meshes/ell.ply"),
+            _record("broken", "meshes/broken.ply"),
+            _record("rejected", "", status="rejected"),
+        ],
+    )
     return d
 
 
@@ -89,8 +116,13 @@ def runs(objects_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[st
     out: dict[str, Any] = {"root": root, "timings": {}}
     plan = [("fresh", "a", PARAMS), ("fresh2", "b", two), ("cached", "a", PARAMS)]
     for name, cache, params in plan:
-        _, timings = run_decompose(objects_dir=objects_dir, out_dir=root / name, cache_dir=root / f"cache_{cache}",
-                                   params=params, progress=False)
+        _, timings = run_decompose(
+            objects_dir=objects_dir,
+            out_dir=root / name,
+            cache_dir=root / f"cache_{cache}",
+            params=params,
+            progress=False,
+        )
         out[name], out["timings"][name] = root / name, timings
     return out
 
@@ -188,7 +220,9 @@ def test_corrupt_cache_entry_is_recomputed(objects_dir: Path, runs: dict[str, Pa
     for e in entries:
         e.write_bytes(b"garbage")
     out = runs["root"] / "recomputed"
-    _, timings = run_decompose(objects_dir=objects_dir, out_dir=out, cache_dir=cache, params=PARAMS, progress=False)
+    _, timings = run_decompose(
+        objects_dir=objects_dir, out_dir=out, cache_dir=cache, params=PARAMS, progress=False
+    )
     assert timings["summary"]["cache_hits"] == 0
     assert _tree_bytes(out) == _tree_bytes(runs["fresh"])
     assert all(read_parts(e).parts for e in entries)  # the cache was repaired
@@ -249,13 +283,28 @@ def test_cli_runs_the_stage(objects_dir: Path, tmp_path: Path):
     params.write_text(yaml.safe_dump({"decompose": to_dict(PARAMS)}))
     out = tmp_path / "out"
     timings = tmp_path / "metrics" / "timings.json"
-    args = ["--params", str(params), "--objects", str(objects_dir), "--out", str(out),
-            "--cache-dir", str(tmp_path / "cache"), "--timings", str(timings), "--no-progress"]
+    args = [
+        "--params",
+        str(params),
+        "--objects",
+        str(objects_dir),
+        "--out",
+        str(out),
+        "--cache-dir",
+        str(tmp_path / "cache"),
+        "--timings",
+        str(timings),
+        "--no-progress",
+    ]
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     assert "decomposed 2/3 objects" in result.output
     assert len(load_parts(out, "ell")) >= 2
-    assert sorted(p.name for p in out.iterdir()) == [".opengraspgen-owner", "parts", "report.json"]  # timings kept out
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".opengraspgen-owner",
+        "parts",
+        "report.json",
+    ]  # timings kept out
     assert set(json.loads(timings.read_text())["objects"]) == {"box", "broken", "ell"}
 
     params.write_text(yaml.safe_dump({"decompose": {**to_dict(PARAMS), "bogus": 1}}))

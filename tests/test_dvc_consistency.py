@@ -43,7 +43,7 @@ def test_stage_module_is_a_dep_and_its_paths_are_declared(name):
     assert m, f"{name}: cmd must run a stage module"
     module = m.group(1)
     # one stage per module, or <module>_<variant> for variants of one module
-    assert name == module[len("stages."):] or name.startswith(module[len("stages."):] + "_"), (
+    assert name == module[len("stages.") :] or name.startswith(module[len("stages.") :] + "_"), (
         f"{name}: stage runs {module}"
     )
     src = module.replace(".", "/") + ".py"
@@ -55,8 +55,12 @@ def test_stage_module_is_a_dep_and_its_paths_are_declared(name):
     declared = set(deps) | set(_paths(st.get("outs", []))) | set(_paths(st.get("metrics", [])))
     declared |= set(_paths(st.get("plots", [])))
     for path in re.findall(r"(?:data|reports)/[\w./-]+", st["cmd"]):
-        if path.endswith("/timings.json"):  # wall-clock measurements: never outputs (dvc.yaml header)
-            assert path not in declared, f"{name}: {path} is declared; dvc.lock would vary run to run"
+        if path.endswith(
+            "/timings.json"
+        ):  # wall-clock measurements: never outputs (dvc.yaml header)
+            assert path not in declared, (
+                f"{name}: {path} is declared; dvc.lock would vary run to run"
+            )
             continue
         assert path in declared, f"{name}: {path} is in cmd but not in deps/outs/metrics"
     app = importlib.import_module(module).app
@@ -79,12 +83,16 @@ def test_outputs_have_one_owner():
     outs = [
         (name, Path(o))
         for name, st in STAGES.items()
-        for o in _paths(st.get("outs", [])) + _paths(st.get("metrics", [])) + _paths(st.get("plots", []))
+        for o in _paths(st.get("outs", []))
+        + _paths(st.get("metrics", []))
+        + _paths(st.get("plots", []))
     ]
     for a, pa in outs:
         for b, pb in outs:
             if a != b:
-                assert not (pa == pb or pb in pa.parents or pa in pb.parents), f"{pa} ({a}) overlaps {pb} ({b})"
+                assert not (pa == pb or pb in pa.parents or pa in pb.parents), (
+                    f"{pa} ({a}) overlaps {pb} ({b})"
+                )
 
 
 def _stage_module(st) -> str:
@@ -97,7 +105,8 @@ def test_deps_cover_the_stage_import_closure(name):
     GraspGenerator.sample must rerun evaluate). Fix: `python -m opengraspgen.provenance MODULE`."""
     deps = [Path(d) for d in _paths(STAGES[name].get("deps", []))]
     missing = [
-        str(f) for f in closure_files(_stage_module(STAGES[name]))
+        str(f)
+        for f in closure_files(_stage_module(STAGES[name]))
         if not any(f == d or d in f.parents for d in deps)
     ]
     assert not missing, f"{name}: deps miss files the stage imports: {missing}"
@@ -109,8 +118,12 @@ def _sections_read(module: str) -> set[str]:
     found = set()
     for m in import_closure(module):
         for node in ast.walk(ast.parse(module_file(m).read_text())):
-            if (isinstance(node, ast.Call) and getattr(node.func, "id", getattr(node.func, "attr", ""))
-                    == "load_section" and len(node.args) >= 2 and isinstance(node.args[1], ast.Constant)):
+            if (
+                isinstance(node, ast.Call)
+                and getattr(node.func, "id", getattr(node.func, "attr", "")) == "load_section"
+                and len(node.args) >= 2
+                and isinstance(node.args[1], ast.Constant)
+            ):
                 found.add(node.args[1].value)
     return found
 
@@ -120,10 +133,14 @@ def test_params_cover_every_section_the_stage_reads(name):
     """A section the stage reads but dvc.yaml does not declare would not rerun it when edited
     (sample_on_generator read `sim`, evaluate `sampler`, undeclared)."""
     declared = {p.split(".")[0] for p in STAGES[name].get("params", [])}
-    partial = sorted(p for p in STAGES[name].get("params", []) if "." in p and p.split(".")[0] != "data")
+    partial = sorted(
+        p for p in STAGES[name].get("params", []) if "." in p and p.split(".")[0] != "data"
+    )
     read = _sections_read(_stage_module(STAGES[name]))
     assert read, f"{name}: found no load_section call (the scan is broken)"
-    assert read <= declared, f"{name}: reads params sections {sorted(read - declared)} it does not declare"
+    assert read <= declared, (
+        f"{name}: reads params sections {sorted(read - declared)} it does not declare"
+    )
     assert not [p for p in partial if p.split(".")[0] in read], (
         f"{name}: declares only part of sections it loads whole: {partial}"
     )
@@ -132,6 +149,9 @@ def test_params_cover_every_section_the_stage_reads(name):
 def test_closure_scan_finds_known_imports():
     """The scan itself: label runs the simulator and the sampler; evaluate runs the generator."""
     label = closure_files("stages.label")
-    assert Path("src/opengraspgen/sim/shake.py") in label and Path("src/opengraspgen/sampler.py") in label
+    assert (
+        Path("src/opengraspgen/sim/shake.py") in label
+        and Path("src/opengraspgen/sampler.py") in label
+    )
     assert Path("src/opengraspgen/model/generator.py") in closure_files("stages.evaluate")
     assert Path("src/opengraspgen/model/generator.py") not in label

@@ -30,12 +30,19 @@ def test_the_shipped_protocol_is_inside_the_envelope(panda):
     check_envelope(panda, params())
 
 
-@pytest.mark.parametrize("key, value, named", [
-    ("shake_rotation_amplitude", 0.62, "sim.shake_rotation_amplitude"),  # round 3: 6x the speed limit
-    ("shake_translation_amplitude", 0.05, "sim.shake_translation_amplitude"),
-    ("finger_force_limit", 100.0, "sim.finger_force_limit"),
-    ("closing_speed", 0.1, "sim.closing_speed"),
-])
+@pytest.mark.parametrize(
+    "key, value, named",
+    [
+        (
+            "shake_rotation_amplitude",
+            0.62,
+            "sim.shake_rotation_amplitude",
+        ),  # round 3: 6x the speed limit
+        ("shake_translation_amplitude", 0.05, "sim.shake_translation_amplitude"),
+        ("finger_force_limit", 100.0, "sim.finger_force_limit"),
+        ("closing_speed", 0.1, "sim.closing_speed"),
+    ],
+)
 def test_a_protocol_outside_the_envelope_is_an_error_naming_the_key(panda, key, value, named):
     over = {"shake_rotation_cycles": 1, "shake_translation_cycles": 1, key: value}
     with pytest.raises(EnvelopeError, match=named):
@@ -67,7 +74,9 @@ def test_a_tug_beyond_the_grip_pulls_the_object_out(panda):
     """The tug is a real force: 1 g on a 32 g box is held; 2000 g pulls it out along +z."""
     sim = ShakeSimulator(panda, params(), box_object())
     assert sim.run(centred_at_pads(panda)[None]).label[0]
-    heavy = ShakeSimulator(panda, params(tug_acceleration=2000 * 9.81, tug_directions=("+z",)), box_object())
+    heavy = ShakeSimulator(
+        panda, params(tug_acceleration=2000 * 9.81, tug_directions=("+z",)), box_object()
+    )
     assert not heavy.run(centred_at_pads(panda)[None]).label[0]
 
 
@@ -78,15 +87,27 @@ def test_torsional_friction_follows_the_patch_radius():
 
 
 def test_arm_and_rating_blocks_are_checked(panda):
-    raw = {"name": "g", "kind": "parallel_jaw", "max_opening": 0.08, "depth": 0.1, "grasp_center": [0, 0, 0.1],
-           "finger_joint_z": 0.05, "hand_mass": 0.7, "finger_mass": 0.01,
-           "palm": [{"x": [-0.1, 0.1], "y": [-0.03, 0.03], "z": [-0.02, 0.06]}],
-           "finger": {"x": [0.04, 0.06], "y": [-0.01, 0.01], "z": [0.06, 0.11]}, "pad_z": [0.09, 0.11]}
+    raw = {
+        "name": "g",
+        "kind": "parallel_jaw",
+        "max_opening": 0.08,
+        "depth": 0.1,
+        "grasp_center": [0, 0, 0.1],
+        "finger_joint_z": 0.05,
+        "hand_mass": 0.7,
+        "finger_mass": 0.01,
+        "palm": [{"x": [-0.1, 0.1], "y": [-0.03, 0.03], "z": [-0.02, 0.06]}],
+        "finger": {"x": [0.04, 0.06], "y": [-0.01, 0.01], "z": [0.06, 0.11]},
+        "pad_z": [0.09, 0.11],
+    }
     g = parse_description({**raw, "arm": {"max_angular_speed": 1.0}}, "g.yaml")
     assert g.arm.max_angular_speed == 1.0 and g.arm.max_linear_speed == 1.7 and g.rating is None
     with pytest.raises(GripperError, match="g.yaml: arm.max_angular_speed"):
         parse_description({**raw, "arm": {"max_angular_speed": "fast"}}, "g.yaml")
     with pytest.raises(GripperError, match="rating: unknown key"):
-        parse_description({**raw, "rating": {"max_grip_force": 70.0, "max_closing_speed": 0.05, "speed": 1}}, "g.yaml")
+        parse_description(
+            {**raw, "rating": {"max_grip_force": 70.0, "max_closing_speed": 0.05, "speed": 1}},
+            "g.yaml",
+        )
     with pytest.raises(EnvelopeError, match="max_angular_speed 1.0"):
         check_envelope(dataclasses.replace(panda, arm=g.arm), params(shake_rotation_cycles=1))

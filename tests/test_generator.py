@@ -32,17 +32,35 @@ from opengraspgen.views import complete_view, make_example
 SMALL_ENCODER = {
     "kind": "pointnet2",
     "pointnet2": {
-        "npoints": [64, 16], "radii": [0.15, 0.3], "nsamples": [16, 16],
-        "mlps": [[32, 32], [32, 64]], "global_mlp": [64, 128], "out_dim": 64,
+        "npoints": [64, 16],
+        "radii": [0.15, 0.3],
+        "nsamples": [16, 16],
+        "mlps": [[32, 32], [32, 64]],
+        "global_mlp": [64, 128],
+        "out_dim": 64,
     },
     "ptv3": to_dict(DEFAULT_PTV3_CONFIG),
 }
-SCHED = {"kind": "log_snr_linear", "num_steps": 10, "beta_start": 1e-4, "beta_end": 0.02, "cosine_s": 0.008, "max_beta": 0.999}
+SCHED = {
+    "kind": "log_snr_linear",
+    "num_steps": 10,
+    "beta_start": 1e-4,
+    "beta_end": 0.02,
+    "cosine_s": 0.008,
+    "max_beta": 0.999,
+}
 
 
 def small_config(hidden: int = 128) -> GeneratorConfig:
-    raw = {"encoder": SMALL_ENCODER, "hidden": hidden, "n_res_blocks": 2, "time_embed_dim": 32, "fourier_bands": 6,
-           "translation_schedule": SCHED, "rotation_schedule": SCHED}
+    raw = {
+        "encoder": SMALL_ENCODER,
+        "hidden": hidden,
+        "n_res_blocks": 2,
+        "time_embed_dim": 32,
+        "fourier_bands": 6,
+        "translation_schedule": SCHED,
+        "rotation_schedule": SCHED,
+    }
     return from_dict(GeneratorConfig, raw, "test")
 
 
@@ -68,7 +86,9 @@ def test_checkpoint_round_trip_weights_only(tmp_path):
     for (k, a), (_, b) in zip(model.state_dict().items(), loaded.state_dict().items()):
         assert torch.equal(a, b), k
     save_checkpoint(tmp_path / "g2", "generator", model, model.cfg, info)
-    assert (tmp_path / "g" / "weights.pt").read_bytes() == (tmp_path / "g2" / "weights.pt").read_bytes()
+    assert (tmp_path / "g" / "weights.pt").read_bytes() == (
+        tmp_path / "g2" / "weights.pt"
+    ).read_bytes()
     with pytest.raises(CheckpointError, match="kind"):
         load_discriminator(tmp_path / "g")
     with pytest.raises(CheckpointError, match="not a checkpoint"):
@@ -97,10 +117,38 @@ def box_setup(n_pos: int = 6):
 # clipping. A change to the schedules in params.yaml, to the reverse step, to the order of the
 # loop's draws or to the clipping changes them: recompute them on purpose, never to make it pass.
 GOLDEN_SAMPLE = [
-    [0.7247303128242493, 0.9897017478942871, 0.7839444279670715, -0.9866166710853577, 0.8278626203536987, -0.995529294013977],
-    [-0.9962615370750427, -0.6955182552337646, 1.0001051425933838, 0.4379279315471649, -1.0001051425933838, 0.7607863545417786],
-    [0.9967260956764221, -0.7226935029029846, 0.8732903599739075, 0.25475749373435974, -0.2952280342578888, -0.9794115424156189],
-    [0.6568374037742615, -0.6942270994186401, -0.3510100841522217, 0.2820872664451599, -0.9460495710372925, 0.6990790367126465],
+    [
+        0.7247303128242493,
+        0.9897017478942871,
+        0.7839444279670715,
+        -0.9866166710853577,
+        0.8278626203536987,
+        -0.995529294013977,
+    ],
+    [
+        -0.9962615370750427,
+        -0.6955182552337646,
+        1.0001051425933838,
+        0.4379279315471649,
+        -1.0001051425933838,
+        0.7607863545417786,
+    ],
+    [
+        0.9967260956764221,
+        -0.7226935029029846,
+        0.8732903599739075,
+        0.25475749373435974,
+        -0.2952280342578888,
+        -0.9794115424156189,
+    ],
+    [
+        0.6568374037742615,
+        -0.6942270994186401,
+        -0.3510100841522217,
+        0.2820872664451599,
+        -0.9460495710372925,
+        0.6990790367126465,
+    ],
 ]
 
 
@@ -118,7 +166,11 @@ def test_sample_loop_golden_with_a_fixed_noise_model():
         return 0.1 * x + 0.01 * t[:, None].to(x.dtype)
 
     model.eps = eps  # the instance attribute shadows the method sample() calls
-    x = model.sample(torch.zeros(1, cfg.hidden), torch.zeros(4, dtype=torch.long), torch.Generator().manual_seed(0))
+    x = model.sample(
+        torch.zeros(1, cfg.hidden),
+        torch.zeros(4, dtype=torch.long),
+        torch.Generator().manual_seed(0),
+    )
     assert model.num_steps == 10 and seen == list(range(9, -1, -1))
     assert x.dtype == torch.float32 and x.shape == (4, 6)
     torch.testing.assert_close(x, torch.tensor(GOLDEN_SAMPLE), rtol=0, atol=1e-5)
@@ -154,10 +206,16 @@ def test_overfit_one_box():
     near = coverage_matrix(samples, pos, trans_radius=0.01, rot_radius=0.2, symmetric=False).any(1)
     assert near.mean() > 0.7, f"only {near.mean():.2f} of samples near a positive"
     # the generator's own score prefers the training positives over random poses
-    far = se3.make_pose(se3.random_rotations(len(pos), np.random.default_rng(2)), np.full((len(pos), 3), 0.05))
-    s_pos = model.denoising_score(obj, torch.zeros(len(pos), dtype=torch.long), x0, 4, torch.Generator().manual_seed(3))
+    far = se3.make_pose(
+        se3.random_rotations(len(pos), np.random.default_rng(2)), np.full((len(pos), 3), 0.05)
+    )
+    s_pos = model.denoising_score(
+        obj, torch.zeros(len(pos), dtype=torch.long), x0, 4, torch.Generator().manual_seed(3)
+    )
     x_far = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ far, kappa))
-    s_far = model.denoising_score(obj, torch.zeros(len(pos), dtype=torch.long), x_far, 4, torch.Generator().manual_seed(3))
+    s_far = model.denoising_score(
+        obj, torch.zeros(len(pos), dtype=torch.long), x_far, 4, torch.Generator().manual_seed(3)
+    )
     assert s_pos.mean() > s_far.mean()
 
 
@@ -174,17 +232,26 @@ def test_discriminator_penalises_a_grasp_pushed_into_the_object():
 
     def top_down(n, shift):
         R = se3.so3_exp(np.array([math.pi, 0, 0]))[None] @ se3.so3_exp(
-            np.stack([np.zeros(n), np.zeros(n), rng.uniform(-math.pi, math.pi, n)], 1))
-        t = np.stack([rng.uniform(-0.01, 0.01, n), rng.uniform(-0.01, 0.01, n), 0.1 + 0.1034 - shift], 1)
+            np.stack([np.zeros(n), np.zeros(n), rng.uniform(-math.pi, math.pi, n)], 1)
+        )
+        t = np.stack(
+            [rng.uniform(-0.01, 0.01, n), rng.uniform(-0.01, 0.01, n), 0.1 + 0.1034 - shift], 1
+        )
         return se3.make_pose(R, t)
 
     pos = top_down(400, rng.uniform(0.0, 0.01, 400))
-    neg = np.concatenate([top_down(200, rng.uniform(0.01, 0.04, 200)), top_down(200, -rng.uniform(0.03, 0.08, 200))])
+    neg = np.concatenate(
+        [top_down(200, rng.uniform(0.01, 0.04, 200)), top_down(200, -rng.uniform(0.03, 0.08, 200))]
+    )
     poses = np.concatenate([pos, neg])
     labels = torch.tensor([1.0] * len(pos) + [0.0] * len(neg))
     x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ poses, kappa))
-    cfg = DiscriminatorConfig(encoder=from_dict(EncoderConfig, SMALL_ENCODER, "test"), hidden=128, n_res_blocks=2,
-                              fourier_bands=6)
+    cfg = DiscriminatorConfig(
+        encoder=from_dict(EncoderConfig, SMALL_ENCODER, "test"),
+        hidden=128,
+        n_res_blocks=2,
+        fourier_bands=6,
+    )
     disc = GraspDiscriminator(cfg)
     emb = disc.embed(torch.from_numpy(ex.points)[None])
     opt = torch.optim.AdamW([p for p in disc.parameters() if p.requires_grad], lr=2e-3)

@@ -10,7 +10,9 @@ from opengraspgen.grippers import GripperError, load_description
 from opengraspgen.grippers.user_mjcf import load_user_mjcf
 
 FRANKA = yaml.safe_load(
-    (Path(__file__).resolve().parents[1] / "src/opengraspgen/grippers/data/franka_panda.yaml").read_text()
+    (
+        Path(__file__).resolve().parents[1] / "src/opengraspgen/grippers/data/franka_panda.yaml"
+    ).read_text()
 )
 
 MJCF = """
@@ -67,9 +69,18 @@ def test_builtins_load_and_are_consistent():
     "patch, needle",
     [
         ({"max_opening": 5}, "max_opening 5 m is not in"),
-        ({"finger": {"x": [-0.06, -0.04], "y": [-0.01, 0.01], "z": [0.06, 0.11]}}, "must be the \\+x finger"),
-        ({"finger": {"x": [0.03, 0.06], "y": [-0.01, 0.01], "z": [0.06, 0.11]}}, "does not match max_opening"),
-        ({"palm": [{"name": "h", "x": [0.1, -0.1], "y": [-0.03, 0.03], "z": [0, 0.06]}]}, "min >= max"),
+        (
+            {"finger": {"x": [-0.06, -0.04], "y": [-0.01, 0.01], "z": [0.06, 0.11]}},
+            "must be the \\+x finger",
+        ),
+        (
+            {"finger": {"x": [0.03, 0.06], "y": [-0.01, 0.01], "z": [0.06, 0.11]}},
+            "does not match max_opening",
+        ),
+        (
+            {"palm": [{"name": "h", "x": [0.1, -0.1], "y": [-0.03, 0.03], "z": [0, 0.06]}]},
+            "min >= max",
+        ),
         ({"kind": "magnet"}, "kind must be"),
     ],
 )
@@ -123,9 +134,16 @@ def test_offset_fixes_a_rotated_asset(tmp_path):
     # (the fingers sit where the turned frame puts our x: one on each side, at the pads' depth)
     p = _write(tmp_path, axis="0 0 -1", offset={"pos": [0, 0, 0], "quat": [s, 0, s, 0]})
     xml = MJCF.format(axis="0 0 -1", jtype="slide")
-    xml = xml.replace('name="right_slide" type="slide" axis="1 0 0"', 'name="right_slide" type="slide" axis="0 0 1"')
-    xml = xml.replace('<body name="left" pos="0.05 0 0.08">', '<body name="left" pos="-0.095 0 0.065">')
-    xml = xml.replace('<body name="right" pos="-0.05 0 0.08">', '<body name="right" pos="-0.095 0 -0.065">')
+    xml = xml.replace(
+        'name="right_slide" type="slide" axis="1 0 0"',
+        'name="right_slide" type="slide" axis="0 0 1"',
+    )
+    xml = xml.replace(
+        '<body name="left" pos="0.05 0 0.08">', '<body name="left" pos="-0.095 0 0.065">'
+    )
+    xml = xml.replace(
+        '<body name="right" pos="-0.05 0 0.08">', '<body name="right" pos="-0.095 0 -0.065">'
+    )
     (tmp_path / "g.xml").write_text(xml)
     load_user_mjcf(load_description(p))
 

@@ -23,21 +23,39 @@ from opengraspgen.io import OWNER_FILE, OutputDirError, claim_dir, reset_dir
 from opengraspgen.shards import ShardError, list_shards, read_shard
 from tests.test_label import ROOT, _run, workspace  # noqa: F401 - `workspace` is a fixture
 
-LABEL_ARGS = ["--objects", "objects", "--parts", "parts", "--out", "shards", "--report", "report.json",
-              "--timings", "timings.json"]
+LABEL_ARGS = [
+    "--objects",
+    "objects",
+    "--parts",
+    "parts",
+    "--out",
+    "shards",
+    "--report",
+    "report.json",
+    "--timings",
+    "timings.json",
+]
 
 
 def _label_in_copy(code: Path, ws: Path) -> dict:
     """Run `stages.label` with the package imported from the copy `code` (src/ + stages/)."""
     env = {**os.environ, "PYTHONPATH": f"{code / 'src'}{os.pathsep}{code}"}
-    subprocess.run([sys.executable, "-m", "stages.label", "--params", "params.yaml", *LABEL_ARGS],
-                   cwd=ws, env=env, check=True, capture_output=True, text=True)
+    subprocess.run(
+        [sys.executable, "-m", "stages.label", "--params", "params.yaml", *LABEL_ARGS],
+        cwd=ws,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return json.loads((ws / "timings.json").read_text())
 
 
 def test_a_simulator_change_relabels_and_a_docstring_change_does_not(workspace, tmp_path):  # noqa: F811
     code = tmp_path / "code"
-    shutil.copytree(ROOT / "src", code / "src", ignore=shutil.ignore_patterns("*.egg-info", "__pycache__"))
+    shutil.copytree(
+        ROOT / "src", code / "src", ignore=shutil.ignore_patterns("*.egg-info", "__pycache__")
+    )
     shutil.copytree(ROOT / "stages", code / "stages", ignore=shutil.ignore_patterns("__pycache__"))
     ws = tmp_path / "ws"
     ws.mkdir()
@@ -91,11 +109,15 @@ def test_objects_out_never_empties_a_foreign_folder(tmp_path):
     user = tmp_path / "mine"
     user.mkdir()
     (user / "thesis.tex").write_text("years of work")
-    res = CliRunner().invoke(app, ["--params", str(ROOT / "params.yaml"), "--out", str(user), "--no-progress"])
+    res = CliRunner().invoke(
+        app, ["--params", str(ROOT / "params.yaml"), "--out", str(user), "--no-progress"]
+    )
     assert res.exit_code == 2
     assert "thesis.tex" in res.output and "nothing was deleted" in res.output
     assert (user / "thesis.tex").read_text() == "years of work"
-    res = CliRunner().invoke(app, ["--params", str(ROOT / "params.yaml"), "--out", str(ROOT), "--no-progress"])
+    res = CliRunner().invoke(
+        app, ["--params", str(ROOT / "params.yaml"), "--out", str(ROOT), "--no-progress"]
+    )
     assert res.exit_code == 2 and (ROOT / "dvc.yaml").is_file()
 
 
@@ -131,9 +153,23 @@ def test_an_unknown_split_is_an_error_and_deletes_nothing(workspace, tmp_path): 
     _run(workspace, out)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     p = _params_with(tmp_path, splits=["trian"])
-    res = CliRunner().invoke(app, ["--params", str(p), "--objects", str(workspace / "objects"),
-                                   "--parts", str(workspace / "parts"), "--out", str(out),
-                                   "--report", str(tmp_path / "r.json"), "--timings", str(tmp_path / "t.json")])
+    res = CliRunner().invoke(
+        app,
+        [
+            "--params",
+            str(p),
+            "--objects",
+            str(workspace / "objects"),
+            "--parts",
+            str(workspace / "parts"),
+            "--out",
+            str(out),
+            "--report",
+            str(tmp_path / "r.json"),
+            "--timings",
+            str(tmp_path / "t.json"),
+        ],
+    )
     assert res.exit_code == 2 and "label: splits: unknown split 'trian'" in res.output
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
@@ -143,12 +179,28 @@ def test_a_run_where_every_object_fails_exits_non_zero(workspace, tmp_path):  # 
 
     empty_parts = tmp_path / "no-parts"
     empty_parts.mkdir()
-    res = CliRunner().invoke(app, ["--params", str(workspace / "params.yaml"), "--objects", str(workspace / "objects"),
-                                   "--parts", str(empty_parts), "--out", str(tmp_path / "shards"),
-                                   "--report", str(tmp_path / "r.json"), "--timings", str(tmp_path / "t.json")])
+    res = CliRunner().invoke(
+        app,
+        [
+            "--params",
+            str(workspace / "params.yaml"),
+            "--objects",
+            str(workspace / "objects"),
+            "--parts",
+            str(empty_parts),
+            "--out",
+            str(tmp_path / "shards"),
+            "--report",
+            str(tmp_path / "r.json"),
+            "--timings",
+            str(tmp_path / "t.json"),
+        ],
+    )
     assert res.exit_code == 1, res.output
     assert "label: every one of 4 units failed" in res.output and "no convex parts" in res.output
-    assert json.loads((tmp_path / "r.json").read_text())["n_objects"] == 0  # the report still says why
+    assert (
+        json.loads((tmp_path / "r.json").read_text())["n_objects"] == 0
+    )  # the report still says why
 
 
 def test_labels_of_another_mujoco_release_are_refused(workspace, tmp_path, monkeypatch):  # noqa: F811
@@ -164,7 +216,10 @@ def test_labels_of_another_mujoco_release_are_refused(workspace, tmp_path, monke
     out = tmp_path / "shards"
     _run(workspace, out)
     p = workspace / "params.yaml"
-    gripper, sim = load_section(p, "gripper", GripperParams).load(), load_section(p, "sim", SimParams)
+    gripper, sim = (
+        load_section(p, "gripper", GripperParams).load(),
+        load_section(p, "sim", SimParams),
+    )
     assert check_same_simulator(gripper, sim, out)
     monkeypatch.setattr(mujoco, "__version__", "0.0.1-other")
     with pytest.raises(SimulatorMismatch, match="differ from those of the offline labels"):
@@ -178,7 +233,10 @@ def test_artefacts_record_the_library_versions_that_shaped_them(workspace, tmp_p
 
     manifest = json.loads((workspace / "objects" / "manifest.json").read_text())
     assert manifest["libraries"]["trimesh"] == importlib.metadata.version("trimesh")
-    assert set(manifest["libraries"]) >= {"trimesh", "manifold3d", "numpy"} and "torch" not in manifest["libraries"]
+    assert (
+        set(manifest["libraries"]) >= {"trimesh", "manifold3d", "numpy"}
+        and "torch" not in manifest["libraries"]
+    )
     report = json.loads((workspace / "parts" / "report.json").read_text())
     assert report["libraries"]["coacd"] == importlib.metadata.version("coacd")
     out = tmp_path / "shards"

@@ -17,10 +17,10 @@ from opengraspgen.cloud_io import InputError, load_points
 from opengraspgen.config import from_dict
 from opengraspgen.grippers import load_description
 from opengraspgen.infer import app
-from opengraspgen.predictor import GraspPredictor
 from opengraspgen.model.checkpoint import CheckpointInfo, save_checkpoint
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
+from opengraspgen.predictor import GraspPredictor
 from tests.test_generator import SCHED, SMALL_ENCODER
 
 
@@ -29,9 +29,19 @@ def ckpt(tmp_path_factory):
     """Small untrained networks saved as real checkpoints (I/O and frames do not need training)."""
     d = tmp_path_factory.mktemp("ckpt")
     torch.manual_seed(0)
-    gcfg = from_dict(GeneratorConfig, {"encoder": SMALL_ENCODER, "hidden": 32, "n_res_blocks": 1,
-                                       "time_embed_dim": 16, "fourier_bands": 2,
-                                       "translation_schedule": SCHED, "rotation_schedule": SCHED}, "t")
+    gcfg = from_dict(
+        GeneratorConfig,
+        {
+            "encoder": SMALL_ENCODER,
+            "hidden": 32,
+            "n_res_blocks": 1,
+            "time_embed_dim": 16,
+            "fourier_bands": 2,
+            "translation_schedule": SCHED,
+            "rotation_schedule": SCHED,
+        },
+        "t",
+    )
     g = GraspGenerator(gcfg)
     disc = GraspDiscriminator(DiscriminatorConfig(gcfg.encoder, 32, 1, 2), encoder=g.encoder)
     info = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
@@ -45,10 +55,20 @@ def test_reads_every_cloud_format(tmp_path):
     np.save(tmp_path / "c.npy", pts)
     np.savetxt(tmp_path / "c.xyz", pts)
     header = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 300\nHEIGHT 1\nPOINTS 300\n"
-    (tmp_path / "a.pcd").write_text(header + "DATA ascii\n" + "\n".join(" ".join(map(str, p)) for p in pts))
-    (tmp_path / "b.pcd").write_bytes((header + "DATA binary\n").encode() + pts.astype("<f4").tobytes())
+    (tmp_path / "a.pcd").write_text(
+        header + "DATA ascii\n" + "\n".join(" ".join(map(str, p)) for p in pts)
+    )
+    (tmp_path / "b.pcd").write_bytes(
+        (header + "DATA binary\n").encode() + pts.astype("<f4").tobytes()
+    )
     trimesh.PointCloud(pts).export(tmp_path / "c.ply")
-    for name, tol in (("c.npy", 0), ("c.xyz", 1e-12), ("a.pcd", 1e-12), ("b.pcd", 1e-7), ("c.ply", 1e-7)):
+    for name, tol in (
+        ("c.npy", 0),
+        ("c.xyz", 1e-12),
+        ("a.pcd", 1e-12),
+        ("b.pcd", 1e-7),
+        ("c.ply", 1e-7),
+    ):
         got, mesh = load_points(tmp_path / name)
         assert mesh is None and got.shape == (300, 3), name
         assert np.abs(got - pts).max() <= tol, name
@@ -67,7 +87,10 @@ def test_mesh_input_becomes_surface_samples(tmp_path):
         (lambda p: p.write_bytes(b""), "empty"),
         (lambda p: np.save(p, np.full((200, 3), np.nan)), "NaN"),
         (lambda p: np.save(p, np.zeros((10, 3)) + np.arange(10)[:, None] * 0.01), "only 10 points"),
-        (lambda p: np.save(p, np.random.default_rng(0).uniform(-50, 50, (300, 3))), "--scale 0.001"),
+        (
+            lambda p: np.save(p, np.random.default_rng(0).uniform(-50, 50, (300, 3))),
+            "--scale 0.001",
+        ),
         (lambda p: np.save(p, np.zeros((300, 2))), r"\(N, 3\)"),
     ],
 )
@@ -94,12 +117,32 @@ def test_predictions_are_in_the_input_frame(ckpt):
 
 def test_cli_writes_every_format(ckpt, tmp_path):
     np.save(tmp_path / "obj.npy", np.random.default_rng(2).uniform(-0.04, 0.04, (500, 3)))
-    res = CliRunner().invoke(app, [str(tmp_path / "obj.npy"), "--out", str(tmp_path / "o"), "--generator",
-                                   str(ckpt / "gen"), "--discriminator", str(ckpt / "disc"), "--samples", "20",
-                                   "--top-k", "5", "--no-pictures", "--no-remove-outliers", "--no-cloud-filter"])
+    res = CliRunner().invoke(
+        app,
+        [
+            str(tmp_path / "obj.npy"),
+            "--out",
+            str(tmp_path / "o"),
+            "--generator",
+            str(ckpt / "gen"),
+            "--discriminator",
+            str(ckpt / "disc"),
+            "--samples",
+            "20",
+            "--top-k",
+            "5",
+            "--no-pictures",
+            "--no-remove-outliers",
+            "--no-cloud-filter",
+        ],
+    )
     assert res.exit_code == 0, res.output
     g = json.loads((tmp_path / "o/grasps.json").read_text())
-    assert len(g["poses"]) == 5 and np.array(g["poses"]).shape == (5, 4, 4) and g["scores"] == sorted(g["scores"], reverse=True)
+    assert (
+        len(g["poses"]) == 5
+        and np.array(g["poses"]).shape == (5, 4, 4)
+        and g["scores"] == sorted(g["scores"], reverse=True)
+    )
     z = np.load(tmp_path / "o/grasps.npz")
     assert np.allclose(z["poses"], g["poses"]) and np.allclose(z["scores"], g["scores"])
     isaac = yaml.safe_load((tmp_path / "o/grasps_isaac.yaml").read_text())
@@ -110,24 +153,54 @@ def test_cli_writes_every_format(ckpt, tmp_path):
     assert np.allclose(gg["grasps"]["transforms"], g["poses"])
     surf = trimesh.sample.sample_surface(trimesh.creation.box((0.05, 0.04, 0.12)), 2000, seed=0)[0]
     np.save(tmp_path / "surf.npy", surf)  # dense enough to survive outlier removal
-    pic = CliRunner().invoke(app, [str(tmp_path / "surf.npy"), "--out", str(tmp_path / "p"), "--generator",
-                                   str(ckpt / "gen"), "--discriminator", str(ckpt / "disc"), "--samples", "20"])
+    pic = CliRunner().invoke(
+        app,
+        [
+            str(tmp_path / "surf.npy"),
+            "--out",
+            str(tmp_path / "p"),
+            "--generator",
+            str(ckpt / "gen"),
+            "--discriminator",
+            str(ckpt / "disc"),
+            "--samples",
+            "20",
+        ],
+    )
     assert pic.exit_code == 0, pic.output
-    assert (tmp_path / "p/grasps.png").stat().st_size > 10_000 and (tmp_path / "p/grasps.html").is_file()
+    assert (tmp_path / "p/grasps.png").stat().st_size > 10_000 and (
+        tmp_path / "p/grasps.html"
+    ).is_file()
     bad = CliRunner().invoke(app, [str(tmp_path / "missing.ply"), "--out", str(tmp_path / "x")])
     assert bad.exit_code == 2 and "missing.ply" in bad.output
-    wrong = CliRunner().invoke(app, [str(tmp_path / "surf.npy"), "--out", str(tmp_path / "w"), "--generator",
-                                     str(ckpt / "gen"), "--discriminator", str(ckpt / "disc"),
-                                     "--gripper", "robotiq_2f_140", "--no-pictures"])
+    wrong = CliRunner().invoke(
+        app,
+        [
+            str(tmp_path / "surf.npy"),
+            "--out",
+            str(tmp_path / "w"),
+            "--generator",
+            str(ckpt / "gen"),
+            "--discriminator",
+            str(ckpt / "disc"),
+            "--gripper",
+            "robotiq_2f_140",
+            "--no-pictures",
+        ],
+    )
     assert wrong.exit_code == 2 and "trained for 'franka_panda'" in wrong.output
 
 
 def test_cloud_filter_drops_exactly_the_grasps_it_flags(ckpt):
     pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
     panda = load_description("franka_panda")
-    pts = trimesh.sample.sample_surface(trimesh.creation.box((0.04, 0.04, 0.04)), 600, seed=0)[0].astype(np.float32)
+    pts = trimesh.sample.sample_surface(trimesh.creation.box((0.04, 0.04, 0.04)), 600, seed=0)[
+        0
+    ].astype(np.float32)
     a = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3)
-    b = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3, cloud_filter=(panda, DEFAULT))
+    b = pred.predict(
+        pts, n_samples=64, remove_outliers=False, seed=3, cloud_filter=(panda, DEFAULT)
+    )
     keep = filter_grasps(pts, a.poses, panda, DEFAULT).keep
     assert a.filtered_out == 0 and b.filtered_out == int((~keep).sum()) > 0
     assert np.array_equal(b.poses, a.poses[keep]) and np.array_equal(b.scores, a.scores[keep])

@@ -35,8 +35,10 @@ def _one_error_line(res, needle: str) -> None:
 # 1. workers < 0 in every params section that has it
 
 
-@pytest.mark.parametrize("section, cls", [("label", LabelParams), ("resimulate", ResimulateParams),
-                                          ("evaluate", EvaluateParams)])
+@pytest.mark.parametrize(
+    "section, cls",
+    [("label", LabelParams), ("resimulate", ResimulateParams), ("evaluate", EvaluateParams)],
+)
 def test_negative_workers_is_refused_naming_the_key(tmp_path, section, cls):
     raw = {section: {**PARAMS[section], "workers": -3}}
     p = tmp_path / "params.yaml"
@@ -52,8 +54,10 @@ def test_negative_workers_is_refused_naming_the_key(tmp_path, section, cls):
 def test_label_stage_refuses_negative_workers_override(tmp_path):
     from stages.label import app
 
-    res = CliRunner().invoke(app, ["--workers", "-3", "--out", str(tmp_path / "shards"),
-                                   "--objects", str(tmp_path / "none")])
+    res = CliRunner().invoke(
+        app,
+        ["--workers", "-3", "--out", str(tmp_path / "shards"), "--objects", str(tmp_path / "none")],
+    )
     _one_error_line(res, "--workers must be >= 0 (0 = all cores), got -3")
 
 
@@ -75,7 +79,9 @@ def test_label_stage_refuses_negative_workers_override(tmp_path):
     ],
 )
 def test_infer_refuses_bad_option_values(tmp_path, args, needle):
-    res = CliRunner().invoke(infer_app, [str(tmp_path / "missing.npy"), "--out", str(tmp_path / "o"), *args])
+    res = CliRunner().invoke(
+        infer_app, [str(tmp_path / "missing.npy"), "--out", str(tmp_path / "o"), *args]
+    )
     _one_error_line(res, needle)
 
 
@@ -133,10 +139,17 @@ def test_gripper_type_error_through_a_stage(tmp_path):
 
 
 OUT_CLIS = [
-    ("stages.decompose", "--out"), ("stages.label", "--out"), ("stages.objects", "--out"),
-    ("stages.resimulate", "--out"), ("stages.sample_on_generator", "--out"), ("stages.train_generator", "--out"),
-    ("stages.train_discriminator", "--out"), ("stages.train_generator", "--plots"), ("stages.evaluate", "--work"),
-    ("stages.evaluate", "--curves"), ("opengraspgen.infer", "--out"),
+    ("stages.decompose", "--out"),
+    ("stages.label", "--out"),
+    ("stages.objects", "--out"),
+    ("stages.resimulate", "--out"),
+    ("stages.sample_on_generator", "--out"),
+    ("stages.train_generator", "--out"),
+    ("stages.train_discriminator", "--out"),
+    ("stages.train_generator", "--plots"),
+    ("stages.evaluate", "--work"),
+    ("stages.evaluate", "--curves"),
+    ("opengraspgen.infer", "--out"),
 ]
 
 
@@ -159,8 +172,14 @@ def test_output_folder_option_naming_a_file_is_refused(tmp_path, module, option)
 @pytest.mark.parametrize(
     "size, needle",
     [
-        (12.0, "looks like centimetres (x0.01: 0.12 m): pass --scale 0.01; if it is a scene in metres, segment"),
-        (40.0, "looks like centimetres or millimetres (x0.01: 0.4 m, x0.001: 0.04 m): pass --scale 0.01 or 0.001"),
+        (
+            12.0,
+            "looks like centimetres (x0.01: 0.12 m): pass --scale 0.01; if it is a scene in metres, segment",
+        ),
+        (
+            40.0,
+            "looks like centimetres or millimetres (x0.01: 0.4 m, x0.001: 0.04 m): pass --scale 0.01 or 0.001",
+        ),
         (150.0, "looks like millimetres (x0.001: 0.15 m): pass --scale 0.001"),
         (50_000.0, "segment the object from the scene first, and check its units"),
     ],
@@ -192,11 +211,26 @@ def test_nan_points_refused_by_default_and_dropped_with_drop_nan(ckpt, tmp_path)
     pts[::26, 1] = np.nan  # 20 invalid depth pixels
     pts[5, 2] = np.inf
     np.save(tmp_path / "obj.npy", pts)
-    base = [str(tmp_path / "obj.npy"), "--generator", str(ckpt / "gen"), "--discriminator", str(ckpt / "disc"),
-            "--samples", "8", "--top-k", "3", "--no-pictures", "--no-remove-outliers", "--no-cloud-filter"]
+    base = [
+        str(tmp_path / "obj.npy"),
+        "--generator",
+        str(ckpt / "gen"),
+        "--discriminator",
+        str(ckpt / "disc"),
+        "--samples",
+        "8",
+        "--top-k",
+        "3",
+        "--no-pictures",
+        "--no-remove-outliers",
+        "--no-cloud-filter",
+    ]
     res = CliRunner().invoke(infer_app, [*base, "--out", str(tmp_path / "a")])
-    _one_error_line(res, "21 of 520 points are NaN or infinite (invalid depth pixels?): drop them first "
-                         "(infer: pass --drop-nan)")
+    _one_error_line(
+        res,
+        "21 of 520 points are NaN or infinite (invalid depth pixels?): drop them first "
+        "(infer: pass --drop-nan)",
+    )
     res = CliRunner().invoke(infer_app, [*base, "--out", str(tmp_path / "b"), "--drop-nan"])
     assert res.exit_code == 0, res.output
     warn = [line for line in res.output.splitlines() if line.startswith("warning:")]

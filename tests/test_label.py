@@ -52,8 +52,12 @@ def workspace(tmp_path_factory):
     p = ws / "params.yaml"
     gripper = load_section(p, "gripper", GripperParams).load()
     build_objects(load_section(p, "objects", ObjectsParams), gripper, ws / "objects")
-    run_decompose(objects_dir=ws / "objects", out_dir=ws / "parts", cache_dir=ws / "cache",
-                  params=load_section(p, "decompose", DecomposeParams))
+    run_decompose(
+        objects_dir=ws / "objects",
+        out_dir=ws / "parts",
+        cache_dir=ws / "cache",
+        params=load_section(p, "decompose", DecomposeParams),
+    )
     return ws
 
 
@@ -79,7 +83,7 @@ def _bytes(folder: Path) -> dict[str, bytes]:
 @pytest.fixture(scope="module")
 def reference(workspace):
     out = workspace / "ref"
-    report, timings = _run(workspace, out)
+    report, _timings = _run(workspace, out)
     return out, report
 
 
@@ -106,7 +110,9 @@ def test_resume_after_corruption_and_deletion(workspace, reference):
     _run(workspace, work)
     shards = list_shards(work)
     shards[0].unlink()
-    shards[1].write_bytes(shards[1].read_bytes()[:100])  # truncated, as a killed writer would not leave
+    shards[1].write_bytes(
+        shards[1].read_bytes()[:100]
+    )  # truncated, as a killed writer would not leave
     (work / ".x.parquet.tmp").write_bytes(b"leftover")
     _, timings = _run(workspace, work)
     assert timings["objects_resumed"] == 2 and timings["objects_run"] == 2
@@ -118,12 +124,25 @@ def test_resume_after_sigkill_equals_uninterrupted_run(workspace, reference):
     out, _ = reference
     work = workspace / "killed"
     cmd = [
-        sys.executable, "-m", "stages.label", "--params", str(workspace / "params.yaml"),
-        "--objects", str(workspace / "objects"), "--parts", str(workspace / "parts"), "--out", str(work),
-        "--report", str(workspace / "killed-report.json"), "--timings", str(workspace / "killed-t.json"),
+        sys.executable,
+        "-m",
+        "stages.label",
+        "--params",
+        str(workspace / "params.yaml"),
+        "--objects",
+        str(workspace / "objects"),
+        "--parts",
+        str(workspace / "parts"),
+        "--out",
+        str(work),
+        "--report",
+        str(workspace / "killed-report.json"),
+        "--timings",
+        str(workspace / "killed-t.json"),
     ]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     deadline = time.time() + 120
     while time.time() < deadline and not (work.is_dir() and list(work.glob("*.parquet"))):
         time.sleep(0.05)
@@ -164,17 +183,38 @@ def test_stage_cli_and_kappa_cli(workspace, tmp_path):
     from stages import label as label_stage
 
     shards = tmp_path / "shards"
-    res = CliRunner().invoke(label_stage.app, [
-        "--params", str(workspace / "params.yaml"), "--objects", str(workspace / "objects"),
-        "--parts", str(workspace / "parts"), "--out", str(shards),
-        "--report", str(tmp_path / "report.json"), "--timings", str(tmp_path / "timings.json"),
-    ])
+    res = CliRunner().invoke(
+        label_stage.app,
+        [
+            "--params",
+            str(workspace / "params.yaml"),
+            "--objects",
+            str(workspace / "objects"),
+            "--parts",
+            str(workspace / "parts"),
+            "--out",
+            str(shards),
+            "--report",
+            str(tmp_path / "report.json"),
+            "--timings",
+            str(tmp_path / "timings.json"),
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert "label: 4 objects" in res.output
-    res = CliRunner().invoke(kappa_stage.app, [
-        "--params", str(workspace / "params.yaml"), "--objects", str(workspace / "objects"),
-        "--shards", str(shards), "--out", str(tmp_path / "kappa.json"),
-    ])
+    res = CliRunner().invoke(
+        kappa_stage.app,
+        [
+            "--params",
+            str(workspace / "params.yaml"),
+            "--objects",
+            str(workspace / "objects"),
+            "--shards",
+            str(shards),
+            "--out",
+            str(tmp_path / "kappa.json"),
+        ],
+    )
     if res.exit_code != 0:  # only possible when no train object got a positive: say so
         assert "no objects with positive grasps" in res.output
     else:
@@ -212,10 +252,18 @@ def test_a_mesh_anywhere_in_its_file_gets_the_same_labels(tmp_path):
     from opengraspgen.objects.build import ply_bytes
     from opengraspgen.objects.manifest import read_manifest, to_source_frame
 
-    params = deep_merge(yaml.safe_load((ROOT / "params.yaml").read_text()), {
-        **OVERRIDES, "sampler": {"n_grasps": 48},
-        "objects": {"procedural": {"families": [], "count": 0}, "ycb": {"enabled": False}, "workers": 1},
-    })
+    params = deep_merge(
+        yaml.safe_load((ROOT / "params.yaml").read_text()),
+        {
+            **OVERRIDES,
+            "sampler": {"n_grasps": 48},
+            "objects": {
+                "procedural": {"families": [], "count": 0},
+                "ycb": {"enabled": False},
+                "workers": 1,
+            },
+        },
+    )
     box = trimesh.creation.box((0.05, 0.05, 0.05))
     labels, poses = {}, {}
     for d in (0.0, 1.0, 10.0, 100.0):
@@ -227,8 +275,12 @@ def test_a_mesh_anywhere_in_its_file_gets_the_same_labels(tmp_path):
         p = ws / "params.yaml"
         gripper = load_section(p, "gripper", GripperParams).load()
         build_objects(load_section(p, "objects", ObjectsParams), gripper, ws / "objects")
-        run_decompose(objects_dir=ws / "objects", out_dir=ws / "parts", cache_dir=ws / "cache",
-                  params=load_section(p, "decompose", DecomposeParams))
+        run_decompose(
+            objects_dir=ws / "objects",
+            out_dir=ws / "parts",
+            cache_dir=ws / "cache",
+            params=load_section(p, "decompose", DecomposeParams),
+        )
         _run(ws, ws / "shards", splits=("train", "test"))
         (rec,) = read_manifest(ws / "objects")
         assert rec.origin == pytest.approx((d, -d / 2, d / 3), abs=1e-12)
@@ -240,7 +292,9 @@ def test_a_mesh_anywhere_in_its_file_gets_the_same_labels(tmp_path):
         assert np.linalg.norm(centre - (d, -d / 2, d / 3)) < 0.05
     assert (labels[0.0] == 0).mean() > 0.5, "the box should mostly be held"
     for d in (1.0, 10.0, 100.0):
-        assert np.array_equal(labels[d], labels[0.0]), f"labels at {d} m differ from those at the origin"
+        assert np.array_equal(labels[d], labels[0.0]), (
+            f"labels at {d} m differ from those at the origin"
+        )
         assert np.array_equal(poses[d], poses[0.0])
 
 
@@ -251,9 +305,23 @@ def _slow_label_cmd(workspace, tmp_path):
     params["label"]["workers"] = 2
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
     out = tmp_path / "shards"
-    cmd = [sys.executable, "-m", "stages.label", "--params", str(tmp_path / "params.yaml"),
-           "--objects", str(workspace / "objects"), "--parts", str(workspace / "parts"), "--out", str(out),
-           "--report", str(tmp_path / "report.json"), "--timings", str(tmp_path / "t.json")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "stages.label",
+        "--params",
+        str(tmp_path / "params.yaml"),
+        "--objects",
+        str(workspace / "objects"),
+        "--parts",
+        str(workspace / "parts"),
+        "--out",
+        str(out),
+        "--report",
+        str(tmp_path / "report.json"),
+        "--timings",
+        str(tmp_path / "t.json"),
+    ]
     return cmd, out
 
 
@@ -276,17 +344,21 @@ def test_interrupt_stops_promptly_and_leaves_no_processes(workspace, tmp_path, s
     import psutil
 
     cmd, out = _slow_label_cmd(workspace, tmp_path)
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     kids = _wait_for_workers(proc)
     t0 = time.time()
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=30)
-    gone, alive = psutil.wait_procs(kids, timeout=10)
+    _gone, alive = psutil.wait_procs(kids, timeout=10)
     assert not alive, f"pool processes left behind: {alive}"
     if sig == signal.SIGINT:
         assert time.time() - t0 < 10, "Ctrl-C waited for the queued objects"
         assert proc.returncode == 130, err
         assert "interrupted" in err and "kept" in err and "run the stage again" in err
-        assert len(list(out.glob("*.parquet"))) < 4, "the run finished before it could be interrupted"
+        assert len(list(out.glob("*.parquet"))) < 4, (
+            "the run finished before it could be interrupted"
+        )
     else:
         assert proc.returncode == -signal.SIGKILL

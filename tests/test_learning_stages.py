@@ -21,23 +21,54 @@ from opengraspgen.smoke import deep_merge
 ROOT = Path(__file__).resolve().parents[1]
 SMALL_ENCODER = {
     "kind": "pointnet2",
-    "pointnet2": {"npoints": [64, 16], "radii": [0.15, 0.3], "nsamples": [16, 16],
-                  "mlps": [[32, 32], [32, 64]], "global_mlp": [64, 128], "out_dim": 64},
+    "pointnet2": {
+        "npoints": [64, 16],
+        "radii": [0.15, 0.3],
+        "nsamples": [16, 16],
+        "mlps": [[32, 32], [32, 64]],
+        "global_mlp": [64, 128],
+        "out_dim": 64,
+    },
 }
 OVERRIDES = {
-    "objects": {"procedural": {"families": ["box", "cylinder", "mug", "bottle", "bowl", "l_shape"], "count": 1},
-                "ycb": {"enabled": False}, "workers": 1, "test_fraction": 0.34},
+    "objects": {
+        "procedural": {
+            "families": ["box", "cylinder", "mug", "bottle", "bowl", "l_shape"],
+            "count": 1,
+        },
+        "ycb": {"enabled": False},
+        "workers": 1,
+        "test_fraction": 0.34,
+    },
     "decompose": {"workers": 1},
     "sampler": {"n_grasps": 24},
     "label": {"workers": 1},
     "clouds": {"num_points": 256, "image_size": 96, "min_visible_points": 16},
-    "train_generator": {"steps": 6, "batch_objects": 2, "grasps_per_object": 8, "val_every": 3, "val_grasps": 16,
-                        "log_every": 2, "warmup_steps": 2, "partial_views": 1, "threads": 1,
-                        "model": {"hidden": 32, "n_res_blocks": 1, "encoder": SMALL_ENCODER}},
+    "train_generator": {
+        "steps": 6,
+        "batch_objects": 2,
+        "grasps_per_object": 8,
+        "val_every": 3,
+        "val_grasps": 16,
+        "log_every": 2,
+        "warmup_steps": 2,
+        "partial_views": 1,
+        "threads": 1,
+        "model": {"hidden": 32, "n_res_blocks": 1, "encoder": SMALL_ENCODER},
+    },
     "sample_on_generator": {"grasps_per_cloud": 6, "threads": 1},
     "resimulate": {"workers": 1},
-    "train_discriminator": {"steps": 6, "batch_grasps": 64, "embed_views": 2, "hidden": 32, "n_res_blocks": 1,
-                            "val_every": 3, "log_every": 2, "warmup_steps": 2, "threads": 1},
+    "train_discriminator": {
+        "steps": 6,
+        "batch_grasps": 64,
+        "embed_views": 2,
+        "hidden": 32,
+        "n_res_blocks": 1,
+        "val_every": 3,
+        "log_every": 2,
+        "warmup_steps": 2,
+        "threads": 1,
+    },
     "evaluate": {"grasps_per_cloud": 6, "bootstrap": 20, "workers": 1, "threads": 1},
 }
 
@@ -59,39 +90,151 @@ def ws(tmp_path_factory):
     (w / "params.yaml").write_text(yaml.safe_dump(params))
     p = ["--params", str(w / "params.yaml")]
     invoke("objects", [*p, "--out", str(w / "objects")])
-    invoke("decompose", [*p, "--objects", str(w / "objects"), "--out", str(w / "parts"),
-                         "--cache-dir", str(w / "cache"), "--timings", str(w / "t_dec.json")])
-    invoke("label", [*p, "--objects", str(w / "objects"), "--parts", str(w / "parts"), "--out", str(w / "label"),
-                     "--report", str(w / "label.json"), "--timings", str(w / "t_label.json")])
-    invoke("kappa", [*p, "--objects", str(w / "objects"), "--shards", str(w / "label"), "--out", str(w / "kappa.json")])
+    invoke(
+        "decompose",
+        [
+            *p,
+            "--objects",
+            str(w / "objects"),
+            "--out",
+            str(w / "parts"),
+            "--cache-dir",
+            str(w / "cache"),
+            "--timings",
+            str(w / "t_dec.json"),
+        ],
+    )
+    invoke(
+        "label",
+        [
+            *p,
+            "--objects",
+            str(w / "objects"),
+            "--parts",
+            str(w / "parts"),
+            "--out",
+            str(w / "label"),
+            "--report",
+            str(w / "label.json"),
+            "--timings",
+            str(w / "t_label.json"),
+        ],
+    )
+    invoke(
+        "kappa",
+        [
+            *p,
+            "--objects",
+            str(w / "objects"),
+            "--shards",
+            str(w / "label"),
+            "--out",
+            str(w / "kappa.json"),
+        ],
+    )
     return w
 
 
 def gen_args(w: Path, out: Path) -> list[str]:
-    return ["--params", str(w / "params.yaml"), "--objects", str(w / "objects"), "--shards", str(w / "label"),
-            "--kappa", str(w / "kappa.json"), "--out", str(out), "--plots", str(out.parent / (out.name + "_plots")),
-            "--metrics", str(out.parent / (out.name + "_metrics.json")),
-            "--timings", str(out.parent / (out.name + "_timings.json"))]
+    return [
+        "--params",
+        str(w / "params.yaml"),
+        "--objects",
+        str(w / "objects"),
+        "--shards",
+        str(w / "label"),
+        "--kappa",
+        str(w / "kappa.json"),
+        "--out",
+        str(out),
+        "--plots",
+        str(out.parent / (out.name + "_plots")),
+        "--metrics",
+        str(out.parent / (out.name + "_metrics.json")),
+        "--timings",
+        str(out.parent / (out.name + "_timings.json")),
+    ]
 
 
 @pytest.fixture(scope="module")
 def trained(ws):
     invoke("train_generator", gen_args(ws, ws / "gen"))
     p = ["--params", str(ws / "params.yaml"), "--objects", str(ws / "objects")]
-    invoke("sample_on_generator", [*p, "--generator", str(ws / "gen"), "--out", str(ws / "sampled"),
-                                   "--report", str(ws / "sampled.json")])
-    invoke("resimulate", [*p, "--parts", str(ws / "parts"), "--grasps", str(ws / "sampled"), "--offline",
-                          str(ws / "label"), "--out", str(ws / "resim"), "--report", str(ws / "resim.json"),
-                          "--timings", str(ws / "t_resim.json")])
+    invoke(
+        "sample_on_generator",
+        [
+            *p,
+            "--generator",
+            str(ws / "gen"),
+            "--out",
+            str(ws / "sampled"),
+            "--report",
+            str(ws / "sampled.json"),
+        ],
+    )
+    invoke(
+        "resimulate",
+        [
+            *p,
+            "--parts",
+            str(ws / "parts"),
+            "--grasps",
+            str(ws / "sampled"),
+            "--offline",
+            str(ws / "label"),
+            "--out",
+            str(ws / "resim"),
+            "--report",
+            str(ws / "resim.json"),
+            "--timings",
+            str(ws / "t_resim.json"),
+        ],
+    )
     for v in ("on_generator", "offline"):
-        invoke("train_discriminator", [*p, "--variant", v, "--offline", str(ws / "label"), "--on-generator",
-                                       str(ws / "resim"), "--generator", str(ws / "gen"), "--out", str(ws / f"disc_{v}"),
-                                       "--plots", str(ws / f"disc_{v}_plots"), "--metrics", str(ws / f"disc_{v}.json"),
-                                       "--timings", str(ws / f"t_disc_{v}.json")])
-    invoke("evaluate", [*p, "--parts", str(ws / "parts"), "--offline", str(ws / "label"), "--generator",
-                        str(ws / "gen"), "--disc-on-generator", str(ws / "disc_on_generator"), "--disc-offline",
-                        str(ws / "disc_offline"), "--work", str(ws / "eval"), "--metrics", str(ws / "eval.json"),
-                        "--curves", str(ws / "curves")])
+        invoke(
+            "train_discriminator",
+            [
+                *p,
+                "--variant",
+                v,
+                "--offline",
+                str(ws / "label"),
+                "--on-generator",
+                str(ws / "resim"),
+                "--generator",
+                str(ws / "gen"),
+                "--out",
+                str(ws / f"disc_{v}"),
+                "--plots",
+                str(ws / f"disc_{v}_plots"),
+                "--metrics",
+                str(ws / f"disc_{v}.json"),
+                "--timings",
+                str(ws / f"t_disc_{v}.json"),
+            ],
+        )
+    invoke(
+        "evaluate",
+        [
+            *p,
+            "--parts",
+            str(ws / "parts"),
+            "--offline",
+            str(ws / "label"),
+            "--generator",
+            str(ws / "gen"),
+            "--disc-on-generator",
+            str(ws / "disc_on_generator"),
+            "--disc-offline",
+            str(ws / "disc_offline"),
+            "--work",
+            str(ws / "eval"),
+            "--metrics",
+            str(ws / "eval.json"),
+            "--curves",
+            str(ws / "curves"),
+        ],
+    )
     return ws
 
 
@@ -110,8 +253,11 @@ def test_train_generator_writes_checkpoint_and_curves(trained):
 
 def test_sampled_shards_are_unsimulated_with_scores(trained):
     shards = list_shards(trained / "sampled")
-    train_ids = {r["id"] for r in json.loads((trained / "objects" / "manifest.json").read_text())["objects"]
-                 if r["split"] == "train" and r["status"] == "ok"}
+    train_ids = {
+        r["id"]
+        for r in json.loads((trained / "objects" / "manifest.json").read_text())["objects"]
+        if r["split"] == "train" and r["status"] == "ok"
+    }
     assert {p.stem for p in shards} == train_ids
     table, meta = read_shard(shards[0])
     assert set(table.column("source").to_pylist()) == {"on_generator"}
@@ -126,7 +272,9 @@ def test_resimulated_shards_keep_poses_and_match_the_offline_simulator(trained):
         t, meta = read_shard(p)
         s, _ = read_shard(trained / "sampled" / p.name)
         assert meta.sim_params_hash == offline_hash
-        assert t.column("pose").equals(s.column("pose")) and t.column("score").equals(s.column("score"))
+        assert t.column("pose").equals(s.column("pose")) and t.column("score").equals(
+            s.column("score")
+        )
         assert min(t.column("outcome").to_pylist()) >= 0
 
 
@@ -137,10 +285,27 @@ def test_resimulate_refuses_a_different_simulator(trained, tmp_path):
     import importlib
 
     app = importlib.import_module("stages.resimulate").app
-    res = CliRunner().invoke(app, ["--params", str(tmp_path / "params.yaml"), "--objects", str(trained / "objects"),
-                                   "--parts", str(trained / "parts"), "--grasps", str(trained / "sampled"),
-                                   "--offline", str(trained / "label"), "--out", str(tmp_path / "r"),
-                                   "--report", str(tmp_path / "r.json"), "--timings", str(tmp_path / "t.json")])
+    res = CliRunner().invoke(
+        app,
+        [
+            "--params",
+            str(tmp_path / "params.yaml"),
+            "--objects",
+            str(trained / "objects"),
+            "--parts",
+            str(trained / "parts"),
+            "--grasps",
+            str(trained / "sampled"),
+            "--offline",
+            str(trained / "label"),
+            "--out",
+            str(tmp_path / "r"),
+            "--report",
+            str(tmp_path / "r.json"),
+            "--timings",
+            str(tmp_path / "t.json"),
+        ],
+    )
     assert res.exit_code == 2 and "differ from those of the offline labels" in res.output
 
 
@@ -162,12 +327,21 @@ def test_discriminators_trained_with_their_own_batch_mix(trained):
 
 def test_evaluate_writes_the_metrics_and_curves(trained):
     m = json.loads((trained / "eval.json").read_text())
-    for k in ("auc/on_generator", "auc/offline", "auc/no_discriminator", "precision_top10/on_generator",
-              "coverage/on_generator", "auc_diff/on_generator-offline/p_a_gt_b",
-              "filtered/precision_top10/on_generator", "filtered/kept_fraction"):
+    for k in (
+        "auc/on_generator",
+        "auc/offline",
+        "auc/no_discriminator",
+        "precision_top10/on_generator",
+        "coverage/on_generator",
+        "auc_diff/on_generator-offline/p_a_gt_b",
+        "filtered/precision_top10/on_generator",
+        "filtered/kept_fraction",
+    ):
         assert k in m, k
     assert 0 <= m["filtered/kept_fraction"] <= 1
-    assert m["precision_top10/oracle"] >= max(m[f"precision_top10/{r}"] for r in ("on_generator", "offline", "random"))
+    assert m["precision_top10/oracle"] >= max(
+        m[f"precision_top10/{r}"] for r in ("on_generator", "offline", "random")
+    )
     for name in ("on_generator", "offline", "no_discriminator", "random", "oracle"):
         pts = json.loads((trained / "curves" / f"{name}.json").read_text())
         assert pts and {"coverage", "precision", "threshold", "ranking"} <= set(pts[0])
@@ -181,8 +355,16 @@ def test_ddp_two_processes_match_one(ws, tmp_path):
     two = tmp_path / "two"
     cmd = [sys.executable, "-m", "stages.train_generator"]
     subprocess.run([*cmd, *gen_args(ws, one)], check=True, env=env, cwd=ROOT, capture_output=True)
-    run = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
-           "-m", "stages.train_generator", *gen_args(ws, two)]
+    run = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc_per_node=2",
+        "-m",
+        "stages.train_generator",
+        *gen_args(ws, two),
+    ]
     r = subprocess.run(run, check=False, env=env, cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-3000:]
     a = torch.load(one / "weights.pt", weights_only=True)

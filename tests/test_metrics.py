@@ -311,7 +311,9 @@ def test_bootstrap_auc_difference_at_evaluation_scale_12x400x1000():
         sa.append(success + 0.8 * rng.random(400))  # every success above every failure
         sb.append(rng.random(400))
     r = M.bootstrap_auc_difference(objs, sa, sb, n_boot=1000, rng=0)
-    direct = M.auc(M.precision_coverage_curve(objs, sa)) - M.auc(M.precision_coverage_curve(objs, sb))
+    direct = M.auc(M.precision_coverage_curve(objs, sa)) - M.auc(
+        M.precision_coverage_curve(objs, sb)
+    )
     assert r["estimate"] == pytest.approx(direct, rel=1e-12)
     assert r["estimate"] > 0.05 and r["low"] > 0 and r["p_a_gt_b"] == 1.0
     assert r["low"] < r["mean"] < r["high"] and r["low"] < r["estimate"] < r["high"]
@@ -331,14 +333,20 @@ def test_bootstrap_auc_difference_at_evaluation_scale_12x400x1000():
         idx = np.repeat(np.arange(len(objs)), w.astype(int))
         sub, cs = [objs[i] for i in idx], [Cs[i] for i in idx]
         aucs = [
-            M.auc(M.precision_coverage_curve(sub, [s[i] for i in idx], thresholds=grid, coverage_matrices=cs))
+            M.auc(
+                M.precision_coverage_curve(
+                    sub, [s[i] for i in idx], thresholds=grid, coverage_matrices=cs
+                )
+            )
             for s, grid in zip((sa, sb), grids)
         ]
         diffs.append(aucs[0] - aucs[1])
     diffs = np.array(diffs)
     assert small["mean"] == pytest.approx(diffs.mean(), rel=1e-9)
     lo, hi = np.percentile(diffs, [2.5, 97.5])
-    assert small["low"] == pytest.approx(lo, rel=1e-9) and small["high"] == pytest.approx(hi, rel=1e-9)
+    assert small["low"] == pytest.approx(lo, rel=1e-9) and small["high"] == pytest.approx(
+        hi, rel=1e-9
+    )
     assert small["p_a_gt_b"] == np.mean(diffs > 0)
 
 

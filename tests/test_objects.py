@@ -112,8 +112,20 @@ def test_mass_properties_of_an_offset_box_match_the_formulas():
 CUBE_V = np.array(
     [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float
 )
-CUBE_F = [[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
-          [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]]
+CUBE_F = [
+    [0, 2, 1],
+    [0, 3, 2],
+    [4, 5, 6],
+    [4, 6, 7],
+    [0, 1, 5],
+    [0, 5, 4],
+    [1, 2, 6],
+    [1, 6, 5],
+    [2, 3, 7],
+    [2, 7, 6],
+    [3, 0, 4],
+    [3, 4, 7],
+]
 
 
 def _write(path: Path, mesh: trimesh.Trimesh) -> None:
@@ -132,8 +144,13 @@ def bad_and_good_folder(root: Path) -> dict[str, tuple[bool, str]]:
     root.mkdir()
     expect = {}
 
-    def add(name: str, ok: bool, reason: str, mesh: trimesh.Trimesh | None = None,
-            raw: bytes | None = None) -> None:
+    def add(
+        name: str,
+        ok: bool,
+        reason: str,
+        mesh: trimesh.Trimesh | None = None,
+        raw: bytes | None = None,
+    ) -> None:
         path = root / name
         if raw is not None:
             path.write_bytes(raw)
@@ -176,8 +193,10 @@ def bad_and_good_folder(root: Path) -> dict[str, tuple[bool, str]]:
 
 def test_bad_meshes_are_rejected_with_their_reason_and_good_ones_pass(tmp_path):
     expect = bad_and_good_folder(tmp_path / "meshes_in")
-    params = make_params(procedural={"families": [], "count": 0, "seed": 0},
-                         folder={"path": str(tmp_path / "meshes_in"), "scale": 1.0})
+    params = make_params(
+        procedural={"families": [], "count": 0, "seed": 0},
+        folder={"path": str(tmp_path / "meshes_in"), "scale": 1.0},
+    )
     records = by_id(build_objects(params, FRANKA, tmp_path / "out"))
     assert set(records) == set(expect)
     for oid, (ok, reason) in expect.items():
@@ -192,7 +211,9 @@ def test_bad_meshes_are_rejected_with_their_reason_and_good_ones_pass(tmp_path):
     # The open top is closed flat, so the volume is the whole (24-sided) cylinder's; the
     # overlapping cubes count their shared part once.
     cyl = trimesh.creation.cylinder(0.02, 0.1, sections=24)
-    assert records["folder-open_top"].volume == pytest.approx(cyl.volume, rel=1e-6)  # 1 nm recentring grid
+    assert records["folder-open_top"].volume == pytest.approx(
+        cyl.volume, rel=1e-6
+    )  # 1 nm recentring grid
     # (STL stores float32, hence rel=1e-6.)
     assert records["folder-overlapping"].volume == pytest.approx(0.05 * 0.05 * 0.08, rel=1e-6)
     assert records["folder-with_speck"].volume == pytest.approx(0.05**3, rel=1e-6)
@@ -202,8 +223,10 @@ def test_bad_meshes_are_rejected_with_their_reason_and_good_ones_pass(tmp_path):
 def test_folder_scale_converts_units(tmp_path):
     (tmp_path / "in").mkdir()
     _cube(50.0).export(tmp_path / "in" / "cube_mm.stl")  # a 50 mm cube, in millimetres
-    params = make_params(procedural={"families": [], "count": 0, "seed": 0},
-                         folder={"path": str(tmp_path / "in"), "scale": 0.001})
+    params = make_params(
+        procedural={"families": [], "count": 0, "seed": 0},
+        folder={"path": str(tmp_path / "in"), "scale": 0.001},
+    )
     (r,) = build_objects(params, FRANKA, tmp_path / "out")
     assert r.ok and r.scale == 0.001
     assert r.extents == pytest.approx((0.05, 0.05, 0.05))
@@ -224,8 +247,12 @@ def test_missing_folder_is_a_params_error_and_keeps_old_output(tmp_path):
 
 
 def test_ycb_selects_what_the_gripper_can_grasp(tmp_path):
-    ycb = {"enabled": True, "include": ["002_master_chef_can", "011_banana", "062_dice"],
-           "exclude": [], "max_objects": 0}
+    ycb = {
+        "enabled": True,
+        "include": ["002_master_chef_can", "011_banana", "062_dice"],
+        "exclude": [],
+        "max_objects": 0,
+    }
     params = make_params(procedural={"families": [], "count": 0, "seed": 0}, ycb=ycb)
     records = by_id(build_objects(params, FRANKA, tmp_path / "out"))
     assert set(records) == {"ycb-002_master_chef_can", "ycb-011_banana", "ycb-062_dice"}
@@ -242,8 +269,7 @@ def test_ycb_selects_what_the_gripper_can_grasp(tmp_path):
 
 def test_ycb_include_exclude_and_limit(tmp_path):
     names = ["002_master_chef_can", "011_banana", "062_dice", "077_rubiks_cube"]
-    ycb = {"enabled": True, "include": names,
-           "exclude": ["077_rubiks_cube"], "max_objects": 1}
+    ycb = {"enabled": True, "include": names, "exclude": ["077_rubiks_cube"], "max_objects": 1}
     params = make_params(procedural={"families": [], "count": 0, "seed": 0}, ycb=ycb)
     records = build_objects(params, FRANKA, tmp_path / "out")
     # Sorted order: the can is rejected (kept in the manifest), the banana is the one accepted.
@@ -280,9 +306,11 @@ def _tree_bytes(root: Path) -> dict[str, bytes]:
 def test_two_builds_are_byte_identical_serial_or_pooled(tmp_path):
     (tmp_path / "in").mkdir()
     _cube(0.05).export(tmp_path / "in" / "cube.stl")
-    over = dict(procedural={"families": ["bowl", "blob", "torus"], "count": 2, "seed": 5},
-                ycb={"enabled": True, "include": ["011_banana"], "exclude": [], "max_objects": 0},
-                folder={"path": str(tmp_path / "in"), "scale": 1.0})
+    over = {
+        "procedural": {"families": ["bowl", "blob", "torus"], "count": 2, "seed": 5},
+        "ycb": {"enabled": True, "include": ["011_banana"], "exclude": [], "max_objects": 0},
+        "folder": {"path": str(tmp_path / "in"), "scale": 1.0},
+    }
     build_objects(make_params(**over), FRANKA, tmp_path / "a")
     build_objects(make_params(**over), FRANKA, tmp_path / "b")
     build_objects(make_params(**over, workers=2), FRANKA, tmp_path / "c")
@@ -339,8 +367,11 @@ def test_stage_cli_builds_objects_and_reports_bad_params(tmp_path):
     (tmp_path / "in").mkdir()
     _cube(0.05).export(tmp_path / "in" / "cube.stl")
     (tmp_path / "in" / "readme.txt").write_text("hello")
-    objects = dict(BASE, folder={"path": str(tmp_path / "in"), "scale": 1.0},
-                   ycb={"enabled": True, "include": ["062_dice"], "exclude": [], "max_objects": 0})
+    objects = dict(
+        BASE,
+        folder={"path": str(tmp_path / "in"), "scale": 1.0},
+        ycb={"enabled": True, "include": ["062_dice"], "exclude": [], "max_objects": 0},
+    )
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"gripper": {"name": "franka_panda"}, "objects": objects}))
     runner = CliRunner()

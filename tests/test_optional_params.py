@@ -32,4 +32,6 @@ def test_a_pointnet2_encoder_needs_no_ptv3_block_but_its_own():
     c = from_dict(EncoderConfig, enc, "encoder")
     assert c.ptv3 is None and c.out_dim == MODEL["encoder"]["pointnet2"]["out_dim"]
     with pytest.raises(ParamsError, match="needs its `ptv3:` block"):
-        from_dict(EncoderConfig, {"kind": "ptv3", "pointnet2": MODEL["encoder"]["pointnet2"]}, "encoder")
+        from_dict(
+            EncoderConfig, {"kind": "ptv3", "pointnet2": MODEL["encoder"]["pointnet2"]}, "encoder"
+        )

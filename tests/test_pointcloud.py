@@ -300,8 +300,15 @@ def training_examples(seed: int = 18):
     views = build_views(mesh, P, 2, seed)
     g = rng(seed + 1)
     poses = make_pose(random_rotations(5, g), g.normal(size=(5, 3)) * 0.05)
-    return mesh, views, poses, [make_example(v, P, KAPPA, rng(seed + 2 + i), poses, augment=True)
-                                for i, v in enumerate(views)]
+    return (
+        mesh,
+        views,
+        poses,
+        [
+            make_example(v, P, KAPPA, rng(seed + 2 + i), poses, augment=True)
+            for i, v in enumerate(views)
+        ],
+    )
 
 
 def in_mesh_frame(ex) -> np.ndarray:

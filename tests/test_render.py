@@ -183,8 +183,12 @@ def test_html_self_contained_with_labels_and_deterministic(tmp_path: Path) -> No
 def test_grasps_figure_sorts_best_last(tmp_path: Path) -> None:
     scores = np.array([0.2, 0.95, 0.5])
     png, html = render.grasps_figure(
-        tmp_path / "inf", mesh=trimesh.creation.box((0.05, 0.04, 0.1)), poses=_grasps(3),
-        scores=scores, gripper=FRANKA, title="inference",
+        tmp_path / "inf",
+        mesh=trimesh.creation.box((0.05, 0.04, 0.1)),
+        poses=_grasps(3),
+        scores=scores,
+        gripper=FRANKA,
+        title="inference",
     )
     assert png == tmp_path / "inf.png" and html == tmp_path / "inf.html"
     assert _coloured(_image(png)) > 200
@@ -235,13 +239,15 @@ def test_grasps_figure_draws_the_best_few_by_default(tmp_path: Path, monkeypatch
     assert traces.count('"type":"mesh3d"') == 3  # the object, the best k - 1, the best one
 
     # top=None: every grasp, nothing hidden
-    render.grasps_figure(tmp_path / "all", mesh=box, poses=_grasps(n), scores=scores,
-                         gripper=FRANKA, top=None)
+    render.grasps_figure(
+        tmp_path / "all", mesh=box, poses=_grasps(n), scores=scores, gripper=FRANKA, top=None
+    )
     assert len(calls[-1]["poses"]) == n
     assert "hidden" not in _traces((tmp_path / "all.html").read_text())
     with pytest.raises(ValueError, match="top"):
-        render.grasps_figure(tmp_path / "x", poses=_grasps(2), scores=[0.1, 0.2], gripper=FRANKA,
-                             top=0)
+        render.grasps_figure(
+            tmp_path / "x", poses=_grasps(2), scores=[0.1, 0.2], gripper=FRANKA, top=0
+        )
 
 
 def test_grasps_figure_is_deterministic(tmp_path: Path) -> None:
@@ -306,9 +312,13 @@ def _write_test_shard(path: Path, object_id: str = "box-001") -> tuple[Path, np.
     outcome = np.array([0, 0, 0, 1, 3, 4, -1, 2], dtype=np.int8)
     n = len(outcome)
     table = make_table(
-        object_id, _grasps(n, seed=1), outcome,
+        object_id,
+        _grasps(n, seed=1),
+        outcome,
         motion={c: np.zeros(n) for c in MOTION_COLUMNS},
-        initial_penetration=np.zeros(n), clearance=np.full(n, 0.001), source="offline",
+        initial_penetration=np.zeros(n),
+        clearance=np.full(n, 0.001),
+        source="offline",
         score=np.linspace(0.1, 0.8, n),
     )
     write_shard(path, table, ShardMeta("franka_panda", "hash"))
@@ -341,9 +351,13 @@ def test_shard_figure_default_selection(tmp_path: Path, monkeypatch) -> None:
     n = 120
     outcome = np.tile(np.array([0, 0, 1, 3, 3, 4, -1, 2], dtype=np.int8), n // 8)
     table = make_table(
-        "box-002", _grasps(n, seed=2), outcome,
+        "box-002",
+        _grasps(n, seed=2),
+        outcome,
         motion={c: np.zeros(n) for c in MOTION_COLUMNS},
-        initial_penetration=np.zeros(n), clearance=np.full(n, 0.001), source="offline",
+        initial_penetration=np.zeros(n),
+        clearance=np.full(n, 0.001),
+        source="offline",
     )
     shard = write_shard(tmp_path / "box-002.parquet", table, ShardMeta("franka_panda", "hash"))
     calls = _capture_png(monkeypatch)
@@ -421,9 +435,19 @@ def _objects_dir(tmp_path: Path, object_id: str) -> Path:
     mesh = trimesh.creation.box((0.05, 0.04, 0.1))
     mesh.export(objects / "meshes" / f"{object_id}.ply", file_type="ply")
     rec = ObjectRecord(
-        id=object_id, source="procedural", name="box", file=f"meshes/{object_id}.ply", scale=1.0,
-        density=500.0, mass=500.0 * mesh.volume, volume=float(mesh.volume), com=(0.0, 0.0, 0.0),
-        inertia=((0.0, 0.0, 0.0),) * 3, extents=(0.05, 0.04, 0.1), split="train", status="ok",
+        id=object_id,
+        source="procedural",
+        name="box",
+        file=f"meshes/{object_id}.ply",
+        scale=1.0,
+        density=500.0,
+        mass=500.0 * mesh.volume,
+        volume=float(mesh.volume),
+        com=(0.0, 0.0, 0.0),
+        inertia=((0.0, 0.0, 0.0),) * 3,
+        extents=(0.05, 0.04, 0.1),
+        split="train",
+        status="ok",
         reason="",
     )
     write_manifest(objects, [rec])

@@ -35,12 +35,20 @@ def _screenshot(html: Path, png: Path, profile: Path) -> np.ndarray:
     import matplotlib.image
 
     cmd = [
-        str(_chromium()), "--headless", "--no-sandbox", "--disable-gpu",
+        str(_chromium()),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
         "--enable-unsafe-swiftshader",  # software WebGL for plotly's 3-D scene (a local file)
-        "--hide-scrollbars", "--no-first-run", "--disable-extensions", "--mute-audio",
-        f"--user-data-dir={profile}", f"--screenshot={png}",
+        "--hide-scrollbars",
+        "--no-first-run",
+        "--disable-extensions",
+        "--mute-audio",
+        f"--user-data-dir={profile}",
+        f"--screenshot={png}",
         f"--window-size={WINDOW[0]},{WINDOW[1]}",
-        "--virtual-time-budget=5000", html.resolve().as_uri(),
+        "--virtual-time-budget=5000",
+        html.resolve().as_uri(),
     ]
     env = {**os.environ, "HOME": str(profile)}  # no profile or crash dumps outside tmp
     r = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=180, env=env)
@@ -60,8 +68,12 @@ def test_grasps_html_draws_in_headless_chromium(tmp_path: Path) -> None:
         t[:3, 3] = -t[:3, 2] * (gripper.depth + 0.03)
         poses[i] = t
     _, html = render.grasps_figure(
-        tmp_path / "grasps", mesh=box, poses=poses, scores=np.linspace(0.3, 0.9, 6),
-        gripper=gripper, title="browser test",
+        tmp_path / "grasps",
+        mesh=box,
+        poses=poses,
+        scores=np.linspace(0.3, 0.9, 6),
+        gripper=gripper,
+        title="browser test",
     )
     img = _screenshot(html, tmp_path / "shot.png", tmp_path / "profile")
     assert img.shape[:2] == (WINDOW[1], WINDOW[0])

@@ -154,8 +154,14 @@ def test_too_big_object_returns_fewer_with_reasons():
 
 def test_params_are_strict():
     raw = {
-        "n_grasps": 10, "cone_half_angle": 0.5, "second_contact": "farthest_hit", "n_rolls": 12,
-        "collision_tolerance": 0.0, "surface_spacing": 0.0007, "batch_points": 100, "max_rounds": 5,
+        "n_grasps": 10,
+        "cone_half_angle": 0.5,
+        "second_contact": "farthest_hit",
+        "n_rolls": 12,
+        "collision_tolerance": 0.0,
+        "surface_spacing": 0.0007,
+        "batch_points": 100,
+        "max_rounds": 5,
         "suction_cone_half_angle": 0.3,
     }
     assert from_dict(SamplerParams, raw, "params.yaml: sampler").second_contact == "farthest_hit"
@@ -179,7 +185,9 @@ def test_acronym_mug_grasps_fit_our_geometry_and_our_sampler_matches_them():
     import h5py
 
     h5 = ACRONYM / "grasps" / f"{MUG}.h5"
-    assert h5.is_file(), f"{h5}: ACRONYM reference sample not found (expected in ../shared beside the repo)"
+    assert h5.is_file(), (
+        f"{h5}: ACRONYM reference sample not found (expected in ../shared beside the repo)"
+    )
     with h5py.File(h5) as f:
         T = f["grasps/transforms"][()]
         scale = float(f["object/scale"][()])
@@ -189,7 +197,10 @@ def test_acronym_mug_grasps_fit_our_geometry_and_our_sampler_matches_them():
     theirs = np.histogram(open_gripper_clearance(mesh, T, PANDA), bins)[0] / len(T)
     assert open_gripper_clearance(mesh, T, PANDA).min() > -1e-4
     p = replace(
-        PARAMS, n_grasps=2000, second_contact="farthest_hit", collision_tolerance=0.0,
+        PARAMS,
+        n_grasps=2000,
+        second_contact="farthest_hit",
+        collision_tolerance=0.0,
         batch_points=1000,
     )
     sample = sample_antipodal(mesh, PANDA, p, np.random.default_rng(0))

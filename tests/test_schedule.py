@@ -24,12 +24,14 @@ def test_official_translation_schedule_never_reaches_noise():
     betas = np.linspace(0.01, math.sqrt(0.02), 10) ** 2
     assert s.alphas_cumprod[0].item() == pytest.approx(0.9999, abs=1e-12)
     assert s.alphas_cumprod[-1].item() == pytest.approx(np.prod(1 - betas), rel=1e-12)
-    assert s.alphas_cumprod[-1].item() == pytest.approx(0.9274, abs=1e-4)  # DESIGN §12: ~0.93
+    assert s.alphas_cumprod[-1].item() == pytest.approx(
+        0.9274, abs=1e-4
+    )  # docs/design.md §12: ~0.93
 
 
 def test_cosine_schedule_golden_values_and_final_noise():
     s = NoiseSchedule(COSINE)
-    f = lambda t: math.cos((t / 10 + 0.008) / 1.008 * math.pi / 2) ** 2  # noqa: E731
+    f = lambda t: math.cos((t / 10 + 0.008) / 1.008 * math.pi / 2) ** 2
     assert s.alphas_cumprod[0].item() == pytest.approx(f(1) / f(0), rel=1e-12)
     assert s.alphas_cumprod[8].item() == pytest.approx(f(9) / f(0), rel=1e-12)
     # the last beta would be 1; capped at max_beta
@@ -45,7 +47,11 @@ def test_cosine_schedule_golden_values_and_final_noise():
 def test_add_noise_at_t0_is_nearly_x0_and_config_round_trips():
     s = NoiseSchedule(OFFICIAL)
     x0 = torch.rand(64, 6) * 2 - 1
-    xt = s.add_noise(x0, torch.randn(64, 6, generator=torch.Generator().manual_seed(0)), torch.zeros(64, dtype=torch.long))
+    xt = s.add_noise(
+        x0,
+        torch.randn(64, 6, generator=torch.Generator().manual_seed(0)),
+        torch.zeros(64, dtype=torch.long),
+    )
     assert torch.allclose(xt, x0, atol=0.05)
     back = NoiseSchedule.from_dict(s.to_dict())
     assert back.config == s.config and torch.equal(back.alphas_cumprod, s.alphas_cumprod)

@@ -29,7 +29,9 @@ def test_log_at_pi_and_identity():
 def test_quaternion_round_trip_and_convention(rng):
     R = se3.random_rotations(300, rng)
     assert np.allclose(np.linalg.det(R), 1.0)
-    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
     q = se3.mat_to_quat(R)
     assert np.all(q[:, 0] >= 0)
     np.testing.assert_allclose(se3.quat_to_mat(q), R, atol=1e-12)
@@ -40,7 +42,9 @@ def test_quaternion_round_trip_and_convention(rng):
 
 def test_pose_inverse_and_vec6(rng):
     T = se3.make_pose(se3.random_rotations(50, rng), rng.normal(size=(50, 3)))
-    np.testing.assert_allclose(T @ se3.invert_pose(T), np.broadcast_to(np.eye(4), T.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        T @ se3.invert_pose(T), np.broadcast_to(np.eye(4), T.shape), atol=1e-12
+    )
     np.testing.assert_allclose(se3.vec6_to_pose(se3.pose_to_vec6(T)), T, atol=1e-9)
     p, q = se3.pose_to_pq(T)
     np.testing.assert_allclose(se3.pq_to_pose(p, q), T, atol=1e-12)

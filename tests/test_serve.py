@@ -32,7 +32,13 @@ WAIT_MS = 60_000
 # -- a GraspGen client from the protocol description only -------------------------------------
 def nd_encode(obj):
     if isinstance(obj, np.ndarray):
-        return {b"nd": True, b"type": obj.dtype.str, b"kind": b"", b"shape": obj.shape, b"data": obj.tobytes()}
+        return {
+            b"nd": True,
+            b"type": obj.dtype.str,
+            b"kind": b"",
+            b"shape": obj.shape,
+            b"data": obj.tobytes(),
+        }
     raise TypeError(type(obj))
 
 
@@ -63,17 +69,40 @@ class ProtocolClient:
 
 def graspgen_infer(point_cloud, **kw) -> dict:
     """The payload GraspGen's GraspGenClient.infer sends (its defaults)."""
-    return {"action": "infer", "point_cloud": np.asarray(point_cloud, np.float32), "grasp_threshold": -1.0,
-            "num_grasps": 200, "topk_num_grasps": -1, "min_grasps": 40, "max_tries": 6, "remove_outliers": True, **kw}
+    return {
+        "action": "infer",
+        "point_cloud": np.asarray(point_cloud, np.float32),
+        "grasp_threshold": -1.0,
+        "num_grasps": 200,
+        "topk_num_grasps": -1,
+        "min_grasps": 40,
+        "max_tries": 6,
+        "remove_outliers": True,
+        **kw,
+    }
 
 
 def box_cloud(n: int = 1000, seed: int = 0) -> np.ndarray:
-    return trimesh.sample.sample_surface(trimesh.creation.box((0.05, 0.04, 0.12)), n, seed=seed)[0].astype(np.float32)
+    return trimesh.sample.sample_surface(trimesh.creation.box((0.05, 0.04, 0.12)), n, seed=seed)[
+        0
+    ].astype(np.float32)
 
 
 def server_args(ckpt, *extra: str) -> list[str]:  # noqa: F811
-    return ["--generator", str(ckpt / "gen"), "--discriminator", str(ckpt / "disc"), "--no-cloud-filter",
-            "--max-points", "20000", "--max-bytes", "1000000", "--workers", "2", *extra]
+    return [
+        "--generator",
+        str(ckpt / "gen"),
+        "--discriminator",
+        str(ckpt / "disc"),
+        "--no-cloud-filter",
+        "--max-points",
+        "20000",
+        "--max-bytes",
+        "1000000",
+        "--workers",
+        "2",
+        *extra,
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -93,28 +122,59 @@ def client(server):
 def test_graspgen_client_protocol(server, client):
     assert client.call({"action": "health"}) == {"status": "ok"}
     meta = client.call({"action": "metadata"})
-    assert {"gripper_name", "model_name", "gripper_config"} <= meta.keys() and meta["gripper_name"] == "franka_panda"
-    assert meta["gripper"]["max_opening"] == pytest.approx(0.08) and meta["limits"]["max_points"] == 20000
+    assert {"gripper_name", "model_name", "gripper_config"} <= meta.keys() and meta[
+        "gripper_name"
+    ] == "franka_panda"
+    assert (
+        meta["gripper"]["max_opening"] == pytest.approx(0.08)
+        and meta["limits"]["max_points"] == 20000
+    )
     r = client.call(graspgen_infer(box_cloud()))
     assert {"grasps", "confidences", "num_grasps", "timing"} <= r.keys()
     g, c = r["grasps"], r["confidences"]
-    assert g.dtype == np.float32 and c.dtype == np.float32 and g.shape == (100, 4, 4) and c.shape == (100,)
-    assert r["num_grasps"] == 100 and isinstance(r["timing"]["infer_ms"], float) and r["timing"]["infer_ms"] > 0
+    assert (
+        g.dtype == np.float32
+        and c.dtype == np.float32
+        and g.shape == (100, 4, 4)
+        and c.shape == (100,)
+    )
+    assert (
+        r["num_grasps"] == 100
+        and isinstance(r["timing"]["infer_ms"], float)
+        and r["timing"]["infer_ms"] > 0
+    )
     assert np.all(np.diff(c) <= 0) and np.all((c >= 0) & (c <= 1))
     R = g[:, :3, :3].astype(np.float64)
-    assert np.allclose(R.transpose(0, 2, 1) @ R, np.eye(3), atol=1e-5) and np.allclose(np.linalg.det(R), 1, atol=1e-5)
+    assert np.allclose(R.transpose(0, 2, 1) @ R, np.eye(3), atol=1e-5) and np.allclose(
+        np.linalg.det(R), 1, atol=1e-5
+    )
     assert np.array_equal(g[:, 3], np.tile([0, 0, 0, 1], (100, 1)))
     assert r["widths"].shape == (100,) and r["tries"] == 1  # our extras
-    empty = client.call(graspgen_infer(box_cloud(), grasp_threshold=1.0, max_tries=2))  # nothing scores 1.0
-    assert empty["num_grasps"] == 0 and empty["grasps"].shape == (0, 4, 4) and empty["confidences"].shape == (0,)
+    empty = client.call(
+        graspgen_infer(box_cloud(), grasp_threshold=1.0, max_tries=2)
+    )  # nothing scores 1.0
+    assert (
+        empty["num_grasps"] == 0
+        and empty["grasps"].shape == (0, 4, 4)
+        and empty["confidences"].shape == (0,)
+    )
 
 
 def test_graspgen_try_loop_and_threshold(client):
     pts = box_cloud()
-    r = client.call(graspgen_infer(pts, num_grasps=50, topk_num_grasps=10))  # 10 per try until >= 40
+    r = client.call(
+        graspgen_infer(pts, num_grasps=50, topk_num_grasps=10)
+    )  # 10 per try until >= 40
     assert r["num_grasps"] == 40 and r["tries"] == 4 and np.all(np.diff(r["confidences"]) <= 0)
-    assert client.call(graspgen_infer(pts, num_grasps=50, topk_num_grasps=10, min_grasps=0))["num_grasps"] == 10
-    f = client.call(graspgen_infer(pts, num_grasps=32, max_tries=1, cloud_filter=True))  # our extra key
+    assert (
+        client.call(graspgen_infer(pts, num_grasps=50, topk_num_grasps=10, min_grasps=0))[
+            "num_grasps"
+        ]
+        == 10
+    )
+    f = client.call(
+        graspgen_infer(pts, num_grasps=32, max_tries=1, cloud_filter=True)
+    )  # our extra key
     assert f["filtered_out"] > 0 and f["num_grasps"] + f["filtered_out"] == 32
     t = float(np.median(r["confidences"]))
     th = client.call(graspgen_infer(pts, num_grasps=50, grasp_threshold=t, max_tries=1))
@@ -123,9 +183,17 @@ def test_graspgen_try_loop_and_threshold(client):
 
 def test_serves_what_the_predictor_predicts(ckpt, client):  # noqa: F811
     pts = box_cloud(600, seed=3)
-    want = GraspPredictor.load(ckpt / "gen", ckpt / "disc").predict(pts, n_samples=32, top_k=10, remove_outliers=False, seed=5)
-    got = client.call(graspgen_infer(pts, num_grasps=32, topk_num_grasps=10, max_tries=1, remove_outliers=False, seed=5))
-    assert np.allclose(got["grasps"], want.poses, atol=1e-6) and np.allclose(got["confidences"], want.scores, atol=1e-6)
+    want = GraspPredictor.load(ckpt / "gen", ckpt / "disc").predict(
+        pts, n_samples=32, top_k=10, remove_outliers=False, seed=5
+    )
+    got = client.call(
+        graspgen_infer(
+            pts, num_grasps=32, topk_num_grasps=10, max_tries=1, remove_outliers=False, seed=5
+        )
+    )
+    assert np.allclose(got["grasps"], want.poses, atol=1e-6) and np.allclose(
+        got["confidences"], want.scores, atol=1e-6
+    )
     assert got["points_used"] == 600
 
 
@@ -136,22 +204,45 @@ def bad_messages():
     def pk(obj):
         return msgpack.packb(obj, use_bin_type=True, default=nd_encode)
 
-    claim = {b"nd": True, b"type": "<f4", b"kind": b"", b"shape": [100_000_000, 3], b"data": bytes(12)}
+    claim = {
+        b"nd": True,
+        b"type": "<f4",
+        b"kind": b"",
+        b"shape": [100_000_000, 3],
+        b"data": bytes(12),
+    }
     pickled = {b"nd": True, b"type": "|O", b"kind": b"O", b"shape": [1], b"data": b"\x80\x04K\x01."}
     return {
-        "garbage": (os.urandom(200), "not a msgpack"), "empty": (b"", "not a msgpack"),
-        "not a map": (pk([1, 2]), "msgpack map"), "missing action": (pk({"point_cloud": cloud}), "missing 'action'"),
+        "garbage": (os.urandom(200), "not a msgpack"),
+        "empty": (b"", "not a msgpack"),
+        "not a map": (pk([1, 2]), "msgpack map"),
+        "missing action": (pk({"point_cloud": cloud}), "missing 'action'"),
         "unknown action": (pk({"action": "dance"}), "Unknown action"),
         "missing cloud": (pk({"action": "infer"}), "Missing required field 'point_cloud'"),
-        "wrong shape": (pk({**ok, "point_cloud": cloud[:, :2]}), r"must be \(N, 3\), got \(300, 2\)"),
+        "wrong shape": (
+            pk({**ok, "point_cloud": cloud[:, :2]}),
+            r"must be \(N, 3\), got \(300, 2\)",
+        ),
         "wrong dtype": (pk({**ok, "point_cloud": cloud.astype(np.complex64)}), "real numbers"),
         "strings": (pk({**ok, "point_cloud": [["x", "y", "z"]] * 3}), "array of numbers"),
-        "NaN": (pk({**ok, "point_cloud": np.where(np.arange(300)[:, None] == 5, np.nan, cloud)}), "1 of 300 points are NaN"),
+        "NaN": (
+            pk({**ok, "point_cloud": np.where(np.arange(300)[:, None] == 5, np.nan, cloud)}),
+            "1 of 300 points are NaN",
+        ),
         "empty cloud": (pk({**ok, "point_cloud": np.zeros((0, 3), np.float32)}), "empty"),
-        "10^8 points claimed": (pk({"action": "infer", "point_cloud": claim}), "needs 1200000000 bytes"),
-        "over max points": (pk({**ok, "point_cloud": np.resize(cloud, (20001, 3))}), "more than this server's limit of 20000"),
+        "10^8 points claimed": (
+            pk({"action": "infer", "point_cloud": claim}),
+            "needs 1200000000 bytes",
+        ),
+        "over max points": (
+            pk({**ok, "point_cloud": np.resize(cloud, (20001, 3))}),
+            "more than this server's limit of 20000",
+        ),
         "pickled array": (pk({"action": "infer", "point_cloud": pickled}), "numeric dtypes only"),
-        "too few points": (pk({**ok, "point_cloud": cloud[:20], "remove_outliers": False}), "at least 64"),
+        "too few points": (
+            pk({**ok, "point_cloud": cloud[:20], "remove_outliers": False}),
+            "at least 64",
+        ),
         "num_grasps text": (pk({**ok, "num_grasps": "many"}), "num_grasps must be a number"),
         "num_grasps huge": (pk({**ok, "num_grasps": 10**9}), r"num_grasps must be in \[1, 4000\]"),
         "num_grasps fraction": (pk({**ok, "num_grasps": 2.5}), "num_grasps must be an integer"),
@@ -189,8 +280,21 @@ def test_oversize_message_is_dropped_below_python_and_the_server_stays_up(server
 
 def test_slow_request_does_not_block_others_and_timeouts_answer(server):
     slow = ProtocolClient(server.endpoint, kind=zmq.DEALER)
-    slow.sock.send_multipart([b"", msgpack.packb(graspgen_infer(box_cloud(), num_grasps=4000, topk_num_grasps=-1,
-                                                                   grasp_threshold=2.0, max_tries=3), default=nd_encode)])
+    slow.sock.send_multipart(
+        [
+            b"",
+            msgpack.packb(
+                graspgen_infer(
+                    box_cloud(),
+                    num_grasps=4000,
+                    topk_num_grasps=-1,
+                    grasp_threshold=2.0,
+                    max_tries=3,
+                ),
+                default=nd_encode,
+            ),
+        ]
+    )
     fast = ProtocolClient(server.endpoint)
     t0 = time.monotonic()
     assert fast.call({"action": "health"}) == {"status": "ok"}
@@ -200,7 +304,11 @@ def test_slow_request_does_not_block_others_and_timeouts_answer(server):
     slow_reply = msgpack.unpackb(slow.sock.recv_multipart()[-1], object_hook=nd_decode)
     slow_s = time.monotonic() - t0
     assert slow_reply["num_grasps"] == 0 and slow_reply["tries"] == 3 and fast_s < slow_s
-    late = fast.call(graspgen_infer(box_cloud(), num_grasps=4000, max_tries=20, grasp_threshold=2.0, timeout_s=0.05))
+    late = fast.call(
+        graspgen_infer(
+            box_cloud(), num_grasps=4000, max_tries=20, grasp_threshold=2.0, timeout_s=0.05
+        )
+    )
     assert late["error"].startswith("timeout: no result within 0.05 s")
     assert fast.call({"action": "health"}) == {"status": "ok"}
     slow.close()
@@ -221,7 +329,9 @@ time.sleep(60)
 
 
 def test_client_killed_mid_request_then_good_requests_are_answered(server, client):
-    p = subprocess.Popen([sys.executable, "-c", KILLED, server.endpoint], stdout=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-c", KILLED, server.endpoint], stdout=subprocess.PIPE, text=True
+    )
     assert p.stdout.readline().strip() == "sent"
     time.sleep(0.1)
     p.kill()
@@ -231,21 +341,30 @@ def test_client_killed_mid_request_then_good_requests_are_answered(server, clien
     ref = client.call(graspgen_infer(pts, num_grasps=20, max_tries=1, seed=1))
     for _ in range(3):
         again = client.call(graspgen_infer(pts, num_grasps=20, max_tries=1, seed=1))
-        assert np.array_equal(again["grasps"], ref["grasps"]) and np.array_equal(again["confidences"], ref["confidences"])
+        assert np.array_equal(again["grasps"], ref["grasps"]) and np.array_equal(
+            again["confidences"], ref["confidences"]
+        )
 
 
 def test_concurrent_clients_each_get_their_own_answer(server, client):
     import threading
 
     pts = box_cloud()
-    want = {s: client.call(graspgen_infer(pts, num_grasps=24, max_tries=1, seed=s))["confidences"] for s in range(4)}
+    want = {
+        s: client.call(graspgen_infer(pts, num_grasps=24, max_tries=1, seed=s))["confidences"]
+        for s in range(4)
+    }
     got, errors = {}, []
 
     def run(seed):
         c = ProtocolClient(server.endpoint)
         try:
             for _ in range(3):
-                got.setdefault(seed, []).append(c.call(graspgen_infer(pts, num_grasps=24, max_tries=1, seed=seed))["confidences"])
+                got.setdefault(seed, []).append(
+                    c.call(graspgen_infer(pts, num_grasps=24, max_tries=1, seed=seed))[
+                        "confidences"
+                    ]
+                )
         except Exception as e:  # noqa: BLE001 - reported below
             errors.append(repr(e))
         finally:
@@ -269,7 +388,9 @@ def test_one_log_line_per_request(server, client):
             break
         time.sleep(0.1)
     assert "action=infer points=777 grasps=12 ms=" in log and "status=ok" in log
-    assert "action=? points=0 grasps=0" in log and "status=error error=\"Unknown action: 'nope'" in log
+    assert (
+        "action=? points=0 grasps=0" in log and "status=error error=\"Unknown action: 'nope'" in log
+    )
 
 
 # -- our client ---------------------------------------------------------------------------------
@@ -290,21 +411,43 @@ finally:
 
 
 def run_blocked(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", BLOCK, *args], capture_output=True, text=True, timeout=300,
-                          check=False)
+    return subprocess.run(
+        [sys.executable, "-c", BLOCK, *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
 
 
 def test_client_needs_neither_torch_nor_mujoco(server, tmp_path):
     assert run_blocked("--help").returncode == 0
     trimesh.creation.box((0.05, 0.04, 0.12)).export(tmp_path / "box.obj")
-    r = run_blocked(str(tmp_path / "box.obj"), "--out", str(tmp_path / "o"), "--host", server.host, "--port",
-                    server.port, "--samples", "20", "--top-k", "5", "--no-cloud-filter", "--pictures")
+    r = run_blocked(
+        str(tmp_path / "box.obj"),
+        "--out",
+        str(tmp_path / "o"),
+        "--host",
+        server.host,
+        "--port",
+        server.port,
+        "--samples",
+        "20",
+        "--top-k",
+        "5",
+        "--no-cloud-filter",
+        "--pictures",
+    )
     assert r.returncode == 0, r.stderr
     g = json.loads((tmp_path / "o/grasps.json").read_text())
     assert len(g["poses"]) == 5 and g["gripper"] == "franka_panda" and g["input"] == "box.obj"
     assert (tmp_path / "o/grasps.png").stat().st_size > 10_000
-    down = run_blocked(str(tmp_path / "box.obj"), "--out", str(tmp_path / "x"), "--port", "1", "--timeout", "0.5")
-    assert down.returncode == 2 and down.stderr.strip().startswith("error: no reply from tcp://127.0.0.1:1 within 0.5 s")
+    down = run_blocked(
+        str(tmp_path / "box.obj"), "--out", str(tmp_path / "x"), "--port", "1", "--timeout", "0.5"
+    )
+    assert down.returncode == 2 and down.stderr.strip().startswith(
+        "error: no reply from tcp://127.0.0.1:1 within 0.5 s"
+    )
     assert len(down.stderr.strip().splitlines()) == 1
 
 
@@ -313,18 +456,55 @@ def test_client_writes_what_make_infer_writes(ckpt, server, tmp_path):  # noqa: 
     from opengraspgen.infer import app as infer_app
 
     np.save(tmp_path / "obj.npy", box_cloud(500, seed=4))
-    opts = ["--samples", "20", "--top-k", "5", "--no-remove-outliers", "--no-cloud-filter", "--seed", "2"]
-    a = CliRunner().invoke(infer_app, [str(tmp_path / "obj.npy"), "--out", str(tmp_path / "i"), "--generator",
-                                       str(ckpt / "gen"), "--discriminator", str(ckpt / "disc"), "--no-pictures", *opts])
-    b = CliRunner().invoke(client_app, [str(tmp_path / "obj.npy"), "--out", str(tmp_path / "c"), "--host", server.host,
-                                        "--port", server.port, *opts])
+    opts = [
+        "--samples",
+        "20",
+        "--top-k",
+        "5",
+        "--no-remove-outliers",
+        "--no-cloud-filter",
+        "--seed",
+        "2",
+    ]
+    a = CliRunner().invoke(
+        infer_app,
+        [
+            str(tmp_path / "obj.npy"),
+            "--out",
+            str(tmp_path / "i"),
+            "--generator",
+            str(ckpt / "gen"),
+            "--discriminator",
+            str(ckpt / "disc"),
+            "--no-pictures",
+            *opts,
+        ],
+    )
+    b = CliRunner().invoke(
+        client_app,
+        [
+            str(tmp_path / "obj.npy"),
+            "--out",
+            str(tmp_path / "c"),
+            "--host",
+            server.host,
+            "--port",
+            server.port,
+            *opts,
+        ],
+    )
     assert a.exit_code == 0 and b.exit_code == 0, a.output + b.output
     gi, gc = (json.loads((tmp_path / d / "grasps.json").read_text()) for d in ("i", "c"))
-    assert gi.keys() == gc.keys() and {k: gi[k] for k in ("input", "frame", "gripper", "points_used")} == \
-        {k: gc[k] for k in ("input", "frame", "gripper", "points_used")}
-    assert np.allclose(gi["poses"], gc["poses"], atol=1e-6) and np.allclose(gi["scores"], gc["scores"], atol=1e-6)
+    assert gi.keys() == gc.keys() and {
+        k: gi[k] for k in ("input", "frame", "gripper", "points_used")
+    } == {k: gc[k] for k in ("input", "frame", "gripper", "points_used")}
+    assert np.allclose(gi["poses"], gc["poses"], atol=1e-6) and np.allclose(
+        gi["scores"], gc["scores"], atol=1e-6
+    )
     zi, zc = np.load(tmp_path / "i/grasps.npz"), np.load(tmp_path / "c/grasps.npz")
-    assert np.allclose(zi["poses"], zc["poses"], atol=1e-6) and np.allclose(zi["scores"], zc["scores"], atol=1e-6)
+    assert np.allclose(zi["poses"], zc["poses"], atol=1e-6) and np.allclose(
+        zi["scores"], zc["scores"], atol=1e-6
+    )
 
 
 # -- the CLI and its stop ------------------------------------------------------------------------
@@ -339,15 +519,29 @@ def test_serve_cli_help_and_one_line_errors(tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_busy_then_signal_finishes_running_requests_and_exits_0(ckpt, tmp_path, sig):  # noqa: F811
-    srv = ServerProcess(server_args(ckpt, "--grace", "30", "--workers", "1", "--max-queue", "0"), tmp_path / "server.log")
+    srv = ServerProcess(
+        server_args(ckpt, "--grace", "30", "--workers", "1", "--max-queue", "0"),
+        tmp_path / "server.log",
+    )
     try:
         d = ProtocolClient(srv.endpoint, kind=zmq.DEALER)
-        d.sock.send_multipart([b"", msgpack.packb(graspgen_infer(box_cloud(), num_grasps=2000, max_tries=2,
-                                                                   grasp_threshold=2.0), default=nd_encode)])
-        d.sock.send_multipart([b"", msgpack.packb({"action": "health"})])  # same pipe: read after the infer
+        d.sock.send_multipart(
+            [
+                b"",
+                msgpack.packb(
+                    graspgen_infer(box_cloud(), num_grasps=2000, max_tries=2, grasp_threshold=2.0),
+                    default=nd_encode,
+                ),
+            ]
+        )
+        d.sock.send_multipart(
+            [b"", msgpack.packb({"action": "health"})]
+        )  # same pipe: read after the infer
         assert msgpack.unpackb(d.sock.recv_multipart()[-1]) == {"status": "ok"}
         other = ProtocolClient(srv.endpoint)  # the one worker is taken and no queue is allowed
-        assert other.call(graspgen_infer(box_cloud(), num_grasps=8))["error"].startswith("server busy: 1 infer")
+        assert other.call(graspgen_infer(box_cloud(), num_grasps=8))["error"].startswith(
+            "server busy: 1 infer"
+        )
         other.close()
         srv.proc.send_signal(sig)  # the infer is running now
         reply = msgpack.unpackb(d.sock.recv_multipart()[-1], object_hook=nd_decode)
@@ -364,8 +558,14 @@ def test_busy_then_signal_finishes_running_requests_and_exits_0(ckpt, tmp_path, 
 def test_bench_probes_pass_on_the_small_server(server):
     from opengraspgen.bench import serve as bench
 
-    request = {"action": "infer", "point_cloud": bench.bench_cloud(1024), "num_grasps": 32, "max_tries": 1,
-               "remove_outliers": False, "cloud_filter": False}
+    request = {
+        "action": "infer",
+        "point_cloud": bench.bench_cloud(1024),
+        "num_grasps": 32,
+        "max_tries": 1,
+        "remove_outliers": False,
+        "cloud_filter": False,
+    }
     with server.client() as c:
         reference = c.request(request)
     rss = bench.soak(server, request, 500)
@@ -373,7 +573,9 @@ def test_bench_probes_pass_on_the_small_server(server):
     killed = bench.killed_client(server, request, reference)
     assert killed["client_killed"] and killed["server_alive"] and killed["good_after_correct"] == 3
     storm = bench.storm(server, request, reference, 1, 4, max_points=20000, max_bytes=1_000_000)
-    assert storm["bad_answered_error"] == storm["bad_sent"] == len(storm["bad_kinds"]) + 1, storm["bad_not_answered"]
+    assert storm["bad_answered_error"] == storm["bad_sent"] == len(storm["bad_kinds"]) + 1, storm[
+        "bad_not_answered"
+    ]
     assert storm["good_correct"] == storm["good_sent"] == 4 and storm["oversize_dropped"] == 1
     assert storm["server_alive_after"]
 
@@ -381,10 +583,27 @@ def test_bench_probes_pass_on_the_small_server(server):
 @pytest.mark.slow
 def test_bench_serve_smoke(tmp_path):
     out = tmp_path / "serve.json"
-    r = subprocess.run([sys.executable, "-m", "opengraspgen.bench.serve", "--smoke", "--out", str(out),
-                        "--generator", str(tmp_path / "none"), "--discriminator", str(tmp_path / "none")],
-                       capture_output=True, text=True, timeout=600, check=False)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "opengraspgen.bench.serve",
+            "--smoke",
+            "--out",
+            str(out),
+            "--generator",
+            str(tmp_path / "none"),
+            "--discriminator",
+            str(tmp_path / "none"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     report = json.loads(out.read_text())
     assert all(report["checks"].values()), report["checks"]
-    assert set(report["latency"]) == {"1", "2", "8"} and report["weights"] == "untrained (random init)"
+    assert (
+        set(report["latency"]) == {"1", "2", "8"} and report["weights"] == "untrained (random init)"
+    )

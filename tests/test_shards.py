@@ -25,7 +25,9 @@ def _table(n=20, oid="obj-a", seed=0):
     poses = se3.make_pose(se3.random_rotations(n, rng), rng.normal(size=(n, 3)) * 0.1)
     outcome = rng.integers(0, 6, size=n)
     motion = {c: rng.uniform(size=n) for c in MOTION_COLUMNS}
-    return poses, make_table(oid, poses, outcome, motion, np.zeros(n), rng.uniform(size=n), "offline")
+    return poses, make_table(
+        oid, poses, outcome, motion, np.zeros(n), rng.uniform(size=n), "offline"
+    )
 
 
 def test_round_trip_and_metadata(tmp_path):

@@ -1,4 +1,4 @@
-"""Behaviour of the shake-test simulator (DESIGN §9): held, air, initial collision, unstable."""
+"""Behaviour of the shake-test simulator (docs/design.md §9): held, air, initial collision, unstable."""
 
 from __future__ import annotations
 
@@ -52,14 +52,18 @@ def test_box_grasped_centrally_is_held(box_sim, gripper):
     assert r.outcome[0] == Outcome.HELD and r.label[0]
     assert r.shaking_angular[0] < 0.05 and r.shaking_linear[0] < 0.005  # firmly held, not sliding
     assert r.initial_penetration[0] == 0.0
-    after_closing = box_sim.sched.n_hold + box_sim.sched.n_trans + box_sim.sched.n_rot + box_sim.sched.n_settle
+    after_closing = (
+        box_sim.sched.n_hold + box_sim.sched.n_trans + box_sim.sched.n_rot + box_sim.sched.n_settle
+    )
     assert r.steps[0] > after_closing  # the whole protocol ran
 
 
 def test_closing_ends_once_the_fingers_grip(gripper):
     # the 4 cm box is gripped after ~0.2 s of the 0.55 s closing phase: stopping there saves
     # steps and changes nothing (same outcome, same in-hand motion within numerical noise)
-    full = ShakeSimulator(gripper, params(stall_speed=0.0), box_object()).run(centred_at_pads(gripper)[None])
+    full = ShakeSimulator(gripper, params(stall_speed=0.0), box_object()).run(
+        centred_at_pads(gripper)[None]
+    )
     early = ShakeSimulator(gripper, params(), box_object()).run(centred_at_pads(gripper)[None])
     assert full.outcome[0] == early.outcome[0] == Outcome.HELD
     assert early.steps[0] < full.steps[0] - 50
@@ -72,12 +76,16 @@ def test_skipping_the_free_closing_changes_nothing_but_the_steps(gripper):
     # bit-identical (gravity is off, so the object waits untouched either way)
     obj = box_object(0.02)
     rng = np.random.default_rng(4)
-    poses = np.stack([centred_at_pads(gripper, o) for o in ([0, 0, 0], *rng.uniform(-0.012, 0.012, (5, 3)))])
+    poses = np.stack(
+        [centred_at_pads(gripper, o) for o in ([0, 0, 0], *rng.uniform(-0.012, 0.012, (5, 3)))]
+    )
     full = ShakeSimulator(gripper, params(), obj, skip_free_closing=False).run(poses)
     fast = ShakeSimulator(gripper, params(), obj).run(poses)
     for f in dataclasses.fields(full):
         if f.name != "steps":
-            np.testing.assert_array_equal(getattr(fast, f.name), getattr(full, f.name), err_msg=f.name)
+            np.testing.assert_array_equal(
+                getattr(fast, f.name), getattr(full, f.name), err_msg=f.name
+            )
     assert full.outcome[0] == Outcome.HELD
     assert np.all(fast.steps <= full.steps) and fast.steps[0] < full.steps[0] - 100
 
@@ -95,7 +103,9 @@ def test_finger_contacts_carry_pad_and_body_friction(box_sim):
 
 
 def test_closing_on_air_is_no_contact_and_stops_early(box_sim, gripper):
-    r = box_sim.run(centred_at_pads(gripper, (0.0, 0.0, -0.3))[None])  # box 30 cm beyond the fingers
+    r = box_sim.run(
+        centred_at_pads(gripper, (0.0, 0.0, -0.3))[None]
+    )  # box 30 cm beyond the fingers
     assert r.outcome[0] == Outcome.NO_CONTACT and not r.label[0]
     assert np.isnan(r.shaking_angular[0])
     assert r.steps[0] < box_sim.sched.n_close  # stopped once the fingers shut
@@ -120,7 +130,9 @@ def test_a_heavy_box_on_the_fingertips_slips_out_but_not_on_the_pads(gripper):
 def test_exploding_simulation_is_unstable_not_a_crash(gripper):
     # explicit Euler with an unlimited 1e9 N/m finger servo diverges within a few steps
     unrated = dataclasses.replace(gripper, rating=None)  # 1e9 N is beyond any hand's rating
-    sim = ShakeSimulator(unrated, params(integrator="Euler", finger_kp=1e9, finger_force_limit=1e9), box_object())
+    sim = ShakeSimulator(
+        unrated, params(integrator="Euler", finger_kp=1e9, finger_force_limit=1e9), box_object()
+    )
     r = sim.run(np.stack([centred_at_pads(gripper), np.full((4, 4), np.nan)]))
     assert list(r.outcome) == [Outcome.UNSTABLE, Outcome.UNSTABLE]
 

@@ -152,10 +152,14 @@ PANDA_MJCF = {
 }
 
 
-def panda_hand(left_inertial="0 0 0", left_extra="", equality=PANDA_EQUALITY, actuator=PANDA_ACTUATOR) -> str:
+def panda_hand(
+    left_inertial="0 0 0", left_extra="", equality=PANDA_EQUALITY, actuator=PANDA_ACTUATOR
+) -> str:
     return (
-        PANDA_HAND.replace("{left_inertial}", left_inertial).replace("{left_extra}", left_extra)
-        .replace("{equality}", equality).replace("{actuator}", actuator)
+        PANDA_HAND.replace("{left_inertial}", left_inertial)
+        .replace("{left_extra}", left_extra)
+        .replace("{equality}", equality)
+        .replace("{actuator}", actuator)
     )
 
 
@@ -177,7 +181,9 @@ def _name(model, obj, i):
 def test_menagerie_panda_hand_loads_from_a_description_alone_and_holds_a_box(tmp_path):
     xml = panda_hand()
     gripper = GripperParams(str(describe(tmp_path, xml))).load()
-    sim = ShakeSimulator(gripper, params(), box_object())  # the calibrated protocol, rotation shake included
+    sim = ShakeSimulator(
+        gripper, params(), box_object()
+    )  # the calibrated protocol, rotation shake included
     held = sim.run(centred_at_pads(gripper)[None])
     assert held.outcome[0] == Outcome.HELD
     assert held.shaking_linear[0] < 0.005 and held.shaking_angular[0] < 0.01
@@ -204,24 +210,36 @@ def test_menagerie_panda_keeps_its_excludes_tendon_and_equality(tmp_path):
     # the joint equality couples the renamed joints, q_pos = q_neg in the simulator's variables
     eq = [e for e in range(m.neq) if m.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT]
     assert len(eq) == 1
-    assert {_name(m, J, m.eq_obj1id[eq[0]]), _name(m, J, m.eq_obj2id[eq[0]])} == {"finger_pos_slide", "finger_neg_slide"}
+    assert {_name(m, J, m.eq_obj1id[eq[0]]), _name(m, J, m.eq_obj2id[eq[0]])} == {
+        "finger_pos_slide",
+        "finger_neg_slide",
+    }
     assert np.allclose(m.eq_data[eq[0], :5], [0, 1, 0, 0, 0])
     # ... and it acts in the simulator's world: told to move only the +x finger (targets 2 cm
     # and 0), the coupled fingers meet half-way; without the equality the same hand does not
     for xml, expected in ((panda_hand(), [0.01, 0.01]), (panda_hand(equality=""), [0.02, 0.0])):
         (tmp_path / "run").mkdir(exist_ok=True)
         g = GripperParams(str(describe(tmp_path / "run", xml))).load()
-        model = ShakeSimulator(g, params(finger_kp=2000.0), box_object()).model  # both servos below their force limit
+        model = ShakeSimulator(
+            g, params(finger_kp=2000.0), box_object()
+        ).model  # both servos below their force limit
         d = mujoco.MjData(model)
-        d.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, J, "object_free")]] = 1.0  # object 1 m away
+        d.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, J, "object_free")]] = (
+            1.0  # object 1 m away
+        )
         d.ctrl[:] = [0.02, 0.0]  # actuators finger_pos_act, finger_neg_act
         for _ in range(500):
             mujoco.mj_step(model, d)
-        q = [d.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, J, n)]] for n in ("finger_pos_slide", "finger_neg_slide")]
+        q = [
+            d.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, J, n)]]
+            for n in ("finger_pos_slide", "finger_neg_slide")
+        ]
         assert np.allclose(q, expected, atol=0.001), (xml == panda_hand(), q)
 
 
-@pytest.mark.parametrize("inertial", ["0 0 0", "0 -0.03 0.03"], ids=["on_the_joint_axis", "across_the_centre"])
+@pytest.mark.parametrize(
+    "inertial", ["0 0 0", "0 -0.03 0.03"], ids=["on_the_joint_axis", "across_the_centre"]
+)
 def test_finger_inertial_anywhere_works_at_run_time(tmp_path, inertial):
     # which side a finger is on comes from its collision geoms, not from its centre of mass: an
     # inertial on the joint axis (x = 0 at qpos0, as in the Menagerie file) or one beyond the
@@ -229,7 +247,9 @@ def test_finger_inertial_anywhere_works_at_run_time(tmp_path, inertial):
     gripper = GripperParams(str(describe(tmp_path, panda_hand(left_inertial=inertial)))).load()
     sim = ShakeSimulator(gripper, params(), box_object())
     b = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, "finger_pos")
-    assert np.allclose(sim.model.body_ipos[b], [float(v) for v in inertial.split()])  # the left finger is +x
+    assert np.allclose(
+        sim.model.body_ipos[b], [float(v) for v in inertial.split()]
+    )  # the left finger is +x
     assert np.isclose(sim.model.body_mass[b], 0.015)
     assert sim.run(centred_at_pads(gripper)[None]).outcome[0] == Outcome.HELD
 
@@ -237,9 +257,18 @@ def test_finger_inertial_anywhere_works_at_run_time(tmp_path, inertial):
 @pytest.mark.parametrize(
     "mjcf, actuator",
     [
-        ({"actuators": ["actuator8"]}, PANDA_ACTUATOR),  # one actuator on the tendon over both fingers
-        ({"actuators": ["a1", "a2"]}, '<position name="a1" joint="finger_joint1"/><position name="a2" joint="finger_joint2"/>'),
-        ({"actuators": "a1"}, '<position name="a1" joint="finger_joint1"/>'),  # the equality moves the other finger
+        (
+            {"actuators": ["actuator8"]},
+            PANDA_ACTUATOR,
+        ),  # one actuator on the tendon over both fingers
+        (
+            {"actuators": ["a1", "a2"]},
+            '<position name="a1" joint="finger_joint1"/><position name="a2" joint="finger_joint2"/>',
+        ),
+        (
+            {"actuators": "a1"},
+            '<position name="a1" joint="finger_joint1"/>',
+        ),  # the equality moves the other finger
     ],
     ids=["tendon", "one_per_finger", "one_finger_and_the_coupling"],
 )
@@ -292,8 +321,10 @@ LINKAGE_SIDE = """
 
 
 def linkage_xml() -> str:
-    sides = [LINKAGE_SIDE.format(s="right", y=0.0306, y2=0.0132, q="1 0 0 0"),
-             LINKAGE_SIDE.format(s="left", y=-0.0306, y2=-0.0132, q="0 0 0 1")]
+    sides = [
+        LINKAGE_SIDE.format(s="right", y=0.0306, y2=0.0132, q="1 0 0 0"),
+        LINKAGE_SIDE.format(s="left", y=-0.0306, y2=-0.0132, q="0 0 0 1"),
+    ]
     return LINKAGE.replace("{sides}", "".join(sides))
 
 
@@ -303,8 +334,14 @@ def linkage_xml() -> str:
 )
 def test_linkage_gripper_is_refused_at_load(tmp_path, case):
     if case == "robotiq_2f85_style":
-        path = describe(tmp_path, linkage_xml(), base_body="base", offset={"quat": [S, 0, 0, -S]},
-                        finger_joints=["right_driver_joint", "left_driver_joint"], actuators=["fingers_actuator"])
+        path = describe(
+            tmp_path,
+            linkage_xml(),
+            base_body="base",
+            offset={"quat": [S, 0, 0, -S]},
+            finger_joints=["right_driver_joint", "left_driver_joint"],
+            actuators=["fingers_actuator"],
+        )
         element = "joint 'right_driver_joint'"
     elif case == "panda_with_a_hinged_fingertip":
         tip = """
@@ -313,7 +350,10 @@ def test_linkage_gripper_is_refused_at_load(tmp_path, case):
         path = describe(tmp_path, panda_hand(left_extra=tip))
         element = "hinge joint 'tip_hinge'"
     else:
-        loop = PANDA_EQUALITY + '\n    <connect name="loop" body1="left_finger" body2="hand" anchor="0 0 0"/>'
+        loop = (
+            PANDA_EQUALITY
+            + '\n    <connect name="loop" body1="left_finger" body2="hand" anchor="0 0 0"/>'
+        )
         path = describe(tmp_path, panda_hand(equality=loop))
         element = "equality connect 'loop'"
     with pytest.raises(GripperError) as e:
@@ -327,17 +367,40 @@ def test_linkage_gripper_is_refused_at_load(tmp_path, case):
     "xml_over, mjcf, expect",
     [
         ({}, {"actuators": ["nope"]}, "no actuator named 'nope'"),
-        ({"actuator": '<position name="a1" joint="finger_joint1"/>', "equality": ""}, {"actuators": ["a1"]},
-         "do not reach finger joint(s) ['finger_joint2']"),
-        ({}, {"offset": {"pos": [0, 0, 0], "quat": [1, 0, 0, 0]}}, "joint 'finger_joint1': slides along [0.0, 1.0, 0.0]"),
+        (
+            {"actuator": '<position name="a1" joint="finger_joint1"/>', "equality": ""},
+            {"actuators": ["a1"]},
+            "do not reach finger joint(s) ['finger_joint2']",
+        ),
+        (
+            {},
+            {"offset": {"pos": [0, 0, 0], "quat": [1, 0, 0, 0]}},
+            "joint 'finger_joint1': slides along [0.0, 1.0, 0.0]",
+        ),
         ({}, {"offset": {"pos": [0, 0, -0.06], "quat": [S, 0, 0, -S]}}, "must straddle the TCP"),
-        ({"equality": PANDA_EQUALITY.replace("/>", ' polycoef="0 -1 0 0 0"/>')}, {}, "the coupling must be q1 = q2"),
-        ({}, {"finger_joints": ["finger_joint1", "finger_joint1"]}, "mjcf.finger_joints: names must differ"),
+        (
+            {"equality": PANDA_EQUALITY.replace("/>", ' polycoef="0 -1 0 0 0"/>')},
+            {},
+            "the coupling must be q1 = q2",
+        ),
+        (
+            {},
+            {"finger_joints": ["finger_joint1", "finger_joint1"]},
+            "mjcf.finger_joints: names must differ",
+        ),
         ({}, {"base_body": "palm"}, "no body named 'palm'"),
         ({}, {"finger_joint": ["finger_joint1"]}, "unknown key(s) ['finger_joint']"),
     ],
-    ids=["no_actuator", "one_finger_driven", "asset_frame_not_mapped", "tcp_outside_the_fingers",
-         "fingers_coupled_against_each_other", "same_joint_twice", "no_base_body", "typo_in_a_key"],
+    ids=[
+        "no_actuator",
+        "one_finger_driven",
+        "asset_frame_not_mapped",
+        "tcp_outside_the_fingers",
+        "fingers_coupled_against_each_other",
+        "same_joint_twice",
+        "no_base_body",
+        "typo_in_a_key",
+    ],
 )
 def test_load_errors_are_one_line_and_name_the_file_and_element(tmp_path, xml_over, mjcf, expect):
     path = describe(tmp_path, panda_hand(**xml_over), **mjcf)
@@ -349,6 +412,12 @@ def test_load_errors_are_one_line_and_name_the_file_and_element(tmp_path, xml_ov
 
 
 def test_too_light_finger_is_refused_at_load(tmp_path):
-    xml = panda_hand().replace('armature="0.1" ', "").replace('mass="0.015" pos="0 0 0"', 'mass="1e-5" pos="0 0 0"', 1)
-    with pytest.raises(GripperError, match=r"body 'left_finger': finger on joint 'finger_joint1' has 1e-05 kg"):
+    xml = (
+        panda_hand()
+        .replace('armature="0.1" ', "")
+        .replace('mass="0.015" pos="0 0 0"', 'mass="1e-5" pos="0 0 0"', 1)
+    )
+    with pytest.raises(
+        GripperError, match=r"body 'left_finger': finger on joint 'finger_joint1' has 1e-05 kg"
+    ):
         GripperParams(str(describe(tmp_path, xml))).load()

@@ -43,13 +43,23 @@ def tilted(deg: float) -> list[float]:
 
 
 def test_description_loads_and_is_validated():
-    assert CUP.kind == "suction" and CUP.cup.ring_vertices == 15 and R == 0.015 and CUP.depth == 0.069
+    assert (
+        CUP.kind == "suction" and CUP.cup.ring_vertices == 15 and R == 0.015 and CUP.depth == 0.069
+    )
     assert CUP.max_opening == pytest.approx(2 * R) and CUP.object_width == 0.15
-    raw = {"name": "c", "kind": "suction", "max_opening": 0.03, "depth": 0.069, "grasp_center": [0, 0, 0.069],
-           "cup": dataclasses.asdict(CUP.cup)}
+    raw = {
+        "name": "c",
+        "kind": "suction",
+        "max_opening": 0.03,
+        "depth": 0.069,
+        "grasp_center": [0, 0, 0.069],
+        "cup": dataclasses.asdict(CUP.cup),
+    }
     parse_description(raw, "ok.yaml")
     with pytest.raises(GripperError, match=r"bad.yaml: cup: missing key\(s\) \['wall'\]"):
-        parse_description({**raw, "cup": {k: v for k, v in raw["cup"].items() if k != "wall"}}, "bad.yaml")
+        parse_description(
+            {**raw, "cup": {k: v for k, v in raw["cup"].items() if k != "wall"}}, "bad.yaml"
+        )
     with pytest.raises(GripperError, match="bad.yaml: max_opening must be the cup diameter"):
         parse_description({**raw, "max_opening": 0.05}, "bad.yaml")
     with pytest.raises(GripperError, match="bad.yaml: a suction gripper needs a `cup:` mapping"):
@@ -58,7 +68,9 @@ def test_description_loads_and_is_validated():
 
 def test_pose_puts_the_lip_centre_on_the_point_along_the_approach():
     T = pose([0.01, 0.02, 0.05], [0, 0, -1], roll=0.7)[0]
-    assert np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3)) and np.linalg.det(T[:3, :3]) == pytest.approx(1)
+    assert np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3)) and np.linalg.det(
+        T[:3, :3]
+    ) == pytest.approx(1)
     assert np.allclose(T[:3, 2], [0, 0, -1])
     assert np.allclose(T[:3, 3] + CUP.depth * T[:3, 2], [0.01, 0.02, 0.05])
 
@@ -80,8 +92,14 @@ def test_edges_holes_and_thin_cylinders_do_not_seal():
     assert outcome(BOX, [0.05, 0.05, 0.05], [0, 0, -1]) is Outcome.NO_SEAL  # corner
     tube = trimesh.creation.annulus(r_min=0.005, r_max=0.04, height=0.05)  # a hole under the cup
     assert outcome(tube, [0, 0, 0.025], [0, 0, -1]) is Outcome.NO_SEAL
-    for radius, expect in ((0.016, Outcome.NO_SEAL), (0.02, Outcome.NO_SEAL), (0.022, Outcome.HELD)):
-        cyl = trimesh.creation.cylinder(radius=radius, height=0.2, sections=256)  # approach across the axis
+    for radius, expect in (
+        (0.016, Outcome.NO_SEAL),
+        (0.02, Outcome.NO_SEAL),
+        (0.022, Outcome.HELD),
+    ):
+        cyl = trimesh.creation.cylinder(
+            radius=radius, height=0.2, sections=256
+        )  # approach across the axis
         assert outcome(cyl, [radius, 0, 0], [-1, 0, 0]) is expect, radius
 
 
@@ -92,19 +110,37 @@ def test_spheres_seal_when_the_bulge_fits_in_the_cup():
 
 def test_collisions_and_no_contact():
     assert outcome(BOX, [0, 0, 0.03], [0, 0, -1]) is Outcome.INITIAL_COLLISION  # lip 2 cm inside
-    assert outcome(BOX, [0, 0, -0.03], [0, 0, -1]) is Outcome.INITIAL_COLLISION  # flange inside the box
+    assert (
+        outcome(BOX, [0, 0, -0.03], [0, 0, -1]) is Outcome.INITIAL_COLLISION
+    )  # flange inside the box
     assert outcome(BOX, [0, 0, 0.07], [0, 0, -1]) is Outcome.NO_CONTACT  # 2 cm short of the surface
     assert outcome(BOX, [0.3, 0, 0.05], [0, 0, -1]) is Outcome.NO_CONTACT  # nothing under the cup
     # a post taller than the cup, inside the ring: the cup's top hits it
-    post = trimesh.creation.cylinder(radius=0.003, height=0.03, transform=trimesh.transformations.translation_matrix([0, 0, 0.065]))
+    post = trimesh.creation.cylinder(
+        radius=0.003,
+        height=0.03,
+        transform=trimesh.transformations.translation_matrix([0, 0, 0.065]),
+    )
     with_post = trimesh.boolean.union([BOX, post], engine="manifold")
     assert outcome(with_post, [0, 0, 0.05], [0, 0, -1]) is Outcome.INITIAL_COLLISION
     # a short bump fits in the hollow of the cup and does not stop the seal
-    bump = trimesh.creation.cylinder(radius=0.003, height=0.01, transform=trimesh.transformations.translation_matrix([0, 0, 0.055]))
-    assert outcome(trimesh.boolean.union([BOX, bump], engine="manifold"), [0, 0, 0.05], [0, 0, -1]) is Outcome.HELD
+    bump = trimesh.creation.cylinder(
+        radius=0.003,
+        height=0.01,
+        transform=trimesh.transformations.translation_matrix([0, 0, 0.055]),
+    )
+    assert (
+        outcome(trimesh.boolean.union([BOX, bump], engine="manifold"), [0, 0, 0.05], [0, 0, -1])
+        is Outcome.HELD
+    )
     # a wall next to the cup, inside its outer radius
-    wall = trimesh.creation.box((0.01, 0.1, 0.04), transform=trimesh.transformations.translation_matrix([0.0205, 0, 0.07]))
-    assert outcome(trimesh.boolean.union([BOX, wall], engine="manifold"), [0, 0, 0.05], [0, 0, -1]) is Outcome.INITIAL_COLLISION
+    wall = trimesh.creation.box(
+        (0.01, 0.1, 0.04), transform=trimesh.transformations.translation_matrix([0.0205, 0, 0.07])
+    )
+    assert (
+        outcome(trimesh.boolean.union([BOX, wall], engine="manifold"), [0, 0, 0.05], [0, 0, -1])
+        is Outcome.INITIAL_COLLISION
+    )
 
 
 def test_sampler_is_deterministic_and_in_the_cone():
@@ -121,15 +157,30 @@ def test_sampler_is_deterministic_and_in_the_cone():
     res = SealTester(BOX, CUP).run(a.poses)
     counts = np.bincount(res.outcome, minlength=len(Outcome))
     # a 10 cm box: about half the points are > 1.5 cm from an edge, about half the approaches within the tilt limit
-    assert 0.15 < counts[Outcome.HELD] / 200 < 0.4 and counts[Outcome.NO_SEAL] > counts[Outcome.HELD]
+    assert (
+        0.15 < counts[Outcome.HELD] / 200 < 0.4 and counts[Outcome.NO_SEAL] > counts[Outcome.HELD]
+    )
 
 
 def test_dispatch_through_the_labelling_path():
     params = SamplerParams(50, 0.5, "farthest_hit", 12, 0.0, 0.0007, 100, 5, 0.3)
     s = sample_grasps(BOX, CUP, params, np.random.default_rng(0))
-    rec = ObjectRecord(id="box", source="procedural", name="box", scale=1.0, split="train", status="ok", reason="",
-                       file="", density=150.0, mass=0.15, volume=1e-3, com=(0, 0, 0), extents=(0.1, 0.1, 0.1),
-                       inertia=((1, 0, 0), (0, 1, 0), (0, 0, 1)))
+    rec = ObjectRecord(
+        id="box",
+        source="procedural",
+        name="box",
+        scale=1.0,
+        split="train",
+        status="ok",
+        reason="",
+        file="",
+        density=150.0,
+        mass=0.15,
+        volume=1e-3,
+        com=(0, 0, 0),
+        extents=(0.1, 0.1, 0.1),
+        inertia=((1, 0, 0), (0, 1, 0), (0, 0, 1)),
+    )
     table, steps = simulate_poses(rec, [], CUP, None, s.poses, None, "offline", mesh=BOX)
     assert steps == 0 and len(table) == 50
     out = table.column("outcome").to_numpy()

@@ -18,15 +18,40 @@ from tests.test_sim import SIM
 REF = Path(__file__).resolve().parents[2] / "shared/reference/acronym"
 H5 = REF / "grasps/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5"
 
-# DESIGN §5's fast CoACD setting (12 parts on the mug, ~25 s).
+# docs/design.md §5's fast CoACD setting (12 parts on the mug, ~25 s).
 DECOMPOSE = {
-    "coacd": {"threshold": 0.08, "max_convex_hull": 12, "preprocess_mode": "auto", "preprocess_resolution": 40,
-              "resolution": 2000, "mcts_iterations": 60, "mcts_nodes": 15, "mcts_max_depth": 2, "merge": True,
-              "decimate": False, "max_ch_vertex": 256, "seed": 0},
-    "coarse": {"threshold": 0.2, "max_convex_hull": 6, "preprocess_mode": "auto", "preprocess_resolution": 30,
-               "resolution": 1000, "mcts_iterations": 30, "mcts_nodes": 10, "mcts_max_depth": 2, "merge": True,
-               "decimate": False, "max_ch_vertex": 128, "seed": 0},
-    "time_limit_s": 120.0, "coarse_time_limit_s": 60.0, "min_part_volume": 1.0e-9, "quality_samples": 2000,
+    "coacd": {
+        "threshold": 0.08,
+        "max_convex_hull": 12,
+        "preprocess_mode": "auto",
+        "preprocess_resolution": 40,
+        "resolution": 2000,
+        "mcts_iterations": 60,
+        "mcts_nodes": 15,
+        "mcts_max_depth": 2,
+        "merge": True,
+        "decimate": False,
+        "max_ch_vertex": 256,
+        "seed": 0,
+    },
+    "coarse": {
+        "threshold": 0.2,
+        "max_convex_hull": 6,
+        "preprocess_mode": "auto",
+        "preprocess_resolution": 30,
+        "resolution": 1000,
+        "mcts_iterations": 30,
+        "mcts_nodes": 10,
+        "mcts_max_depth": 2,
+        "merge": True,
+        "decimate": False,
+        "max_ch_vertex": 128,
+        "seed": 0,
+    },
+    "time_limit_s": 120.0,
+    "coarse_time_limit_s": 60.0,
+    "min_part_volume": 1.0e-9,
+    "quality_samples": 2000,
     "workers": 1,
 }
 # Round 4 (a motion the arm can make, gravity-level tugs): measured 0.742 on this subset; the
@@ -34,23 +59,50 @@ DECOMPOSE = {
 ACCURACY_BAR = 0.71
 KAPPA_BAR = 0.20
 MAX_SUCCESS_GAP = 0.30  # measured +0.22 on this subset (all 2000: +0.23)
-REPORT_KEYS = {"n", "accuracy", "cohen_kappa", "success_rate", "reference_success_rate", "by_clearance_mm",
-               "outcomes", "sim_params_hash", "confusion"}
+REPORT_KEYS = {
+    "n",
+    "accuracy",
+    "cohen_kappa",
+    "success_rate",
+    "reference_success_rate",
+    "by_clearance_mm",
+    "outcomes",
+    "sim_params_hash",
+    "confusion",
+}
 
 
 def test_reference_data_is_present():
     # fail loudly, never skip: the calibration check is part of the product's guarantees
-    assert H5.is_file(), f"ACRONYM reference missing: {H5} (expected ../shared/reference/acronym next to the repo)"
+    assert H5.is_file(), (
+        f"ACRONYM reference missing: {H5} (expected ../shared/reference/acronym next to the repo)"
+    )
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory) -> dict:
     tmp = tmp_path_factory.mktemp("validate")
     params = tmp / "params.yaml"
-    params.write_text(yaml.safe_dump({"gripper": {"name": "franka_panda"}, "sim": SIM, "decompose": DECOMPOSE}))
+    params.write_text(
+        yaml.safe_dump({"gripper": {"name": "franka_panda"}, "sim": SIM, "decompose": DECOMPOSE})
+    )
     out = tmp / "report.json"
-    args = ["--params", str(params), "--h5", str(H5), "--meshes", str(REF), "--out", str(out),
-            "--limit", "120", "--subset-seed", "3", "--parts-cache", str(tmp / "parts")]
+    args = [
+        "--params",
+        str(params),
+        "--h5",
+        str(H5),
+        "--meshes",
+        str(REF),
+        "--out",
+        str(out),
+        "--limit",
+        "120",
+        "--subset-seed",
+        "3",
+        "--parts-cache",
+        str(tmp / "parts"),
+    ]
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     first = out.read_bytes()
@@ -108,7 +160,9 @@ def test_sim_overrides_are_strict(tmp_path):
     from opengraspgen.validate_labels import sim_with_overrides
 
     root = Path(__file__).resolve().parents[1]
-    p = sim_with_overrides(root / "params.yaml", ["finger_force_limit=35", "max_slip_rotation=null"])
+    p = sim_with_overrides(
+        root / "params.yaml", ["finger_force_limit=35", "max_slip_rotation=null"]
+    )
     assert p.finger_force_limit == 35.0 and p.max_slip_rotation is None
     with pytest.raises(ParamsError, match="unknown sim key"):
         sim_with_overrides(root / "params.yaml", ["finger_forse=1"])

@@ -13,14 +13,25 @@ from opengraspgen.wire import WireError, packb, unpackb
 
 # {"x": np.arange(6, dtype="<f4").reshape(2, 3)} as msgpack_numpy.patch() + msgpack.packb writes it
 ARRAY_BYTES = bytes.fromhex(
-    "81" "a178"                            # map(1), str "x"
-    "85"                                   # map(5): the array; keys are bin (use_bin_type=True)
-    "c4026e64" "c3"                        # b"nd": True
-    "c40474797065" "a33c6634"              # b"type": str "<f4" (dtype.str)
-    "c4046b696e64" "c400"                  # b"kind": bin b""
-    "c4057368617065" "920203"              # b"shape": array [2, 3]
-    "c40464617461" "c418"                  # b"data": bin(24), the C-order bytes:
-    "00000000" "0000803f" "00000040" "00004040" "00008040" "0000a040"
+    "81"
+    "a178"  # map(1), str "x"
+    "85"  # map(5): the array; keys are bin (use_bin_type=True)
+    "c4026e64"
+    "c3"  # b"nd": True
+    "c40474797065"
+    "a33c6634"  # b"type": str "<f4" (dtype.str)
+    "c4046b696e64"
+    "c400"  # b"kind": bin b""
+    "c4057368617065"
+    "920203"  # b"shape": array [2, 3]
+    "c40464617461"
+    "c418"  # b"data": bin(24), the C-order bytes:
+    "00000000"
+    "0000803f"
+    "00000040"
+    "00004040"
+    "00008040"
+    "0000a040"
 )
 
 
@@ -36,16 +47,26 @@ def test_array_layout_is_msgpack_numpys_byte_for_byte():
 
 
 def test_scalar_layout_and_a_fortran_array_goes_in_c_order():
-    assert packb(np.float32(2.5)) == bytes.fromhex("83c4026e64c2c40474797065a33c6634c40464617461c40400002040")
+    assert packb(np.float32(2.5)) == bytes.fromhex(
+        "83c4026e64c2c40474797065a33c6634c40464617461c40400002040"
+    )
     assert unpackb(packb(np.float32(2.5))) == np.float32(2.5)
     f = np.asfortranarray(np.arange(6, dtype="<i4").reshape(2, 3))
     assert packb(f) == packb(np.ascontiguousarray(f))
 
 
-@pytest.mark.parametrize("a", [
-    np.zeros((0, 4, 4), np.float32), np.zeros((0,), np.float32), np.array(3.0), np.arange(5, dtype=">f8"),
-    np.arange(12, dtype=np.int16).reshape(2, 3, 2), np.array([True, False]), np.eye(4, dtype=np.float64)[None],
-])
+@pytest.mark.parametrize(
+    "a",
+    [
+        np.zeros((0, 4, 4), np.float32),
+        np.zeros((0,), np.float32),
+        np.array(3.0),
+        np.arange(5, dtype=">f8"),
+        np.arange(12, dtype=np.int16).reshape(2, 3, 2),
+        np.array([True, False]),
+        np.eye(4, dtype=np.float64)[None],
+    ],
+)
 def test_round_trip(a):
     back = unpackb(packb({"a": a, "n": [a]}))
     for b in (back["a"], back["n"][0]):
@@ -54,36 +75,63 @@ def test_round_trip(a):
 
 
 def test_str_keys_as_other_languages_write_them():
-    m = {"nd": True, "type": "<f4", "kind": "", "shape": [2], "data": np.array([1, 2], "<f4").tobytes()}
+    m = {
+        "nd": True,
+        "type": "<f4",
+        "kind": "",
+        "shape": [2],
+        "data": np.array([1, 2], "<f4").tobytes(),
+    }
     assert np.array_equal(unpackb(msgpack.packb({"p": m}))["p"], [1, 2])
-    assert unpackb(msgpack.packb({"p": {"nd": False, "type": "<i8", "data": np.int64(7).tobytes()}}))["p"] == 7
+    assert (
+        unpackb(msgpack.packb({"p": {"nd": False, "type": "<i8", "data": np.int64(7).tobytes()}}))[
+            "p"
+        ]
+        == 7
+    )
 
 
 GOOD = {b"nd": True, b"type": "<f4", b"kind": b"", b"shape": [2, 3], b"data": bytes(24)}
 
 
-@pytest.mark.parametrize("change, match", [
-    ({b"kind": b"O", b"type": "|O", b"data": pickle.dumps([1])}, "numeric dtypes only"),  # msgpack-numpy unpickles it
-    ({b"kind": b"O"}, "kind"),
-    ({b"kind": b"V", b"type": [["a", "<f4"]]}, "type must be a string"),
-    ({b"type": "|V8"}, "numeric dtypes only"),
-    ({b"type": "<U3"}, "numeric dtypes only"),
-    ({b"type": "f4,f4"}, "numeric dtypes only"),
-    ({b"type": "not a dtype"}, "not a NumPy dtype"),
-    ({b"shape": [100_000_000, 3]}, "needs 1200000000 bytes, got 24"),  # 10^8 points claimed
-    ({b"shape": [-2, -3]}, "non-negative"),
-    ({b"shape": "2,3"}, "shape must be a list"),
-    ({b"data": "text"}, "data must be bytes"),
-    ({b"nd": 1}, "true or false"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (
+            {b"kind": b"O", b"type": "|O", b"data": pickle.dumps([1])},
+            "numeric dtypes only",
+        ),  # msgpack-numpy unpickles it
+        ({b"kind": b"O"}, "kind"),
+        ({b"kind": b"V", b"type": [["a", "<f4"]]}, "type must be a string"),
+        ({b"type": "|V8"}, "numeric dtypes only"),
+        ({b"type": "<U3"}, "numeric dtypes only"),
+        ({b"type": "f4,f4"}, "numeric dtypes only"),
+        ({b"type": "not a dtype"}, "not a NumPy dtype"),
+        ({b"shape": [100_000_000, 3]}, "needs 1200000000 bytes, got 24"),  # 10^8 points claimed
+        ({b"shape": [-2, -3]}, "non-negative"),
+        ({b"shape": "2,3"}, "shape must be a list"),
+        ({b"data": "text"}, "data must be bytes"),
+        ({b"nd": 1}, "true or false"),
+    ],
+)
 def test_malformed_array_maps_are_refused(change, match):
     bad = {**GOOD, **change}
     with pytest.raises(WireError, match=match):
         unpackb(msgpack.packb({"point_cloud": bad}, use_bin_type=True))
 
 
-@pytest.mark.parametrize("raw", [b"", b"\xc1", b"\x92\x01", b"\xdd\xff\xff\xff\xff", b"\x81\xa1a\x01\x02",
-                                 bytes(range(256)), msgpack.packb({"a": 1}) + b"\x00"])
+@pytest.mark.parametrize(
+    "raw",
+    [
+        b"",
+        b"\xc1",
+        b"\x92\x01",
+        b"\xdd\xff\xff\xff\xff",
+        b"\x81\xa1a\x01\x02",
+        bytes(range(256)),
+        msgpack.packb({"a": 1}) + b"\x00",
+    ],
+)
 def test_garbage_is_a_wire_error(raw):
     with pytest.raises(WireError, match="not a msgpack message"):
         unpackb(raw)

@@ -63,10 +63,16 @@ def read_acronym(path: str | Path) -> AcronymGrasps:
     with f:
         try:
             T = np.asarray(f["grasps/transforms"], dtype=np.float64)
-            flex = {k: np.asarray(f[_FLEX + k]) for k in (
-                "object_in_gripper", "object_motion_during_closing_linear",
-                "object_motion_during_closing_angular", "object_motion_during_shaking_linear",
-                "object_motion_during_shaking_angular")}
+            flex = {
+                k: np.asarray(f[_FLEX + k])
+                for k in (
+                    "object_in_gripper",
+                    "object_motion_during_closing_linear",
+                    "object_motion_during_closing_angular",
+                    "object_motion_during_shaking_linear",
+                    "object_motion_during_shaking_angular",
+                )
+            }
             inertia = np.asarray(f["object/inertia"], dtype=np.float64)
             off = ~np.eye(3, dtype=bool)
             inertia[off] = -inertia[off]
@@ -112,4 +118,6 @@ def resolve_mesh(object_file: str, mesh_root: str | Path) -> Path:
             if c.is_file():
                 return c
     tried = ", ".join(str(c) for c in seen)
-    raise AcronymError(f"mesh {object_file!r} not found under {root} (tried: {tried}); pass the ACRONYM mesh root with --meshes")
+    raise AcronymError(
+        f"mesh {object_file!r} not found under {root} (tried: {tried}); pass the ACRONYM mesh root with --meshes"
+    )

@@ -4,14 +4,17 @@ errors."""
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated, Iterator
+from typing import Annotated
 
 import typer
 
 ParamsOpt = Annotated[
     Path,
-    typer.Option("--params", "-p", help="params.yaml to read (one section per stage).", dir_okay=False),
+    typer.Option(
+        "--params", "-p", help="params.yaml to read (one section per stage).", dir_okay=False
+    ),
 ]
 
 
@@ -40,7 +43,9 @@ def check_out_dir(path: Path | None, option: str = "--out") -> Path | None:
     return path
 
 
-def exit_if_all_failed(stage: str, n_ok: int, failures: dict[str, str], where: Path | None = None) -> None:
+def exit_if_all_failed(
+    stage: str, n_ok: int, failures: dict[str, str], where: Path | None = None
+) -> None:
     """A run in which every unit failed must not look like success: print the count and the first
     reasons (the full list is in the report) and exit 1. Nothing to do (n_ok == 0 and no failure)
     is not a failure."""
@@ -57,10 +62,15 @@ def user_errors() -> Iterator[None]:
     bad gripper, bad option) into a one-line message and exit code 2 instead of a traceback."""
     try:
         yield
-    except (typer.Exit, typer.Abort):  # click's exits are RuntimeErrors: let them through as they are
+    except (
+        typer.Exit,
+        typer.Abort,
+    ):  # click's exits are RuntimeErrors: let them through as they are
         raise
     except (ValueError, FileNotFoundError, RuntimeError) as e:
         raise fail(str(e)) from None
-    except KeyboardInterrupt as e:  # Ctrl-C: say what was kept (stages that resume say so), exit 130
+    except (
+        KeyboardInterrupt
+    ) as e:  # Ctrl-C: say what was kept (stages that resume say so), exit 130
         typer.secho(str(e) or "interrupted", fg=typer.colors.YELLOW, err=True)
         raise typer.Exit(130) from None

@@ -65,7 +65,11 @@ class GraspClient:
     def _socket(self) -> zmq.Socket:
         if self._sock is None:
             s = self._ctx.socket(zmq.REQ)
-            for opt, v in ((zmq.LINGER, 0), (zmq.RCVTIMEO, self.timeout_ms), (zmq.SNDTIMEO, self.timeout_ms)):
+            for opt, v in (
+                (zmq.LINGER, 0),
+                (zmq.RCVTIMEO, self.timeout_ms),
+                (zmq.SNDTIMEO, self.timeout_ms),
+            ):
                 s.setsockopt(opt, v)
             s.connect(self.address)
             self._sock = s
@@ -80,8 +84,10 @@ class GraspClient:
         except zmq.Again:
             self._sock = None
             sock.close(linger=0)
-            raise ServerTimeout(f"no reply from {self.address} within {self.timeout_ms / 1000:g} s "
-                                "(is the server running? `make serve`)") from None
+            raise ServerTimeout(
+                f"no reply from {self.address} within {self.timeout_ms / 1000:g} s "
+                "(is the server running? `make serve`)"
+            ) from None
         if isinstance(reply, dict) and "error" in reply:
             raise ServerError(f"server at {self.address}: {reply['error']}")
         if not isinstance(reply, dict):
@@ -97,19 +103,39 @@ class GraspClient:
     def metadata(self) -> dict:
         return self.request({"action": "metadata"})
 
-    def infer(self, points: np.ndarray, *, num_grasps: int = 200, topk_num_grasps: int = -1,
-              grasp_threshold: float = -1.0, min_grasps: int = 40, max_tries: int = 6,
-              remove_outliers: bool = True, **extras: Any) -> InferReply:
+    def infer(
+        self,
+        points: np.ndarray,
+        *,
+        num_grasps: int = 200,
+        topk_num_grasps: int = -1,
+        grasp_threshold: float = -1.0,
+        min_grasps: int = 40,
+        max_tries: int = 6,
+        remove_outliers: bool = True,
+        **extras: Any,
+    ) -> InferReply:
         """GraspGen's infer (its defaults); `extras`: cloud_filter, filter_margin, seed, timeout_s."""
         pts = np.ascontiguousarray(points, dtype=np.float32)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"point_cloud must be (N, 3), got {pts.shape}")
-        reply = self.request({"action": "infer", "point_cloud": pts, "num_grasps": num_grasps,
-                              "topk_num_grasps": topk_num_grasps, "grasp_threshold": grasp_threshold,
-                              "min_grasps": min_grasps, "max_tries": max_tries, "remove_outliers": remove_outliers,
-                              **extras})
+        reply = self.request(
+            {
+                "action": "infer",
+                "point_cloud": pts,
+                "num_grasps": num_grasps,
+                "topk_num_grasps": topk_num_grasps,
+                "grasp_threshold": grasp_threshold,
+                "min_grasps": min_grasps,
+                "max_tries": max_tries,
+                "remove_outliers": remove_outliers,
+                **extras,
+            }
+        )
         grasps = np.asarray(reply["grasps"], dtype=np.float32).reshape(-1, 4, 4)
-        return InferReply(grasps, np.asarray(reply["confidences"], dtype=np.float32).reshape(-1), reply)
+        return InferReply(
+            grasps, np.asarray(reply["confidences"], dtype=np.float32).reshape(-1), reply
+        )
 
     def close(self) -> None:
         if self._sock is not None:
@@ -128,11 +154,17 @@ def write_outputs(out: Path, reply: InferReply, input_path: Path, gripper_name: 
     """grasps.json and grasps.npz as `make infer` writes them (poses as float64 lists)."""
     out.mkdir(parents=True, exist_ok=True)
     poses, scores = reply.grasps.astype(np.float64), reply.confidences.astype(np.float64)
-    write_json(out / "grasps.json", {
-        "input": input_path.name, "frame": "input", "gripper": gripper_name,
-        "poses": [T.tolist() for T in poses], "scores": [float(s) for s in scores],
-        "points_used": int(reply.raw.get("points_used", 0)),
-    })
+    write_json(
+        out / "grasps.json",
+        {
+            "input": input_path.name,
+            "frame": "input",
+            "gripper": gripper_name,
+            "poses": [T.tolist() for T in poses],
+            "scores": [float(s) for s in scores],
+            "points_used": int(reply.raw.get("points_used", 0)),
+        },
+    )
     with atomic_path(out / "grasps.npz") as tmp, open(tmp, "wb") as f:
         np.savez(f, poses=poses, scores=scores)
 
@@ -144,10 +176,21 @@ def draw(out: Path, reply: InferReply, points: np.ndarray, mesh, meta: dict, tit
 
     name = meta.get("gripper_name", "")
     if name not in BUILTIN:
-        typer.secho(f"warning: no pictures: gripper {name!r} is not built in", fg=typer.colors.YELLOW, err=True)
+        typer.secho(
+            f"warning: no pictures: gripper {name!r} is not built in",
+            fg=typer.colors.YELLOW,
+            err=True,
+        )
         return
-    grasps_figure(out / "grasps", points=points if mesh is None else None, mesh=mesh, poses=reply.grasps,
-                  scores=reply.confidences, gripper=load_description(name), title=title)
+    grasps_figure(
+        out / "grasps",
+        points=points if mesh is None else None,
+        mesh=mesh,
+        poses=reply.grasps,
+        scores=reply.confidences,
+        gripper=load_description(name),
+        title=title,
+    )
 
 
 app = typer.Typer(add_completion=False, help=__doc__)
@@ -155,47 +198,94 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 @app.command()
 def main(
-    input: Annotated[Path, typer.Argument(help="Point cloud (.ply .pcd .npy .xyz) or mesh (.obj .stl .ply ...).")],
+    input: Annotated[
+        Path, typer.Argument(help="Point cloud (.ply .pcd .npy .xyz) or mesh (.obj .stl .ply ...).")
+    ],
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("infer_out"),
     host: Annotated[str, typer.Option(help="Server host.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Server port.")] = DEFAULT_PORT,
     samples: Annotated[int, typer.Option(help="num_grasps: grasps sampled per try.")] = 200,
-    top_k: Annotated[int, typer.Option(help="topk_num_grasps: keep at most this many per try (-1: no cap).")] = 100,
-    threshold: Annotated[float, typer.Option(help="grasp_threshold: keep scores >= this (-1: none).")] = -1.0,
-    min_grasps: Annotated[int, typer.Option(help="Try again (up to --max-tries) until this many (0: one try, as make infer).")] = 0,
+    top_k: Annotated[
+        int, typer.Option(help="topk_num_grasps: keep at most this many per try (-1: no cap).")
+    ] = 100,
+    threshold: Annotated[
+        float, typer.Option(help="grasp_threshold: keep scores >= this (-1: none).")
+    ] = -1.0,
+    min_grasps: Annotated[
+        int,
+        typer.Option(
+            help="Try again (up to --max-tries) until this many (0: one try, as make infer)."
+        ),
+    ] = 0,
     max_tries: Annotated[int, typer.Option(help="Most tries.")] = 6,
-    scale: Annotated[float, typer.Option(help="Multiplies the file's coordinates to give metres (0.001 for mm).")] = 1.0,
-    remove_outliers: Annotated[bool, typer.Option(help="Server drops points far from their 20 neighbours.")] = True,
-    cloud_filter: Annotated[bool, typer.Option(help="Server drops grasps the cloud shows colliding or empty.")] = True,
-    seed: Annotated[int, typer.Option(help="Seed of the mesh sampling and of the server's sampling.")] = 0,
-    drop_nan: Annotated[bool, typer.Option(help="Drop points with NaN / infinite coordinates instead of refusing.")] = False,
+    scale: Annotated[
+        float, typer.Option(help="Multiplies the file's coordinates to give metres (0.001 for mm).")
+    ] = 1.0,
+    remove_outliers: Annotated[
+        bool, typer.Option(help="Server drops points far from their 20 neighbours.")
+    ] = True,
+    cloud_filter: Annotated[
+        bool, typer.Option(help="Server drops grasps the cloud shows colliding or empty.")
+    ] = True,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the mesh sampling and of the server's sampling.")
+    ] = 0,
+    drop_nan: Annotated[
+        bool, typer.Option(help="Drop points with NaN / infinite coordinates instead of refusing.")
+    ] = False,
     timeout: Annotated[float, typer.Option(help="s to wait for the reply.")] = 60.0,
-    pictures: Annotated[bool, typer.Option(help="Also write grasps.png and grasps.html (matplotlib, plotly).")] = False,
+    pictures: Annotated[
+        bool, typer.Option(help="Also write grasps.png and grasps.html (matplotlib, plotly).")
+    ] = False,
 ) -> None:
     """Send one object to the grasp server and write its grasps in the input frame."""
     with user_errors():
-        for ok, message in ((samples >= 1, f"--samples must be >= 1, got {samples}"),
-                            (top_k >= 1 or top_k == -1, f"--top-k must be >= 1 or -1, got {top_k}"),
-                            (math.isfinite(scale) and scale > 0, f"--scale must be a positive number, got {scale}"),
-                            (seed >= 0, f"--seed must be >= 0, got {seed}"),
-                            (timeout > 0, f"--timeout must be > 0 s, got {timeout}")):
+        for ok, message in (
+            (samples >= 1, f"--samples must be >= 1, got {samples}"),
+            (top_k >= 1 or top_k == -1, f"--top-k must be >= 1 or -1, got {top_k}"),
+            (math.isfinite(scale) and scale > 0, f"--scale must be a positive number, got {scale}"),
+            (seed >= 0, f"--seed must be >= 0, got {seed}"),
+            (timeout > 0, f"--timeout must be > 0 s, got {timeout}"),
+        ):
             if not ok:
                 raise OptionError(message)
         check_out_dir(out)
-        points, mesh = load_points(input, scale=scale, seed=seed, drop_nan=drop_nan,
-                                   warn=lambda m: typer.secho(m, fg=typer.colors.YELLOW, err=True))
+        points, mesh = load_points(
+            input,
+            scale=scale,
+            seed=seed,
+            drop_nan=drop_nan,
+            warn=lambda m: typer.secho(m, fg=typer.colors.YELLOW, err=True),
+        )
         with GraspClient(host, port, timeout_ms=int(timeout * 1000)) as client:
             meta = client.metadata()
-            reply = client.infer(points, num_grasps=samples, topk_num_grasps=top_k, grasp_threshold=threshold,
-                                 min_grasps=min_grasps, max_tries=max_tries, remove_outliers=remove_outliers,
-                                 cloud_filter=cloud_filter, seed=seed)
+            reply = client.infer(
+                points,
+                num_grasps=samples,
+                topk_num_grasps=top_k,
+                grasp_threshold=threshold,
+                min_grasps=min_grasps,
+                max_tries=max_tries,
+                remove_outliers=remove_outliers,
+                cloud_filter=cloud_filter,
+                seed=seed,
+            )
         write_outputs(out, reply, input, str(meta.get("gripper_name", "")))
         if pictures:
-            draw(out, reply, points, mesh, meta, f"{input.name}: top {len(reply.confidences)} of {samples}")
+            draw(
+                out,
+                reply,
+                points,
+                mesh,
+                meta,
+                f"{input.name}: top {len(reply.confidences)} of {samples}",
+            )
     top = ", ".join(f"{s:.3f}" for s in reply.confidences[:10])
     ms = float(reply.raw.get("timing", {}).get("infer_ms", float("nan")))
-    typer.echo(f"client: {len(reply.confidences)} grasps from {client.address} (server {ms:.0f} ms); "
-               f"top-10 scores {top}; -> {out}")
+    typer.echo(
+        f"client: {len(reply.confidences)} grasps from {client.address} (server {ms:.0f} ms); "
+        f"top-10 scores {top}; -> {out}"
+    )
     typer.echo(json.dumps({"infer_ms": round(ms, 1)}))
 
 

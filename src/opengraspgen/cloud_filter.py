@@ -3,7 +3,7 @@
 GraspGen's own demos do the same before executing a grasp (`filter_colliding_grasps` against the
 scene cloud): a diffusion generator puts a share of its samples slightly inside the object, and
 the cloud the robot sees is enough to catch the clear cases. Two tests per grasp, both on the
-cloud points only (no mesh), with the gripper's open collision boxes (DESIGN §6):
+cloud points only (no mesh), with the gripper's open collision boxes (docs/design.md §6):
 
 - collision: more than `max_points_inside` cloud points lie inside the open gripper's boxes
   (palm and fingers), each box shrunk by `margin` on every side so that sensor noise on a
@@ -57,7 +57,9 @@ class CloudFilterResult:
     points_between: np.ndarray  # (G,) int: cloud points between the open pads (-1: not counted)
 
 
-def points_in_boxes(points: np.ndarray, poses: np.ndarray, boxes: tuple[Box, ...], margin: float = 0.0) -> np.ndarray:
+def points_in_boxes(
+    points: np.ndarray, poses: np.ndarray, boxes: tuple[Box, ...], margin: float = 0.0
+) -> np.ndarray:
     """(G,) int: points (N, 3) inside the union of `boxes` (gripper frame, each shrunk by
     `margin`) at each pose (G, 4, 4); points and poses in the same frame."""
     pts = np.asarray(points, dtype=np.float64)
@@ -71,7 +73,7 @@ def points_in_boxes(points: np.ndarray, poses: np.ndarray, boxes: tuple[Box, ...
     out = np.zeros(len(poses), dtype=np.int64)
     pts_t = np.ascontiguousarray(pts.T)  # (3, N)
     for s in range(0, len(poses), _CHUNK):
-        P = poses[s:s + _CHUNK]
+        P = poses[s : s + _CHUNK]
         Rt = np.swapaxes(P[:, :3, :3], 1, 2)
         # gripper-frame coordinates g = R^T x - R^T t, as (C, 3, N): each axis a contiguous row
         g = np.matmul(Rt, pts_t[None])
@@ -82,11 +84,13 @@ def points_in_boxes(points: np.ndarray, poses: np.ndarray, boxes: tuple[Box, ...
             box &= (g[:, 1] > lo[b, 1]) & (g[:, 1] < hi[b, 1])
             box &= (g[:, 2] > lo[b, 2]) & (g[:, 2] < hi[b, 2])
             inside |= box
-        out[s:s + _CHUNK] = inside.sum(1)
+        out[s : s + _CHUNK] = inside.sum(1)
     return out
 
 
-def keep_mask(points_inside: np.ndarray, points_between: np.ndarray | None, p: CloudFilterParams) -> np.ndarray:
+def keep_mask(
+    points_inside: np.ndarray, points_between: np.ndarray | None, p: CloudFilterParams
+) -> np.ndarray:
     """(G,) bool: the filter's rule on the point counts (None: the empty test does not apply)."""
     keep = points_inside <= p.max_points_inside
     if points_between is not None and p.min_points_between > 0:
@@ -104,4 +108,6 @@ def filter_grasps(
     if gripper.kind == "parallel_jaw" and p.min_points_between > 0:
         between = points_in_boxes(points, poses, (gripper.closing_region(),))
     keep = keep_mask(inside, between, p)
-    return CloudFilterResult(keep, inside, np.full(len(poses), -1, dtype=np.int64) if between is None else between)
+    return CloudFilterResult(
+        keep, inside, np.full(len(poses), -1, dtype=np.int64) if between is None else between
+    )

@@ -68,12 +68,27 @@ def _read_pcd(path: Path) -> np.ndarray:
         arr = np.loadtxt(raw[pos:].decode("ascii").splitlines(), ndmin=2)
         return np.stack([arr[:, cols.index(a)] for a in "xyz"], 1)
     if mode == "binary":
-        kinds = {("F", 4): "f4", ("F", 8): "f8", ("I", 1): "i1", ("I", 2): "i2", ("I", 4): "i4",
-                 ("U", 1): "u1", ("U", 2): "u2", ("U", 4): "u4"}
-        dt = np.dtype([(f"{f}_{i}", "<" + kinds[(t, s)]) for i, (f, t, s, c) in
-                       enumerate(zip(fields, types, sizes, counts)) for _ in range(c)])
+        kinds = {
+            ("F", 4): "f4",
+            ("F", 8): "f8",
+            ("I", 1): "i1",
+            ("I", 2): "i2",
+            ("I", 4): "i4",
+            ("U", 1): "u1",
+            ("U", 2): "u2",
+            ("U", 4): "u4",
+        }
+        dt = np.dtype(
+            [
+                (f"{f}_{i}", "<" + kinds[(t, s)])
+                for i, (f, t, s, c) in enumerate(zip(fields, types, sizes, counts))
+                for _ in range(c)
+            ]
+        )
         rec = np.frombuffer(raw[pos : pos + dt.itemsize * points], dtype=dt, count=points)
-        names = {f: n for n, f in zip(rec.dtype.names, [n.rsplit("_", 1)[0] for n in rec.dtype.names])}
+        names = {
+            f: n for n, f in zip(rec.dtype.names, [n.rsplit("_", 1)[0] for n in rec.dtype.names])
+        }
         return np.stack([rec[names[a]].astype(np.float64) for a in "xyz"], 1)
     raise InputError(f"{path}: PCD DATA {mode!r} is not supported (save it as ascii or binary)")
 
@@ -82,8 +97,14 @@ def _stderr(message: str) -> None:
     print(message, file=sys.stderr)
 
 
-def load_points(path: str | Path, scale: float = 1.0, mesh_points: int = 4096, seed: int = 0,
-                drop_nan: bool = False, warn: Callable[[str], None] = _stderr) -> tuple[np.ndarray, trimesh.Trimesh | None]:
+def load_points(
+    path: str | Path,
+    scale: float = 1.0,
+    mesh_points: int = 4096,
+    seed: int = 0,
+    drop_nan: bool = False,
+    warn: Callable[[str], None] = _stderr,
+) -> tuple[np.ndarray, trimesh.Trimesh | None]:
     """(points (N, 3) in metres, the mesh if the input was one). `drop_nan`: drop the points with
     a NaN / infinite coordinate (invalid depth pixels) and `warn` how many, instead of refusing."""
     path = Path(path)
@@ -111,7 +132,9 @@ def load_points(path: str | Path, scale: float = 1.0, mesh_points: int = 4096, s
             else:
                 pts = np.asarray(geom.vertices)
         else:
-            raise InputError(f"{path}: unsupported format {suffix!r} (clouds: {CLOUD_SUFFIXES}, meshes: {MESH_SUFFIXES})")
+            raise InputError(
+                f"{path}: unsupported format {suffix!r} (clouds: {CLOUD_SUFFIXES}, meshes: {MESH_SUFFIXES})"
+            )
     except InputError:
         raise
     except Exception as e:  # noqa: BLE001 - any parser failure is a bad file
@@ -120,16 +143,22 @@ def load_points(path: str | Path, scale: float = 1.0, mesh_points: int = 4096, s
         if not np.all(np.isfinite(mesh.vertices)):
             raise InputError(f"{path}: the mesh has NaN or infinite vertex coordinates")
         check_extent(np.asarray(mesh.vertices), path, scale)
-        return complete_cloud(mesh, mesh_points, np.random.default_rng(seed)).astype(np.float64), mesh
+        return complete_cloud(mesh, mesh_points, np.random.default_rng(seed)).astype(
+            np.float64
+        ), mesh
     pts = np.asarray(pts, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] < 3:
-        raise InputError(f"{path}: expected an (N, 3) array of x, y, z (extra columns are ignored), got shape {pts.shape}")
+        raise InputError(
+            f"{path}: expected an (N, 3) array of x, y, z (extra columns are ignored), got shape {pts.shape}"
+        )
     pts = pts[:, :3] * scale
     if drop_nan:
         keep = np.all(np.isfinite(pts), axis=1)
         if not keep.all():
-            warn(f"warning: {path}: dropped {int((~keep).sum())} of {len(pts)} points with NaN or infinite "
-                 "coordinates (--drop-nan)")
+            warn(
+                f"warning: {path}: dropped {int((~keep).sum())} of {len(pts)} points with NaN or infinite "
+                "coordinates (--drop-nan)"
+            )
             pts = pts[keep]
     return check_points(pts, path, scale), None
 
@@ -153,9 +182,13 @@ def units_hint(ext: float, scale: float = 1.0) -> str:
 def check_extent(pts: np.ndarray, where, scale: float) -> None:
     ext = float(np.max(pts.max(0) - pts.min(0)))
     if ext > MAX_EXTENT_M:
-        raise InputError(f"{where}: the object spans {ext:.3g} m, more than {MAX_EXTENT_M} m: {units_hint(ext, scale)}")
+        raise InputError(
+            f"{where}: the object spans {ext:.3g} m, more than {MAX_EXTENT_M} m: {units_hint(ext, scale)}"
+        )
     if ext < MIN_EXTENT_M:
-        raise InputError(f"{where}: the object spans only {ext * 1000:.3g} mm: wrong units? (pass --scale to convert to metres)")
+        raise InputError(
+            f"{where}: the object spans only {ext * 1000:.3g} mm: wrong units? (pass --scale to convert to metres)"
+        )
 
 
 def check_points(pts: np.ndarray, where, scale: float = 1.0) -> np.ndarray:
@@ -164,10 +197,14 @@ def check_points(pts: np.ndarray, where, scale: float = 1.0) -> np.ndarray:
         raise InputError(f"{where}: the point cloud is empty")
     bad = ~np.all(np.isfinite(pts), axis=1)
     if bad.any():
-        raise InputError(f"{where}: {int(bad.sum())} of {len(pts)} points are NaN or infinite "
-                         "(invalid depth pixels?): drop them first (infer: pass --drop-nan)")
+        raise InputError(
+            f"{where}: {int(bad.sum())} of {len(pts)} points are NaN or infinite "
+            "(invalid depth pixels?): drop them first (infer: pass --drop-nan)"
+        )
     if len(pts) < MIN_POINTS:
-        raise InputError(f"{where}: only {len(pts)} points; at least {MIN_POINTS} are needed "
-                         "(a closer or larger segment of the object)")
+        raise InputError(
+            f"{where}: only {len(pts)} points; at least {MIN_POINTS} are needed "
+            "(a closer or larger segment of the object)"
+        )
     check_extent(pts, where, scale)
     return pts

@@ -116,7 +116,9 @@ def from_dict(cls: type[T], raw: Any, where: str) -> T:
     kwargs = {}
     for name, f in fields.items():
         if name not in raw:
-            has_default = f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+            has_default = (
+                f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+            )
             if has_default:
                 continue
             raise ParamsError(f"{where}.{name}: missing key")
@@ -135,8 +137,20 @@ def from_dict(cls: type[T], raw: Any, where: str) -> T:
 # dataclass (`opengraspgen.params.SECTIONS` maps these names to the classes) plus `data`, the paths
 # dvc.yaml interpolates. A params file with any other top-level key is refused.
 KNOWN_SECTIONS: tuple[str, ...] = (
-    "gripper", "objects", "decompose", "sampler", "sim", "label", "kappa", "data", "clouds",
-    "train_generator", "sample_on_generator", "resimulate", "train_discriminator", "evaluate",
+    "gripper",
+    "objects",
+    "decompose",
+    "sampler",
+    "sim",
+    "label",
+    "kappa",
+    "data",
+    "clouds",
+    "train_generator",
+    "sample_on_generator",
+    "resimulate",
+    "train_discriminator",
+    "evaluate",
 )
 
 
@@ -144,7 +158,9 @@ def check_sections(raw: dict, where: str | Path) -> None:
     """Refuse a top-level key that is not one of KNOWN_SECTIONS (a typo such as `trainn:`)."""
     unknown = sorted(str(k) for k in raw if k not in KNOWN_SECTIONS)
     if unknown:
-        raise ParamsError(f"{where}: unknown section {unknown[0]!r} (known: {', '.join(KNOWN_SECTIONS)})")
+        raise ParamsError(
+            f"{where}: unknown section {unknown[0]!r} (known: {', '.join(KNOWN_SECTIONS)})"
+        )
 
 
 def read_params(path: str | Path) -> dict:

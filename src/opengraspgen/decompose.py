@@ -20,9 +20,10 @@ import multiprocessing as mp
 import multiprocessing.connection
 import statistics
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Literal
+from typing import Any, Literal
 
 import numpy as np
 import trimesh
@@ -75,7 +76,11 @@ class CoacdSetting:
         if self.max_convex_hull is not None and self.max_convex_hull < 1:
             raise ValueError(f"max_convex_hull must be >= 1 or null, got {self.max_convex_hull}")
         for name in (
-            "preprocess_resolution", "resolution", "mcts_iterations", "mcts_nodes", "mcts_max_depth"
+            "preprocess_resolution",
+            "resolution",
+            "mcts_iterations",
+            "mcts_nodes",
+            "mcts_max_depth",
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -202,7 +207,7 @@ def convex_parts(raw: Iterable[tuple[np.ndarray, np.ndarray]], min_volume: float
     for v, _ in raw:
         try:
             hull = trimesh.convex.convex_hull(np.asarray(v, np.float64))
-        except Exception:  # noqa: BLE001 - Qhull rejects flat or too-few-point parts: drop them
+        except Exception:  # noqa: BLE001, S112 - Qhull rejects flat or too-few-point parts: drop them
             continue
         if hull.is_volume and hull.volume > min_volume:
             parts.append((np.asarray(hull.vertices, np.float64), np.asarray(hull.faces, np.int32)))
@@ -294,7 +299,11 @@ def decompose_mesh(mesh: trimesh.Trimesh, params: DecomposeParams) -> Decomposit
 
 
 def _decomposition(
-    mesh: trimesh.Trimesh, parts: list[Part], method: Method, reasons: list[str], t0: float,
+    mesh: trimesh.Trimesh,
+    parts: list[Part],
+    method: Method,
+    reasons: list[str],
+    t0: float,
     cpu: float,
 ) -> Decomposition:
     wall = time.perf_counter() - t0
@@ -361,8 +370,14 @@ def decompose_task(task: DecomposeTask) -> DecomposeResult:
         entry = {"id": task.id, **meta, "error": ""}
         return DecomposeResult(task.id, data, entry, time.perf_counter() - t0, hit is not None)
     except Exception as e:  # noqa: BLE001 - reported per object, the run goes on
-        entry = {"id": task.id, "method": None, "reason": "", "n_parts": 0,
-                 **dict.fromkeys(QUALITY_KEYS), "error": f"{type(e).__name__}: {e}"}
+        entry = {
+            "id": task.id,
+            "method": None,
+            "reason": "",
+            "n_parts": 0,
+            **dict.fromkeys(QUALITY_KEYS),
+            "error": f"{type(e).__name__}: {e}",
+        }
         return DecomposeResult(task.id, None, entry, time.perf_counter() - t0, False)
 
 

@@ -35,7 +35,9 @@ class Dist:
     def items(self, n: int) -> list[int]:
         """This rank's share of n batch items."""
         if n % self.world:
-            raise ValueError(f"the batch ({n} objects) must divide by the number of processes ({self.world})")
+            raise ValueError(
+                f"the batch ({n} objects) must divide by the number of processes ({self.world})"
+            )
         return list(range(self.rank, n, self.world))
 
 

@@ -12,8 +12,9 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Any, Callable, Iterable, Iterator, Literal
+from typing import Any, Literal
 
 from tqdm import tqdm
 
@@ -63,8 +64,12 @@ def _local(fn: Callable, tasks: list, workers: int) -> Iterator[tuple[Any, Any]]
             yield t, fn(t)
         return
     # spawn: MuJoCo, embree and CoACD hold native threads; forking them is not safe.
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_worker_init,
-                               initargs=(os.getpid(),))
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
+    )
     try:
         futures = {pool.submit(fn, t): t for t in tasks}
         for f in as_completed(futures):
@@ -75,14 +80,18 @@ def _local(fn: Callable, tasks: list, workers: int) -> Iterator[tuple[Any, Any]]
     pool.shutdown(wait=True)
 
 
-def _ray(fn: Callable, tasks: list, workers: int, ray_address: str | None) -> Iterator[tuple[Any, Any]]:
+def _ray(
+    fn: Callable, tasks: list, workers: int, ray_address: str | None
+) -> Iterator[tuple[Any, Any]]:
     try:
         import ray
     except ImportError:
-        raise RuntimeError("executor 'ray' needs the optional extra: pip install 'opengraspgen[ray]'") from None
+        raise RuntimeError(
+            "executor 'ray' needs the optional extra: pip install 'opengraspgen[ray]'"
+        ) from None
     started_here = not ray.is_initialized()
     if started_here:
-        kwargs = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
+        kwargs = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
         if ray_address:
             ray.init(address=ray_address, **kwargs)
         else:  # a local instance sized like the local executor

@@ -41,8 +41,14 @@ from opengraspgen.grippers import GripperDescription
 
 ACTIONS = ("health", "metadata", "infer")
 # GraspGenSampler.run_inference's defaults (also its client's and server's).
-GRASPGEN_DEFAULTS = {"num_grasps": 200, "topk_num_grasps": -1, "grasp_threshold": -1.0, "min_grasps": 40,
-                     "max_tries": 6, "remove_outliers": True}
+GRASPGEN_DEFAULTS = {
+    "num_grasps": 200,
+    "topk_num_grasps": -1,
+    "grasp_threshold": -1.0,
+    "min_grasps": 40,
+    "max_tries": 6,
+    "remove_outliers": True,
+}
 DEFAULT_TOPK = 100  # GraspGen's top-k when neither a threshold nor a top-k is given
 
 
@@ -78,7 +84,9 @@ class InferRequest:
 def as_request(obj: Any) -> dict:
     """The decoded message as a map with str keys (bin keys decoded), or RequestError."""
     if not isinstance(obj, dict):
-        raise RequestError(f"a request is a msgpack map like {{'action': 'health'}}, got {type(obj).__name__}")
+        raise RequestError(
+            f"a request is a msgpack map like {{'action': 'health'}}, got {type(obj).__name__}"
+        )
     out = {}
     for k, v in obj.items():
         out[k.decode("utf-8", "replace") if isinstance(k, bytes) else k] = v
@@ -96,29 +104,41 @@ def point_cloud(value: Any, max_points: int) -> np.ndarray:
         raise RequestError("Missing required field 'point_cloud'")
     if isinstance(value, (list, tuple)):
         if len(value) > max_points:
-            raise RequestError(f"point_cloud has {len(value)} points, more than this server's limit of {max_points}: "
-                               "downsample it first")
+            raise RequestError(
+                f"point_cloud has {len(value)} points, more than this server's limit of {max_points}: "
+                "downsample it first"
+            )
         try:
             value = np.asarray(value, dtype=np.float64)
         except (ValueError, TypeError):
-            raise RequestError("point_cloud must be an (N, 3) array of numbers or a list of [x, y, z]") from None
+            raise RequestError(
+                "point_cloud must be an (N, 3) array of numbers or a list of [x, y, z]"
+            ) from None
     if not isinstance(value, np.ndarray):
-        raise RequestError(f"point_cloud must be an (N, 3) float32 array, got {type(value).__name__}")
+        raise RequestError(
+            f"point_cloud must be an (N, 3) float32 array, got {type(value).__name__}"
+        )
     if value.dtype.kind not in "iuf":
-        raise RequestError(f"point_cloud must hold real numbers (float32, as GraspGen's client sends), got dtype {value.dtype}")
+        raise RequestError(
+            f"point_cloud must hold real numbers (float32, as GraspGen's client sends), got dtype {value.dtype}"
+        )
     if value.ndim != 2 or value.shape[1] != 3:
         raise RequestError(f"point_cloud must be (N, 3), got {value.shape}")
     n = value.shape[0]
     if n == 0:
         raise RequestError("point_cloud is empty (shape (0, 3))")
     if n > max_points:
-        raise RequestError(f"point_cloud has {n} points, more than this server's limit of {max_points}: downsample it first")
+        raise RequestError(
+            f"point_cloud has {n} points, more than this server's limit of {max_points}: downsample it first"
+        )
     with np.errstate(over="ignore", invalid="ignore"):
         pts = value.astype(np.float32)
     bad = ~np.isfinite(pts).all(1)
     if bad.any():
-        raise RequestError(f"point_cloud: {int(bad.sum())} of {n} points are NaN or infinite (invalid depth pixels?), "
-                           "or beyond float32: drop them before sending")
+        raise RequestError(
+            f"point_cloud: {int(bad.sum())} of {n} points are NaN or infinite (invalid depth pixels?), "
+            "or beyond float32: drop them before sending"
+        )
     return pts
 
 
@@ -132,7 +152,9 @@ def _number(req: dict, key: str, default: Any) -> float:
     return v
 
 
-def _integer(req: dict, key: str, default: int, lo: int, hi: int, special: tuple[int, ...] = ()) -> int:
+def _integer(
+    req: dict, key: str, default: int, lo: int, hi: int, special: tuple[int, ...] = ()
+) -> int:
     raw = req.get(key, default)
     v = _number(req, key, default)
     if v != int(v) or abs(v) > 2**62:
@@ -151,8 +173,12 @@ def _flag(req: dict, key: str, default: bool) -> bool:
     raise RequestError(f"{key} must be true or false, got {short(v)}")
 
 
-def parse_infer(req: dict, limits: Limits, cloud_filter: bool = True,
-                filter_margin: float = FILTER_DEFAULT.margin) -> InferRequest:
+def parse_infer(
+    req: dict,
+    limits: Limits,
+    cloud_filter: bool = True,
+    filter_margin: float = FILTER_DEFAULT.margin,
+) -> InferRequest:
     """Check an infer request against GraspGen's keys (our extras default to the server's)."""
     g = GRASPGEN_DEFAULTS
     points = point_cloud(req.get("point_cloud"), limits.max_points)
@@ -165,9 +191,13 @@ def parse_infer(req: dict, limits: Limits, cloud_filter: bool = True,
     return InferRequest(
         points=points,
         num_grasps=_integer(req, "num_grasps", g["num_grasps"], 1, limits.max_num_grasps),
-        topk_num_grasps=_integer(req, "topk_num_grasps", g["topk_num_grasps"], 1, limits.max_num_grasps, (-1,)),
+        topk_num_grasps=_integer(
+            req, "topk_num_grasps", g["topk_num_grasps"], 1, limits.max_num_grasps, (-1,)
+        ),
         grasp_threshold=_number(req, "grasp_threshold", g["grasp_threshold"]),
-        min_grasps=_integer(req, "min_grasps", g["min_grasps"], 0, limits.max_num_grasps * limits.max_tries),
+        min_grasps=_integer(
+            req, "min_grasps", g["min_grasps"], 0, limits.max_num_grasps * limits.max_tries
+        ),
         max_tries=_integer(req, "max_tries", g["max_tries"], 1, limits.max_tries),
         remove_outliers=_flag(req, "remove_outliers", g["remove_outliers"]),
         cloud_filter=_flag(req, "cloud_filter", cloud_filter),
@@ -192,7 +222,9 @@ def _plain(obj: Any) -> Any:
 
 def gripper_dict(desc: GripperDescription) -> dict:
     d = dataclasses.asdict(desc)
-    d.pop("extra", None)  # free-form YAML (an mjcf: block): not part of the geometry the client needs
+    d.pop(
+        "extra", None
+    )  # free-form YAML (an mjcf: block): not part of the geometry the client needs
     return _plain(d)
 
 
@@ -200,8 +232,16 @@ class GraspService:
     """Replies for one loaded model pair. `predictor` is a `GraspPredictor`; `infer` may be called
     from several threads at once (predict only reads the networks)."""
 
-    def __init__(self, predictor, gripper: GripperDescription, generator_dir: str | Path, disc_dir: str | Path,
-                 limits: Limits = Limits(), cloud_filter: bool = True, filter_margin: float = FILTER_DEFAULT.margin):
+    def __init__(
+        self,
+        predictor,
+        gripper: GripperDescription,
+        generator_dir: str | Path,
+        disc_dir: str | Path,
+        limits: Limits = Limits(),
+        cloud_filter: bool = True,
+        filter_margin: float = FILTER_DEFAULT.margin,
+    ):
         self.predictor, self.gripper, self.limits = predictor, gripper, limits
         self.cloud_filter, self.filter_margin = cloud_filter, filter_margin
         gen = predictor.generator
@@ -219,7 +259,12 @@ class GraspService:
             "num_points": int(predictor.num_points),
             "gripper": gripper_dict(gripper),
             "limits": dataclasses.asdict(limits),
-            "defaults": {**GRASPGEN_DEFAULTS, "cloud_filter": cloud_filter, "filter_margin": filter_margin, "seed": 0},
+            "defaults": {
+                **GRASPGEN_DEFAULTS,
+                "cloud_filter": cloud_filter,
+                "filter_margin": filter_margin,
+                "seed": 0,
+            },
         }
 
     def parse(self, req: dict) -> InferRequest:
@@ -231,16 +276,28 @@ class GraspService:
         topk = r.topk_num_grasps
         if r.grasp_threshold == -1.0 and topk == -1:
             topk = DEFAULT_TOPK
-        threshold = r.grasp_threshold if r.grasp_threshold > 0 else None  # scores are >= 0: no-op otherwise
-        filt = (self.gripper, replace(FILTER_DEFAULT, margin=r.filter_margin)) if r.cloud_filter else None
+        threshold = (
+            r.grasp_threshold if r.grasp_threshold > 0 else None
+        )  # scores are >= 0: no-op otherwise
+        filt = (
+            (self.gripper, replace(FILTER_DEFAULT, margin=r.filter_margin))
+            if r.cloud_filter
+            else None
+        )
         poses, scores, tries, filtered, used = [], [], 0, 0, 0
         t0 = time.perf_counter()
         while tries == 0 or (sum(map(len, scores)) < r.min_grasps and tries < r.max_tries):
             if tries and deadline is not None and time.monotonic() > deadline:
                 break
-            pred = self.predictor.predict(r.points, n_samples=r.num_grasps, top_k=None if topk == -1 else topk,
-                                          threshold=threshold, remove_outliers=r.remove_outliers,
-                                          seed=r.seed + tries, cloud_filter=filt)
+            pred = self.predictor.predict(
+                r.points,
+                n_samples=r.num_grasps,
+                top_k=None if topk == -1 else topk,
+                threshold=threshold,
+                remove_outliers=r.remove_outliers,
+                seed=r.seed + tries,
+                cloud_filter=filt,
+            )
             poses.append(pred.poses)
             scores.append(pred.scores)
             filtered += pred.filtered_out
@@ -252,7 +309,13 @@ class GraspService:
         order = np.argsort(-s, kind="stable")
         p, s = np.ascontiguousarray(p[order]), s[order]
         return {
-            "grasps": p, "confidences": s, "num_grasps": len(s), "timing": {"infer_ms": ms},
+            "grasps": p,
+            "confidences": s,
+            "num_grasps": len(s),
+            "timing": {"infer_ms": ms},
             "widths": np.full(len(s), self.gripper.max_opening, dtype=np.float32),
-            "points_used": int(used), "filtered_out": int(filtered), "tries": tries, "seed": r.seed,
+            "points_used": int(used),
+            "filtered_out": int(filtered),
+            "tries": tries,
+            "seed": r.seed,
         }

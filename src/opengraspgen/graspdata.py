@@ -32,10 +32,16 @@ class ObjectGrasps:
         return self.record.id
 
     def positives(self, source: str = "offline") -> np.ndarray:
-        return self.poses[source][self.labels[source]] if source in self.poses else np.zeros((0, 4, 4))
+        return (
+            self.poses[source][self.labels[source]] if source in self.poses else np.zeros((0, 4, 4))
+        )
 
     def negatives(self, source: str = "offline") -> np.ndarray:
-        return self.poses[source][~self.labels[source]] if source in self.poses else np.zeros((0, 4, 4))
+        return (
+            self.poses[source][~self.labels[source]]
+            if source in self.poses
+            else np.zeros((0, 4, 4))
+        )
 
 
 def records_of(objects_dir: str | Path, splits: tuple[str, ...]) -> list[ObjectRecord]:
@@ -71,7 +77,9 @@ def is_validation(object_id: str, fraction: float) -> bool:
     return h / 2**64 < fraction
 
 
-def split_validation(objects: list[ObjectGrasps], fraction: float) -> tuple[list[ObjectGrasps], list[ObjectGrasps]]:
+def split_validation(
+    objects: list[ObjectGrasps], fraction: float
+) -> tuple[list[ObjectGrasps], list[ObjectGrasps]]:
     """(training, validation) objects; at least one of each when there are >= 2 objects and
     fraction > 0 (the object with the smallest hash goes to validation if none did)."""
     val = [o for o in objects if is_validation(o.id, fraction)]

@@ -1,6 +1,6 @@
 """Open-gripper geometry against an object mesh: clearance and closing-region occupancy.
 
-The gripper's collision geometry is a set of axis-aligned boxes in its base frame (DESIGN.md §6,
+The gripper's collision geometry is a set of axis-aligned boxes in its base frame (docs/design.md §6,
 `GripperDescription.open_collision_boxes()`); a grasp pose maps that frame into the mesh frame
 (§2). Two questions are asked of thousands of poses at once:
 
@@ -187,23 +187,19 @@ class MeshGeometry:
         poses = _check_poses(poses)
         out = np.empty(len(poses))
         for s in range(0, len(poses), _CHUNK):
-            out[s:s + _CHUNK] = self._min_distance(poses[s:s + _CHUNK], boxes, floor, cap)
+            out[s : s + _CHUNK] = self._min_distance(poses[s : s + _CHUNK], boxes, floor, cap)
         return self._inside_correction(poses, boxes, out)
 
-    def closing_region_points(
-        self, poses: np.ndarray, gripper: GripperDescription
-    ) -> np.ndarray:
+    def closing_region_points(self, poses: np.ndarray, gripper: GripperDescription) -> np.ndarray:
         """(N,) int: surface samples inside the closing region between the open pads."""
         poses = _check_poses(poses)
         region = (gripper.closing_region(),)
         out = np.empty(len(poses), dtype=np.int64)
         for s in range(0, len(poses), _CHUNK):
-            out[s:s + _CHUNK] = self._count_inside(poses[s:s + _CHUNK], region)
+            out[s : s + _CHUNK] = self._count_inside(poses[s : s + _CHUNK], region)
         return out
 
-    def closing_region_empty(
-        self, poses: np.ndarray, gripper: GripperDescription
-    ) -> np.ndarray:
+    def closing_region_empty(self, poses: np.ndarray, gripper: GripperDescription) -> np.ndarray:
         """(N,) bool: nothing between the open pads (cheap: stops at the first sample found).
 
         A region wholly inside the solid is not empty (the containment test sees it)."""
@@ -215,7 +211,9 @@ class MeshGeometry:
         n0 = len(self.rep[0])
         return np.repeat(np.arange(n_pairs), n0), np.tile(np.arange(n0), n_pairs)
 
-    def _children(self, lvl: int, pb: np.ndarray, node: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _children(
+        self, lvl: int, pb: np.ndarray, node: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Replace each surviving cell of level `lvl` by its children (pairs stay sorted)."""
         cnt = self.count[lvl][node]
         return np.repeat(pb, cnt), _expand(self.first[lvl][node], cnt)

@@ -31,17 +31,23 @@ from opengraspgen.cli import OptionError, check_out_dir, user_errors
 from opengraspgen.cloud_filter import DEFAULT
 from opengraspgen.cloud_io import load_points
 from opengraspgen.grippers import GripperParams
-from opengraspgen.predictor import GraspPredictor, Prediction
 from opengraspgen.io import write_bytes, write_json
+from opengraspgen.predictor import GraspPredictor, Prediction
 from opengraspgen.se3 import mat_to_quat
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
 # The finger joint the pre-grasp opening is written for; None: a gripper without one (suction).
-FINGER_JOINT = {"franka_panda": "panda_finger_joint1", "robotiq_2f_140": "finger_joint", "suction_30mm": None}
+FINGER_JOINT = {
+    "franka_panda": "panda_finger_joint1",
+    "robotiq_2f_140": "finger_joint",
+    "suction_30mm": None,
+}
 
 
-def isaac_grasp_yaml(pred: Prediction, object_file: str, gripper_name: str, max_opening: float) -> str:
+def isaac_grasp_yaml(
+    pred: Prediction, object_file: str, gripper_name: str, max_opening: float
+) -> str:
     grasps = {}
     joint = FINGER_JOINT.get(gripper_name, "finger_joint")
     for i, (T, s) in enumerate(zip(pred.poses, pred.scores)):
@@ -52,8 +58,15 @@ def isaac_grasp_yaml(pred: Prediction, object_file: str, gripper_name: str, max_
             "orientation": {"w": float(q[0]), "xyz": [float(v) for v in q[1:]]},
             "pregrasp_cspace_position": {} if joint is None else {joint: float(max_opening / 2)},
         }
-    doc = {"format": "isaac_grasp", "format_version": "1.0", "created_with": "opengraspgen",
-           "object_file": object_file, "object_scale": 1.0, "gripper": gripper_name, "grasps": grasps}
+    doc = {
+        "format": "isaac_grasp",
+        "format_version": "1.0",
+        "created_with": "opengraspgen",
+        "object_file": object_file,
+        "object_scale": 1.0,
+        "gripper": gripper_name,
+        "grasps": grasps,
+    }
     return yaml.safe_dump(doc, sort_keys=False)
 
 
@@ -68,30 +81,51 @@ def graspgen_json(pred: Prediction, object_file: str) -> dict:
     }
 
 
-def write_outputs(out: Path, pred: Prediction, input_path: Path, gripper_name: str, max_opening: float) -> None:
+def write_outputs(
+    out: Path, pred: Prediction, input_path: Path, gripper_name: str, max_opening: float
+) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "grasps.json", {
-        "input": input_path.name, "frame": "input", "gripper": gripper_name,
-        "poses": [T.tolist() for T in pred.poses], "scores": [float(s) for s in pred.scores],
-        "points_used": pred.points_used,
-    })
+    write_json(
+        out / "grasps.json",
+        {
+            "input": input_path.name,
+            "frame": "input",
+            "gripper": gripper_name,
+            "poses": [T.tolist() for T in pred.poses],
+            "scores": [float(s) for s in pred.scores],
+            "points_used": pred.points_used,
+        },
+    )
     tmp = out / ".grasps.tmp.npz"
     np.savez(tmp, poses=pred.poses, scores=pred.scores)
     tmp.replace(out / "grasps.npz")
     write_json(out / "grasps_graspgen.json", graspgen_json(pred, input_path.name))
-    write_bytes(out / "grasps_isaac.yaml", isaac_grasp_yaml(pred, input_path.name, gripper_name, max_opening).encode())
+    write_bytes(
+        out / "grasps_isaac.yaml",
+        isaac_grasp_yaml(pred, input_path.name, gripper_name, max_opening).encode(),
+    )
 
 
-def check_options(samples: int, top_k: int, threshold: float | None, scale: float, seed: int,
-                  filter_margin: float) -> None:
+def check_options(
+    samples: int, top_k: int, threshold: float | None, scale: float, seed: int, filter_margin: float
+) -> None:
     """Refuse option values that cannot work, one line naming the option (OptionError)."""
     checks = [
         (samples >= 1, f"--samples must be >= 1, got {samples}"),
         (top_k >= 1, f"--top-k must be >= 1, got {top_k}"),
-        (threshold is None or 0 <= threshold <= 1, f"--threshold must be a score in [0, 1], got {threshold}"),
-        (math.isfinite(scale) and scale > 0, f"--scale must be a positive number (0.001 for mm), got {scale}"),
+        (
+            threshold is None or 0 <= threshold <= 1,
+            f"--threshold must be a score in [0, 1], got {threshold}",
+        ),
+        (
+            math.isfinite(scale) and scale > 0,
+            f"--scale must be a positive number (0.001 for mm), got {scale}",
+        ),
         (seed >= 0, f"--seed must be >= 0, got {seed}"),
-        (math.isfinite(filter_margin) and filter_margin >= 0, f"--filter-margin must be >= 0 m, got {filter_margin}"),
+        (
+            math.isfinite(filter_margin) and filter_margin >= 0,
+            f"--filter-margin must be >= 0 m, got {filter_margin}",
+        ),
     ]
     for ok, message in checks:
         if not ok:
@@ -100,58 +134,122 @@ def check_options(samples: int, top_k: int, threshold: float | None, scale: floa
 
 @app.command()
 def main(
-    input: Annotated[Path, typer.Argument(help="Point cloud (.ply .pcd .npy .xyz) or mesh (.obj .stl .ply ...).")],
+    input: Annotated[
+        Path, typer.Argument(help="Point cloud (.ply .pcd .npy .xyz) or mesh (.obj .stl .ply ...).")
+    ],
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("infer_out"),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path("data/train_generator"),
+    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
+        "data/train_generator"
+    ),
     discriminator: Annotated[Path, typer.Option(help="Discriminator checkpoint.")] = Path(
         "data/train_discriminator/on_generator"
     ),
-    samples: Annotated[int, typer.Option(help="Grasps sampled from the generator (official: 200).")] = 200,
-    top_k: Annotated[int, typer.Option(help="Keep at most this many, best first (official: 100).")] = 100,
-    threshold: Annotated[float | None, typer.Option(help="Keep only scores >= this (default: no threshold).")] = None,
-    scale: Annotated[float, typer.Option(help="Multiplies the file's coordinates to give metres (0.001 for mm).")] = 1.0,
-    remove_outliers: Annotated[bool, typer.Option(help="Drop points whose mean distance to 20 neighbours >= 1.4 cm.")] = True,
-    seed: Annotated[int, typer.Option(help="Seed of the point resampling and the diffusion noise.")] = 0,
+    samples: Annotated[
+        int, typer.Option(help="Grasps sampled from the generator (official: 200).")
+    ] = 200,
+    top_k: Annotated[
+        int, typer.Option(help="Keep at most this many, best first (official: 100).")
+    ] = 100,
+    threshold: Annotated[
+        float | None, typer.Option(help="Keep only scores >= this (default: no threshold).")
+    ] = None,
+    scale: Annotated[
+        float, typer.Option(help="Multiplies the file's coordinates to give metres (0.001 for mm).")
+    ] = 1.0,
+    remove_outliers: Annotated[
+        bool, typer.Option(help="Drop points whose mean distance to 20 neighbours >= 1.4 cm.")
+    ] = True,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the point resampling and the diffusion noise.")
+    ] = 0,
     pictures: Annotated[bool, typer.Option(help="Write grasps.png and grasps.html.")] = True,
-    gripper: Annotated[str | None, typer.Option(help="Gripper name or description YAML [the checkpoint's gripper].")] = None,
-    cloud_filter: Annotated[bool, typer.Option(
-        help="Drop grasps the input cloud shows colliding with the open gripper or with nothing between the pads "
-             "(before --top-k; opengraspgen.cloud_filter).")] = True,
-    filter_margin: Annotated[float, typer.Option(
-        help="m; a cloud point collides only if this deep inside a gripper box (about 2x your depth noise).")] = DEFAULT.margin,
-    drop_nan: Annotated[bool, typer.Option(
-        help="Drop points with NaN / infinite coordinates (invalid depth pixels), with a warning; "
-             "by default such a cloud is refused.")] = False,
+    gripper: Annotated[
+        str | None,
+        typer.Option(help="Gripper name or description YAML [the checkpoint's gripper]."),
+    ] = None,
+    cloud_filter: Annotated[
+        bool,
+        typer.Option(
+            help="Drop grasps the input cloud shows colliding with the open gripper or with nothing between the pads "
+            "(before --top-k; opengraspgen.cloud_filter)."
+        ),
+    ] = True,
+    filter_margin: Annotated[
+        float,
+        typer.Option(
+            help="m; a cloud point collides only if this deep inside a gripper box (about 2x your depth noise)."
+        ),
+    ] = DEFAULT.margin,
+    drop_nan: Annotated[
+        bool,
+        typer.Option(
+            help="Drop points with NaN / infinite coordinates (invalid depth pixels), with a warning; "
+            "by default such a cloud is refused."
+        ),
+    ] = False,
 ) -> None:
     """Predict grasps for one object and write them in the input frame."""
     with user_errors():
-        check_options(samples=samples, top_k=top_k, threshold=threshold, scale=scale, seed=seed,
-                      filter_margin=filter_margin)
+        check_options(
+            samples=samples,
+            top_k=top_k,
+            threshold=threshold,
+            scale=scale,
+            seed=seed,
+            filter_margin=filter_margin,
+        )
         check_out_dir(out)
-        points, mesh = load_points(input, scale=scale, seed=seed, drop_nan=drop_nan,
-                                   warn=lambda m: typer.secho(m, fg=typer.colors.YELLOW, err=True))
+        points, mesh = load_points(
+            input,
+            scale=scale,
+            seed=seed,
+            drop_nan=drop_nan,
+            warn=lambda m: typer.secho(m, fg=typer.colors.YELLOW, err=True),
+        )
         pred_model = GraspPredictor.load(generator, discriminator)
         try:
             desc = GripperParams(gripper or pred_model.gripper).load()
         except ValueError as e:
-            raise ValueError(f"{e} (pass --gripper <the description YAML the models were trained with>)") from None
+            raise ValueError(
+                f"{e} (pass --gripper <the description YAML the models were trained with>)"
+            ) from None
         if desc.name != pred_model.gripper:
-            raise ValueError(f"--gripper {gripper!r} is {desc.name!r}, but the checkpoints were trained for {pred_model.gripper!r}")
+            raise ValueError(
+                f"--gripper {gripper!r} is {desc.name!r}, but the checkpoints were trained for {pred_model.gripper!r}"
+            )
         gripper_desc = desc
         t0 = time.perf_counter()
         filt = (gripper_desc, replace(DEFAULT, margin=filter_margin)) if cloud_filter else None
-        pred = pred_model.predict(points, n_samples=samples, top_k=top_k, threshold=threshold,
-                                  remove_outliers=remove_outliers, seed=seed, cloud_filter=filt)
+        pred = pred_model.predict(
+            points,
+            n_samples=samples,
+            top_k=top_k,
+            threshold=threshold,
+            remove_outliers=remove_outliers,
+            seed=seed,
+            cloud_filter=filt,
+        )
         ms = (time.perf_counter() - t0) * 1000
         write_outputs(out, pred, input, gripper_desc.name, gripper_desc.max_opening)
         if pictures:
             from opengraspgen.render import grasps_figure
 
-            grasps_figure(out / "grasps", points=points if mesh is None else None, mesh=mesh, poses=pred.poses,
-                          scores=pred.scores, gripper=gripper_desc, title=f"{input.name}: top {len(pred.scores)} of {samples}")
+            grasps_figure(
+                out / "grasps",
+                points=points if mesh is None else None,
+                mesh=mesh,
+                poses=pred.poses,
+                scores=pred.scores,
+                gripper=gripper_desc,
+                title=f"{input.name}: top {len(pred.scores)} of {samples}",
+            )
     top = ", ".join(f"{s:.3f}" for s in pred.scores[:10])
-    dropped = f"; {pred.filtered_out} of {samples} dropped by the cloud filter" if cloud_filter else ""
-    typer.echo(f"infer: {len(pred.scores)} grasps in {ms:.0f} ms{dropped}; top-10 scores {top}; -> {out}")
+    dropped = (
+        f"; {pred.filtered_out} of {samples} dropped by the cloud filter" if cloud_filter else ""
+    )
+    typer.echo(
+        f"infer: {len(pred.scores)} grasps in {ms:.0f} ms{dropped}; top-10 scores {top}; -> {out}"
+    )
     typer.echo(json.dumps({"latency_ms": round(ms, 1)}))
 
 

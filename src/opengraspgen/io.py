@@ -9,8 +9,9 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -81,13 +82,21 @@ def claim_dir(path: str | Path, stage: str, owns: tuple[str, ...]) -> Path:
             for name in sorted(subdirs):
                 rel = name if rel_root == "." else f"{rel_root}/{name}"
                 if rel not in dirs:
-                    raise OutputDirError(f"{p}: holds {rel}/, which the {stage} stage does not write; "
-                                         "move it away or choose another folder (nothing was deleted)")
+                    raise OutputDirError(
+                        f"{p}: holds {rel}/, which the {stage} stage does not write; "
+                        "move it away or choose another folder (nothing was deleted)"
+                    )
             for name in sorted(files):
                 rel = name if rel_root == "." else f"{rel_root}/{name}"
-                if rel != OWNER_FILE and not _is_temp(rel) and not any(fnmatch.fnmatchcase(rel, g) for g in owns):
-                    raise OutputDirError(f"{p}: holds {rel}, which the {stage} stage does not write; "
-                                         "move it away or choose another folder (nothing was deleted)")
+                if (
+                    rel != OWNER_FILE
+                    and not _is_temp(rel)
+                    and not any(fnmatch.fnmatchcase(rel, g) for g in owns)
+                ):
+                    raise OutputDirError(
+                        f"{p}: holds {rel}, which the {stage} stage does not write; "
+                        "move it away or choose another folder (nothing was deleted)"
+                    )
     p.mkdir(parents=True, exist_ok=True)
     if not (p / OWNER_FILE).is_file():
         write_text(p / OWNER_FILE, stage + "\n")

@@ -1,4 +1,4 @@
-"""Translation normalisation kappa (DESIGN.md §10).
+"""Translation normalisation kappa (docs/design.md §10).
 
 kappa = 1 / ( (1/N) sum_i mean_axis( max(t_i) - min(t_i) ) ): for each training object i, the
 per-axis extent of its positive grasp translations, averaged over the three axes and then over

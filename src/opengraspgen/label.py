@@ -55,7 +55,9 @@ class LabelParams:
     seed: int  # base seed; each object's seed is derived from it and the object id
     executor: Literal["local", "ray"]  # where trials run: local processes or a Ray cluster
     workers: int  # processes (local) or Ray tasks in flight; 0 = all cores
-    ray_address: str  # "" = start a private local Ray instance; else e.g. "auto" or "ray://host:10001"
+    ray_address: (
+        str  # "" = start a private local Ray instance; else e.g. "auto" or "ray://host:10001"
+    )
     splits: tuple[str, ...]  # which object splits to label, e.g. ["train", "test"]
 
     def validate(self) -> None:
@@ -63,8 +65,11 @@ class LabelParams:
             raise ValueError(f"workers must be >= 0 (0 = all cores), got {self.workers}")
         unknown = sorted(set(self.splits) - set(SPLITS))
         if unknown or not self.splits:
-            raise ValueError(f"splits: unknown split {unknown[0]!r} (known: {list(SPLITS)})" if unknown
-                             else f"splits: empty; name at least one of {list(SPLITS)}")
+            raise ValueError(
+                f"splits: unknown split {unknown[0]!r} (known: {list(SPLITS)})"
+                if unknown
+                else f"splits: empty; name at least one of {list(SPLITS)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -141,9 +146,15 @@ def simulate_poses(
         seal = seal_test(mesh, gripper, poses)
         nan = np.full(len(poses), np.nan)
         table = make_table(
-            record.id, poses, seal.outcome, dict.fromkeys(MOTION_COLUMNS, nan),
-            np.where(np.isfinite(seal.delta), np.maximum(0.0, -seal.delta), np.nan), seal.delta,
-            source=source, score=score, grasp_index=grasp_index,
+            record.id,
+            poses,
+            seal.outcome,
+            dict.fromkeys(MOTION_COLUMNS, nan),
+            np.where(np.isfinite(seal.delta), np.maximum(0.0, -seal.delta), np.nan),
+            seal.delta,
+            source=source,
+            score=score,
+            grasp_index=grasp_index,
         )
         return table, 0
     if clearance is None:
@@ -179,8 +190,9 @@ def label_object(task: LabelTask) -> LabelResult:
         parts = load_parts(task.parts_dir, rec.id)
         rng = np.random.default_rng(task.seed)
         sample = sample_grasps(mesh, task.gripper, task.sampler, rng)
-        table, steps = simulate_poses(rec, parts, task.gripper, task.sim, sample.poses, sample.clearance, "offline",
-                                      mesh=mesh)
+        table, steps = simulate_poses(
+            rec, parts, task.gripper, task.sim, sample.poses, sample.clearance, "offline", mesh=mesh
+        )
         write_shard(task.out_path, table, task.meta)
         return LabelResult(rec.id, len(sample.poses), steps, time.perf_counter() - t0)
     except Exception as e:  # noqa: BLE001 - reported per object, the run goes on
@@ -206,7 +218,9 @@ def plan_tasks(
 ) -> tuple[list[LabelTask], list[str], dict[str, str]]:
     """Tasks still to run, ids already done, and objects skipped with the reason."""
     simhash = sim_params_hash(gripper, sim)
-    claim_dir(out_dir, "label", SHARD_FILES)  # before anything is deleted: a foreign file stops the run
+    claim_dir(
+        out_dir, "label", SHARD_FILES
+    )  # before anything is deleted: a foreign file stops the run
     records = [r for r in read_manifest(objects_dir) if r.ok and r.split in params.splits]
     skipped: dict[str, str] = {}
     tasks, done, keep = [], [], set()
@@ -242,7 +256,9 @@ def plan_tasks(
             except ShardError:
                 pass  # corrupt/truncated leftovers are relabelled
         tasks.append(
-            LabelTask(rec, str(objects_dir), str(parts_dir), str(path), gripper, sampler, sim, seed, meta)
+            LabelTask(
+                rec, str(objects_dir), str(parts_dir), str(path), gripper, sampler, sim, seed, meta
+            )
         )
     # The stage owns the folder (claim_dir checked that it holds only shards and our temp files):
     # drop stale shards (objects gone, inputs or code changed) and temp files.
@@ -264,8 +280,10 @@ def summarize_shards(out_dir: Path) -> dict:
         for k, v in counts.items():
             totals[k] += v
         per_object[object_id_of(path)] = {
-            "n": int(len(outcome)),
-            "success_rate": round(float(np.mean(outcome == Outcome.HELD)), 4) if len(outcome) else None,
+            "n": len(outcome),
+            "success_rate": round(float(np.mean(outcome == Outcome.HELD)), 4)
+            if len(outcome)
+            else None,
             "outcomes": counts,
         }
     n = sum(totals.values())
@@ -291,18 +309,28 @@ def run_label(
 ) -> tuple[dict, dict]:
     """Label every selected object; returns (deterministic report, timings)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    tasks, done, skipped = plan_tasks(objects_dir, parts_dir, out_dir, gripper, sampler, sim, params)
+    tasks, done, skipped = plan_tasks(
+        objects_dir, parts_dir, out_dir, gripper, sampler, sim, params
+    )
     results: dict[str, LabelResult] = {}
     try:
         for task, res in run_tasks(
-            label_object, tasks, params.executor, params.workers, "label", params.ray_address or None, progress
+            label_object,
+            tasks,
+            params.executor,
+            params.workers,
+            "label",
+            params.ray_address or None,
+            progress,
         ):
             results[task.record.id] = res
     except KeyboardInterrupt:
         kept = len(done) + sum(not r.error for r in results.values())
         total = len(done) + len(tasks)
-        raise Interrupted(f"label: interrupted; {kept} of {total} objects have their shard in {out_dir} "
-                          f"(kept), {total - kept} left: run the stage again to resume") from None
+        raise Interrupted(
+            f"label: interrupted; {kept} of {total} objects have their shard in {out_dir} "
+            f"(kept), {total - kept} left: run the stage again to resume"
+        ) from None
     errors = {k: r.error for k, r in results.items() if r.error}
     report = {
         "sim_params_hash": sim_params_hash(gripper, sim),

@@ -186,7 +186,9 @@ def _matched_angles(Ra: np.ndarray, Rb: np.ndarray, symmetric: Symmetry) -> np.n
     """Accurate angle between Ra[k] and Rb[k] (via the SO(3) log), shape (K,)."""
     if symmetric == "axial":  # angle between the z axes, accurate near 0 and pi
         za, zb = Ra[..., :, 2], Rb[..., :, 2]
-        return np.arctan2(np.linalg.norm(np.cross(za, zb), axis=-1), np.einsum("...i,...i->...", za, zb))
+        return np.arctan2(
+            np.linalg.norm(np.cross(za, zb), axis=-1), np.einsum("...i,...i->...", za, zb)
+        )
     rel = np.swapaxes(Ra, -1, -2) @ Rb
     ang = rotation_angle(rel)
     if symmetric:
@@ -531,7 +533,12 @@ def bootstrap_auc_interval(
     tab = curve_table(objects, scores, coverage_matrices=cms)
     W = resample_weights(len(objects), n_boot, np.random.default_rng(seed))
     p, c, _ = tab.weighted(W)
-    vals = np.array([auc({"precision": p[i], "coverage": c[i], "thresholds": tab.thresholds}) for i in range(n_boot)])
+    vals = np.array(
+        [
+            auc({"precision": p[i], "coverage": c[i], "thresholds": tab.thresholds})
+            for i in range(n_boot)
+        ]
+    )
     vals = vals[np.isfinite(vals)]
     if not vals.size:
         return {"low": math.nan, "high": math.nan}

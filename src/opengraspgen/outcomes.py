@@ -6,7 +6,9 @@ import enum
 
 
 class Outcome(enum.IntEnum):
-    HELD = 0  # both fingers still touch the object after the shake (suction: the cup seals): label 1
+    HELD = (
+        0  # both fingers still touch the object after the shake (suction: the cup seals): label 1
+    )
     DROPPED_DURING_SHAKE = 1  # held after closing, lost during the shake
     LOST_DURING_CLOSING = 2  # the object slipped out while the fingers closed
     INITIAL_COLLISION = 3  # the open gripper penetrates the object at t = 0

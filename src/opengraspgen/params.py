@@ -50,4 +50,7 @@ def load_all(path: str | Path) -> dict[str, object]:
     missing = sorted(set(SECTIONS) - set(raw))
     if missing:
         raise ParamsError(f"{path}: missing section {missing[0]!r}")
-    return {name: from_dict(cls, raw[name], f"{Path(path).name}: {name}") for name, cls in SECTIONS.items()}
+    return {
+        name: from_dict(cls, raw[name], f"{Path(path).name}: {name}")
+        for name, cls in SECTIONS.items()
+    }

@@ -89,7 +89,7 @@ def read_parts(path: str | Path) -> PartsFile:
             arr = {k: z[k] for k in _KEYS}
     except PartsError:
         raise
-    except Exception as e:  # zipfile.BadZipFile, ValueError, OSError, EOFError, ...
+    except Exception as e:  # noqa: BLE001 - zipfile.BadZipFile, ValueError, OSError, EOFError, ...
         why = f"{type(e).__name__}: {e}"
         raise PartsError(f"{path}: corrupt parts file ({why}); rerun decompose") from None
     return PartsFile(parts=_split_parts(path, arr), meta=_decode_meta(path, arr["meta"]))

@@ -1,4 +1,4 @@
-"""Object point clouds for training and inference (DESIGN §11, §15), in NumPy.
+"""Object point clouds for training and inference (docs/design.md §11, §15), in NumPy.
 
 The networks see a point cloud of the object, never its mesh. Training shows them two kinds:
 complete clouds (area-weighted samples of the whole surface) and partial single-view clouds, what
@@ -46,7 +46,7 @@ MIN_OFFSET = 0.005
 
 @dataclass(frozen=True)
 class CloudParams:
-    """`clouds:` section of params.yaml (DESIGN §11).
+    """`clouds:` section of params.yaml (docs/design.md §11).
 
     Defaults (`DEFAULT_CLOUD_PARAMS`): num_points 2048, partial_fraction 0.5, camera_distance
     (0.3, 0.6) m, fov_deg 60, image_size 256 (the design's value: 10-20 ms per view for a

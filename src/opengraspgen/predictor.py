@@ -4,9 +4,9 @@
     result = predictor.predict(points)        # points (N, 3) in metres, any frame
     result.poses, result.scores               # best first, poses in the input frame
 
-The discriminator reuses the generator's frozen encoder (DESIGN §13), so the cloud is encoded once
+The discriminator reuses the generator's frozen encoder (docs/design.md §13), so the cloud is encoded once
 and both networks share the embedding; scoring G grasps is then an MLP over G rows (memory grows
-with G only). Steps: optional outlier removal (DESIGN §15), resample to the model's point count,
+with G only). Steps: optional outlier removal (docs/design.md §15), resample to the model's point count,
 centre and scale by kappa, sample, score, map back to the input frame, optionally drop the grasps
 the observed cloud shows colliding or empty (`cloud_filter`, opengraspgen.cloud_filter), sort.
 """
@@ -49,12 +49,20 @@ def _same_encoder(g: GraspGenerator, d: GraspDiscriminator) -> bool:
 
 
 class GraspPredictor:
-    def __init__(self, generator: GraspGenerator, gcfg: CheckpointInfo, disc: GraspDiscriminator, dcfg: CheckpointInfo,
-                 device: str | torch.device = "cpu"):
+    def __init__(
+        self,
+        generator: GraspGenerator,
+        gcfg: CheckpointInfo,
+        disc: GraspDiscriminator,
+        dcfg: CheckpointInfo,
+        device: str | torch.device = "cpu",
+    ):
         gk, dk = gcfg.kappa, dcfg.kappa
         if abs(gk - dk) > 1e-9:
-            raise CheckpointError(f"generator and discriminator were trained with different kappa ({gk:g} vs {dk:g}): "
-                                  "pass the discriminator trained on this generator")
+            raise CheckpointError(
+                f"generator and discriminator were trained with different kappa ({gk:g} vs {dk:g}): "
+                "pass the discriminator trained on this generator"
+            )
         self.generator, self.disc, self.device = generator.eval(), disc.eval(), torch.device(device)
         self.kappa = gcfg.kappa
         self.num_points = gcfg.num_points
@@ -62,15 +70,22 @@ class GraspPredictor:
         self.shared_encoder = _same_encoder(generator, disc)
 
     @classmethod
-    def load(cls, generator_dir: str | Path, disc_dir: str | Path, device: str = "cpu") -> GraspPredictor:
+    def load(
+        cls, generator_dir: str | Path, disc_dir: str | Path, device: str = "cpu"
+    ) -> GraspPredictor:
         g, gcfg = load_generator(generator_dir, device)
         d, dcfg = load_discriminator(disc_dir, device)
         return cls(g, gcfg, d, dcfg, device)
 
     @torch.no_grad()
     def predict(
-        self, points: np.ndarray, n_samples: int = 200, top_k: int | None = None, threshold: float | None = None,
-        remove_outliers: bool = True, seed: int = 0,
+        self,
+        points: np.ndarray,
+        n_samples: int = 200,
+        top_k: int | None = None,
+        threshold: float | None = None,
+        remove_outliers: bool = True,
+        seed: int = 0,
         cloud_filter: tuple[GripperDescription, CloudFilterParams] | None = None,
     ) -> Prediction:
         """Grasps for one cloud, best first. `cloud_filter` = (the gripper, filter params) drops
@@ -79,8 +94,10 @@ class GraspPredictor:
         if remove_outliers:
             pts, _ = pc.remove_outliers(pts)
             if len(pts) < MIN_POINTS:
-                raise InputError(f"input cloud: only {len(pts)} points survive outlier removal (mean distance to "
-                                 "20 neighbours < 1.4 cm): the cloud is too sparse or in the wrong units")
+                raise InputError(
+                    f"input cloud: only {len(pts)} points survive outlier removal (mean distance to "
+                    "20 neighbours < 1.4 cm): the cloud is too sparse or in the wrong units"
+                )
         rng = np.random.default_rng(seed)
         ex = cloud_example(pc.resample(pts, self.num_points, rng), self.kappa)
         cloud = torch.from_numpy(ex.points)[None].to(self.device)
@@ -100,4 +117,6 @@ class GraspPredictor:
             order = order[scores[order] >= threshold]
         if top_k is not None:
             order = order[:top_k]
-        return Prediction(poses[order], scores[order].astype(np.float64), len(pts), int((~keep).sum()))
+        return Prediction(
+            poses[order], scores[order].astype(np.float64), len(pts), int((~keep).sum())
+        )

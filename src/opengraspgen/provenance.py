@@ -29,7 +29,16 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 REPO_DIR = PACKAGE_DIR.parent.parent  # src/opengraspgen -> repo root (stages/ lives there)
 
 # The distributions whose versions change what the stages write (see the module docstring).
-SHAPING_LIBRARIES = ("coacd", "embreex", "manifold3d", "mujoco", "numpy", "scipy", "torch", "trimesh")
+SHAPING_LIBRARIES = (
+    "coacd",
+    "embreex",
+    "manifold3d",
+    "mujoco",
+    "numpy",
+    "scipy",
+    "torch",
+    "trimesh",
+)
 # ... and the ones each kind of artefact records (torch only where a network made it, so the data
 # half's artefacts are the same with a CPU or a CUDA build of torch)
 OBJECT_LIBRARIES = ("embreex", "manifold3d", "numpy", "scipy", "trimesh")
@@ -96,7 +105,7 @@ def _imports(module: str, path: Path) -> set[str]:
     return found
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def import_closure(module: str) -> tuple[str, ...]:
     """Every module of this package (and `stages`) that importing `module` runs, sorted."""
     seen: set[str] = set()
@@ -132,13 +141,13 @@ def _strip_docstrings(tree: ast.AST) -> ast.AST:
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
             body = node.body
-            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):  # noqa: SIM102
                 if isinstance(body[0].value.value, str):
                     node.body = body[1:] or [ast.Pass()]
     return tree
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def code_digest(module: str, n: int = 16) -> str:
     """Hash of the code (syntax trees without docstrings) of `module`'s import closure."""
     h = hashlib.sha256()

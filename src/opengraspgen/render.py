@@ -103,7 +103,9 @@ def gripper_segments(gripper: GripperDescription) -> np.ndarray:
         ang = 2 * np.pi * np.arange(13) / 12
         lip = np.stack([r * np.cos(ang), r * np.sin(ang), np.full(13, d)], 1)
         ring = np.stack([lip[:-1], lip[1:]], 1)  # the lip as a 12-gon
-        stem = np.array([[[0, 0, 0], [0, 0, d - h]], [[-r, 0, d], [0, 0, d - h]], [[r, 0, d], [0, 0, d - h]]])
+        stem = np.array(
+            [[[0, 0, 0], [0, 0, d - h]], [[-r, 0, d], [0, 0, d - h]], [[r, 0, d], [0, 0, d - h]]]
+        )
         return np.concatenate([stem, ring]).astype(np.float64)
     pos, neg = gripper.finger_boxes()
     x_pos, x_neg = pos.lo[0], neg.hi[0]  # inner faces of the +x and -x fingers
@@ -397,7 +399,10 @@ def _object_layers(scene: _Scene, mesh: Any, points: Any, parts: Any, part_rgba:
 
 
 def _grasp_subset(
-    poses: np.ndarray, colors: np.ndarray | None, max_grasps: int, best: int | None,
+    poses: np.ndarray,
+    colors: np.ndarray | None,
+    max_grasps: int,
+    best: int | None,
     tags: Sequence[str] | None,
 ) -> tuple[np.ndarray, np.ndarray, int | None, list[str] | None]:
     """Poses, RGBA, best index and tags of the grasps drawn: an evenly spaced subset of at most
@@ -413,8 +418,12 @@ def _grasp_subset(
 
 
 def _grasp_layers(
-    scene: _Scene, poses: np.ndarray, cols: np.ndarray, best: int | None,
-    tags: Sequence[str] | None, gripper: GripperDescription | None,
+    scene: _Scene,
+    poses: np.ndarray,
+    cols: np.ndarray,
+    best: int | None,
+    tags: Sequence[str] | None,
+    gripper: GripperDescription | None,
 ) -> None:
     """Gripper markers, shaded in their colours with darker edges, in the same collection as the
     object mesh (so that the object hides what is behind it); the best grasp also on top."""
@@ -475,8 +484,14 @@ def _legend_and_colorbar(
     if legend:
         handles = [Patch(facecolor=c, edgecolor=tuple(np.asarray(c[:3]) * 0.55)) for _, c in legend]
         fig.legend(
-            handles, [name for name, _ in legend], loc="lower center", ncol=min(len(legend), 5),
-            fontsize=8, frameon=False, title=legend_title, title_fontsize=8,
+            handles,
+            [name for name, _ in legend],
+            loc="lower center",
+            ncol=min(len(legend), 5),
+            fontsize=8,
+            frameon=False,
+            title=legend_title,
+            title_fontsize=8,
         )
     if colorbar_label:
         from matplotlib.cm import ScalarMappable
@@ -576,9 +591,15 @@ def _mesh3d(v: np.ndarray, f: np.ndarray, **kw: Any) -> Any:
     v = np.round(np.asarray(v, np.float64), HTML_DECIMALS)
     f = np.asarray(f, np.int64)
     return go.Mesh3d(
-        x=v[:, 0].tolist(), y=v[:, 1].tolist(), z=v[:, 2].tolist(),
-        i=f[:, 0].tolist(), j=f[:, 1].tolist(), k=f[:, 2].tolist(),
-        flatshading=True, showlegend=True, **kw,
+        x=v[:, 0].tolist(),
+        y=v[:, 1].tolist(),
+        z=v[:, 2].tolist(),
+        i=f[:, 0].tolist(),
+        j=f[:, 1].tolist(),
+        k=f[:, 2].tolist(),
+        flatshading=True,
+        showlegend=True,
+        **kw,
     )
 
 
@@ -596,8 +617,13 @@ def _html_object(mesh: Any, points: Any, parts: Any, part_rgba: Any) -> list[Any
         rgba = part_rgba[pi] if part_rgba is not None else part_colors(len(parts))[pi]
         data.append(
             _mesh3d(
-                pv, pf, color=_hex(rgba), opacity=0.85, name=f"part {pi}",
-                hovertext=f"part {pi}", hoverinfo="text",
+                pv,
+                pf,
+                color=_hex(rgba),
+                opacity=0.85,
+                name=f"part {pi}",
+                hovertext=f"part {pi}",
+                hoverinfo="text",
             )
         )
     if points is not None and len(points):
@@ -605,9 +631,13 @@ def _html_object(mesh: Any, points: Any, parts: Any, part_rgba: Any) -> list[Any
         p = np.round(p[_stride(len(p), MAX_POINTS_HTML)], HTML_DECIMALS)
         data.append(
             go.Scatter3d(
-                x=p[:, 0].tolist(), y=p[:, 1].tolist(), z=p[:, 2].tolist(),
-                mode="markers", name="points",
-                marker={"size": 2, "color": [_hex(c) for c in height_colors(p)]}, hoverinfo="skip",
+                x=p[:, 0].tolist(),
+                y=p[:, 1].tolist(),
+                z=p[:, 2].tolist(),
+                mode="markers",
+                name="points",
+                marker={"size": 2, "color": [_hex(c) for c in height_colors(p)]},
+                hoverinfo="skip",
             )
         )
     return data
@@ -623,9 +653,14 @@ def _html_markers(quads: np.ndarray, hex_cols: list[str], labels: list[str], nam
     face_owner = np.tile(np.repeat(np.arange(g), q), 2)
     vert_owner = np.repeat(np.arange(g), q * 4)
     return _mesh3d(
-        quads.reshape(-1, 3), tri, name=name, color=hex_cols[-1],
-        facecolor=[hex_cols[o] for o in face_owner], hovertext=[labels[o] for o in vert_owner],
-        hoverinfo="text", lighting={"ambient": 0.6, "diffuse": 0.6, "specular": 0.1},
+        quads.reshape(-1, 3),
+        tri,
+        name=name,
+        color=hex_cols[-1],
+        facecolor=[hex_cols[o] for o in face_owner],
+        hovertext=[labels[o] for o in vert_owner],
+        hoverinfo="text",
+        lighting={"ambient": 0.6, "diffuse": 0.6, "specular": 0.1},
     )
 
 
@@ -635,9 +670,16 @@ def _html_wireframe(lines: np.ndarray, hex_cols: list[str], labels: list[str], n
 
     xs, ys, zs, owner = _line_xyz(lines)
     return go.Scatter3d(
-        x=xs, y=ys, z=zs, mode="lines", name=name, visible="legendonly", connectgaps=False,
+        x=xs,
+        y=ys,
+        z=zs,
+        mode="lines",
+        name=name,
+        visible="legendonly",
+        connectgaps=False,
         line={"color": [hex_cols[o] for o in owner], "width": 3},
-        hovertext=[labels[o] for o in owner], hoverinfo="text",
+        hovertext=[labels[o] for o in owner],
+        hoverinfo="text",
     )
 
 
@@ -739,14 +781,27 @@ def render_html(
     if colorbar_label:  # an invisible marker that only carries the colour scale
         data.append(
             go.Scatter3d(
-                x=[None], y=[None], z=[None], mode="markers", showlegend=False, hoverinfo="skip",
+                x=[None],
+                y=[None],
+                z=[None],
+                mode="markers",
+                showlegend=False,
+                hoverinfo="skip",
                 marker={
-                    "color": [0.0], "cmin": 0.0, "cmax": 1.0,
-                    "colorscale": "Viridis", "showscale": True,
+                    "color": [0.0],
+                    "cmin": 0.0,
+                    "cmax": 1.0,
+                    "colorscale": "Viridis",
+                    "showscale": True,
                     "colorbar": {  # horizontal, under the scene: the legend keeps the right side
-                        "title": {"text": colorbar_label, "side": "right"}, "orientation": "h",
-                        "x": 0.5, "xanchor": "center", "y": 0.0, "yanchor": "top",
-                        "len": 0.5, "thickness": 12,
+                        "title": {"text": colorbar_label, "side": "right"},
+                        "orientation": "h",
+                        "x": 0.5,
+                        "xanchor": "center",
+                        "y": 0.0,
+                        "yanchor": "top",
+                        "len": 0.5,
+                        "thickness": 12,
                     },
                 },
             )
@@ -816,16 +871,34 @@ def grasps_figure(
     tags = [str(r) for r in rank[shown]] if k <= MAX_LEGEND_GRASPS else None
     png, html = _stem_paths(out_stem)
     render_png(
-        png, points=points, mesh=mesh, poses=poses[shown], colors=cols[shown], gripper=gripper,
-        title=title, max_grasps=max(k, 1), best=k - 1 if k else None, tags=tags,
+        png,
+        points=points,
+        mesh=mesh,
+        poses=poses[shown],
+        colors=cols[shown],
+        gripper=gripper,
+        title=title,
+        max_grasps=max(k, 1),
+        best=k - 1 if k else None,
+        tags=tags,
         legend=_score_legend(rank[shown], scores[shown], cols[shown]),
         legend_title=f"best {k} of {n} grasps by score" if k else None,
         colorbar_label="score",
     )
     groups = [f"best {k} by score" if s else "other grasps" for s in shown]
     render_html(
-        html, points=points, mesh=mesh, poses=poses, colors=cols, labels=labels, gripper=gripper,
-        title=title, colorbar_label="score", groups=groups, best=best, hidden=~shown,
+        html,
+        points=points,
+        mesh=mesh,
+        poses=poses,
+        colors=cols,
+        labels=labels,
+        gripper=gripper,
+        title=title,
+        colorbar_label="score",
+        groups=groups,
+        best=best,
+        hidden=~shown,
         max_grasps=max(n, 1),
     )
     return png, html
@@ -885,13 +958,27 @@ def shard_figure(
         title = f"{object_id}: {n_held}/{len(outcome)} held"
     png, html = _stem_paths(out_stem)
     render_png(
-        png, mesh=mesh, poses=poses[shown], colors=cols[shown], gripper=gripper, title=title,
-        max_grasps=max(int(shown.sum()), 1), legend=legend,
+        png,
+        mesh=mesh,
+        poses=poses[shown],
+        colors=cols[shown],
+        gripper=gripper,
+        title=title,
+        max_grasps=max(int(shown.sum()), 1),
+        legend=legend,
         legend_title=drawn if not shown.all() else f"all {len(outcome)} grasps drawn",
     )
     render_html(
-        html, mesh=mesh, poses=poses, colors=cols, labels=labels, gripper=gripper, title=title,
-        groups=[names[o] for o in outcome.tolist()], hidden=~shown, max_grasps=max(len(outcome), 1),
+        html,
+        mesh=mesh,
+        poses=poses,
+        colors=cols,
+        labels=labels,
+        gripper=gripper,
+        title=title,
+        groups=[names[o] for o in outcome.tolist()],
+        hidden=~shown,
+        max_grasps=max(len(outcome), 1),
     )
     return png, html
 

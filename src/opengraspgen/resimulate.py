@@ -1,5 +1,5 @@
 """Label generated grasps with the labelling simulator: the `resimulate` stage, also used by
-`evaluate` (DESIGN §13, §14).
+`evaluate` (docs/design.md §13, §14).
 
 Input: a folder of shards of not-yet-simulated grasps (outcome -1, e.g. from
 `sample_on_generator`). Output: one shard per object with the same poses, grasp indices, source
@@ -75,7 +75,9 @@ def offline_sim_hash(offline_dir: Path) -> str:
     """The one simulator hash of the offline label shards (error if they disagree)."""
     hashes = {read_shard_meta(p).sim_params_hash for p in list_shards(offline_dir)}
     if len(hashes) != 1:
-        raise SimulatorMismatch(f"{offline_dir}: shards carry {len(hashes)} simulator hashes {sorted(hashes)}")
+        raise SimulatorMismatch(
+            f"{offline_dir}: shards carry {len(hashes)} simulator hashes {sorted(hashes)}"
+        )
     return hashes.pop()
 
 
@@ -105,14 +107,24 @@ def resimulate_object(task: ResimTask) -> ResimResult:
         if task.gripper.kind == "suction":
             clearance = None  # the seal test measures the lip gap itself
         else:
-            clearance = MeshGeometry(mesh, task.spacing).clearance(poses, task.gripper) if len(poses) else np.zeros(0)
+            clearance = (
+                MeshGeometry(mesh, task.spacing).clearance(poses, task.gripper)
+                if len(poses)
+                else np.zeros(0)
+            )
         parts = load_parts(task.parts_dir, rec.id)
         score = table.column("score").to_numpy(zero_copy_only=False)
         out, steps = simulate_poses(
-            rec, parts, task.gripper, task.sim, poses, clearance,
+            rec,
+            parts,
+            task.gripper,
+            task.sim,
+            poses,
+            clearance,
             source=table.column("source")[0].as_py() if len(table) else "on_generator",
             score=None if table.column("score").null_count == len(table) else score,
-            grasp_index=table.column("grasp_index").to_numpy(), mesh=mesh,
+            grasp_index=table.column("grasp_index").to_numpy(),
+            mesh=mesh,
         )
         write_shard(task.out_path, out, task.meta)
         return ResimResult(rec.id, len(poses), steps, time.perf_counter() - t0)
@@ -121,8 +133,13 @@ def resimulate_object(task: ResimTask) -> ResimResult:
 
 
 def plan(
-    in_dir: Path, out_dir: Path, objects_dir: Path, parts_dir: Path, gripper: GripperDescription,
-    sim: SimParams, spacing: float,
+    in_dir: Path,
+    out_dir: Path,
+    objects_dir: Path,
+    parts_dir: Path,
+    gripper: GripperDescription,
+    sim: SimParams,
+    spacing: float,
 ) -> tuple[list[ResimTask], list[str]]:
     simhash = sim_params_hash(gripper, sim)
     claim_dir(out_dir, "resimulate", SHARD_FILES)  # a foreign file stops the run, untouched
@@ -132,13 +149,23 @@ def plan(
         oid = object_id_of(path)
         if oid not in records:
             raise ShardError(f"{path}: object {oid!r} is not in the objects manifest {objects_dir}")
-        key = stable_hash({"in": file_sha256(path), "sim": simhash, "spacing": spacing,
-                           "code": code_digest("opengraspgen.resimulate"), "libraries": library_versions(LABEL_LIBRARIES)})
+        key = stable_hash(
+            {
+                "in": file_sha256(path),
+                "sim": simhash,
+                "spacing": spacing,
+                "code": code_digest("opengraspgen.resimulate"),
+                "libraries": library_versions(LABEL_LIBRARIES),
+            }
+        )
         out = out_dir / path.name
         keep.add(out.name)
         src_meta = read_shard_meta(path)
-        meta = ShardMeta(gripper.name, simhash, extra=(*[kv for kv in src_meta.extra if kv[0] != "resume_key"],
-                                                       ("resume_key", key)))
+        meta = ShardMeta(
+            gripper.name,
+            simhash,
+            extra=(*[kv for kv in src_meta.extra if kv[0] != "resume_key"], ("resume_key", key)),
+        )
         if out.exists():
             try:
                 if read_shard_meta(out).get("resume_key") == key:
@@ -147,8 +174,19 @@ def plan(
                     continue
             except ShardError:
                 pass
-        tasks.append(ResimTask(records[oid], str(path), str(out), str(objects_dir), str(parts_dir), gripper, sim,
-                               spacing, meta))
+        tasks.append(
+            ResimTask(
+                records[oid],
+                str(path),
+                str(out),
+                str(objects_dir),
+                str(parts_dir),
+                gripper,
+                sim,
+                spacing,
+                meta,
+            )
+        )
     redo = {Path(t.out_path).name for t in tasks}
     for p in sorted(out_dir.iterdir()):
         if p.name != OWNER_FILE and (p.name not in keep or p.name in redo):
@@ -158,12 +196,22 @@ def plan(
 
 def run_resimulate(
     *,
-    in_dir: Path, out_dir: Path, objects_dir: Path, parts_dir: Path, offline_dir: Path | None,
-    gripper: GripperDescription, sim: SimParams, spacing: float, workers: int, progress: bool = True,
+    in_dir: Path,
+    out_dir: Path,
+    objects_dir: Path,
+    parts_dir: Path,
+    offline_dir: Path | None,
+    gripper: GripperDescription,
+    sim: SimParams,
+    spacing: float,
+    workers: int,
+    progress: bool = True,
     desc: str = "resimulate",
 ) -> tuple[dict, dict]:
     """Label every shard of in_dir into out_dir; returns (deterministic report, timings)."""
-    offline_hash = check_same_simulator(gripper, sim, offline_dir) if offline_dir is not None else None
+    offline_hash = (
+        check_same_simulator(gripper, sim, offline_dir) if offline_dir is not None else None
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     tasks, done = plan(in_dir, out_dir, objects_dir, parts_dir, gripper, sim, spacing)
     results: dict[str, ResimResult] = {}
@@ -173,8 +221,10 @@ def run_resimulate(
     except KeyboardInterrupt:
         kept = len(done) + sum(not r.error for r in results.values())
         total = len(done) + len(tasks)
-        raise Interrupted(f"{desc}: interrupted; {kept} of {total} objects have their shard in {out_dir} "
-                          f"(kept), {total - kept} left: run the stage again to resume") from None
+        raise Interrupted(
+            f"{desc}: interrupted; {kept} of {total} objects have their shard in {out_dir} "
+            f"(kept), {total - kept} left: run the stage again to resume"
+        ) from None
     errors = {k: r.error for k, r in sorted(results.items()) if r.error}
     n_pos = n = 0
     for p in list_shards(out_dir):
@@ -192,7 +242,9 @@ def run_resimulate(
         "objects_failed": errors,
     }
     timings = {
-        "objects_resumed": len(done), "objects_run": len(ran), "cpu_seconds": round(secs, 2),
+        "objects_resumed": len(done),
+        "objects_run": len(ran),
+        "cpu_seconds": round(secs, 2),
         "grasps_per_cpu_second": round(sum(r.n for r in ran) / secs, 2) if secs else None,
     }
     return report, timings

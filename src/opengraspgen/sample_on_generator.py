@@ -1,4 +1,4 @@
-"""Sample the trained generator on objects (DESIGN §13): the `sample_on_generator` stage, also used
+"""Sample the trained generator on objects (docs/design.md §13): the `sample_on_generator` stage, also used
 by `evaluate` for the held-out objects.
 
 For each object and each cloud kind (complete surface samples; one partial single-view render)
@@ -64,7 +64,9 @@ class SampleParams:
 def object_cloud(mesh, kind: CloudKind, clouds: CloudParams, kappa: float, seed: int):
     """The (unaugmented) network input for one object and cloud kind, seeded."""
     rng = np.random.default_rng(seed)
-    view = complete_view(mesh, clouds, rng) if kind == "complete" else partial_view(mesh, clouds, rng)
+    view = (
+        complete_view(mesh, clouds, rng) if kind == "complete" else partial_view(mesh, clouds, rng)
+    )
     return make_example(view, clouds, kappa, rng, augment=False)
 
 
@@ -81,8 +83,15 @@ def cloud_layout(meta: dict) -> list[tuple[str, slice]]:
 
 @torch.no_grad()
 def sample_object(
-    model: GraspGenerator, mesh, clouds: CloudParams, kappa: float, n: int, kinds: tuple[CloudKind, ...],
-    seed: int, score_draws: int, device: torch.device | str = "cpu",
+    model: GraspGenerator,
+    mesh,
+    clouds: CloudParams,
+    kappa: float,
+    n: int,
+    kinds: tuple[CloudKind, ...],
+    seed: int,
+    score_draws: int,
+    device: torch.device | str = "cpu",
 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """(poses (K*n, 4, 4) mesh frame, generator scores (K*n,), layout strings) for one object."""
     poses, scores, layout = [], [], []
@@ -91,11 +100,15 @@ def sample_object(
             ex = object_cloud(mesh, kind, clouds, kappa, derive_seed(seed, "cloud", kind))
         except NotVisibleError:
             continue  # a partial render that sees nothing: that kind is left out for this object
-        p = generate(model, ex.points, n, kappa, ex.to_cloud, derive_seed(seed, "sample", kind), device)
+        p = generate(
+            model, ex.points, n, kappa, ex.to_cloud, derive_seed(seed, "sample", kind), device
+        )
         x0 = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ p, kappa)).to(device)
         obj = model.encode(torch.from_numpy(ex.points)[None].to(device))
         g = torch.Generator(device=device).manual_seed(derive_seed(seed, "score", kind))
-        s = model.denoising_score(obj, torch.zeros(n, dtype=torch.long, device=device), x0, score_draws, g)
+        s = model.denoising_score(
+            obj, torch.zeros(n, dtype=torch.long, device=device), x0, score_draws, g
+        )
         start = sum(len(q) for q in poses)
         layout.append(f"{kind}:{start}-{start + n - 1}")
         poses.append(p)
@@ -109,15 +122,28 @@ def unsimulated_table(object_id: str, poses: np.ndarray, scores: np.ndarray):
     n = len(poses)
     nan = np.full(n, np.nan)
     return make_table(
-        object_id, poses, np.full(n, NOT_SIMULATED, np.int8), {c: nan for c in MOTION_COLUMNS}, nan, nan,
-        source="on_generator", score=scores,
+        object_id,
+        poses,
+        np.full(n, NOT_SIMULATED, np.int8),
+        {c: nan for c in MOTION_COLUMNS},
+        nan,
+        nan,
+        source="on_generator",
+        score=scores,
     )
 
 
 def run_sampling(
     *,
-    records: list[ObjectRecord], objects_dir: Path, generator_dir: Path, out_dir: Path, clouds: CloudParams,
-    gripper: GripperDescription, sim: SimParams, p: SampleParams, progress: bool = True,
+    records: list[ObjectRecord],
+    objects_dir: Path,
+    generator_dir: Path,
+    out_dir: Path,
+    clouds: CloudParams,
+    gripper: GripperDescription,
+    sim: SimParams,
+    p: SampleParams,
+    progress: bool = True,
 ) -> dict:
     """Write one unsimulated shard per object into out_dir (which this call owns); returns a report."""
     if p.threads:
@@ -126,20 +152,33 @@ def run_sampling(
     model, cfg = load_generator(generator_dir, device)
     kappa = cfg.kappa
     if cfg.gripper != gripper.name:
-        raise ValueError(f"{generator_dir}: generator trained for gripper {cfg.gripper!r}, params say {gripper.name!r}")
+        raise ValueError(
+            f"{generator_dir}: generator trained for gripper {cfg.gripper!r}, params say {gripper.name!r}"
+        )
     meta_common = (("generator", file_sha256(Path(generator_dir) / WEIGHTS)), ("seed", str(p.seed)))
     reset_dir(out_dir, "sample_on_generator", SHARD_FILES)
     report = {"n_objects": 0, "n_grasps": 0, "objects_without_partial_view": []}
     for rec in tqdm(records, desc="sample generator", disable=not progress, unit="obj"):
         mesh = load_object_mesh(objects_dir, rec)
         poses, scores, layout = sample_object(
-            model, mesh, clouds, kappa, p.grasps_per_cloud, p.cloud_kinds, derive_seed(p.seed, rec.id),
-            p.score_draws, device,
+            model,
+            mesh,
+            clouds,
+            kappa,
+            p.grasps_per_cloud,
+            p.cloud_kinds,
+            derive_seed(p.seed, rec.id),
+            p.score_draws,
+            device,
         )
         if len(layout) < len(p.cloud_kinds):
             report["objects_without_partial_view"].append(rec.id)
-        meta = ShardMeta(gripper.name, sim_params_hash(gripper, sim), extra=(*meta_common, ("clouds", ";".join(layout))),
-                         libraries=libraries_json(MODEL_LIBRARIES))
+        meta = ShardMeta(
+            gripper.name,
+            sim_params_hash(gripper, sim),
+            extra=(*meta_common, ("clouds", ";".join(layout))),
+            libraries=libraries_json(MODEL_LIBRARIES),
+        )
         write_shard(out_dir / shard_name(rec.id), unsimulated_table(rec.id, poses, scores), meta)
         report["n_objects"] += 1
         report["n_grasps"] += len(poses)

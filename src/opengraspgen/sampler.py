@@ -1,4 +1,4 @@
-"""ACRONYM's antipodal grasp sampler (DESIGN.md §7), checked against its published data.
+"""ACRONYM's antipodal grasp sampler (docs/design.md §7), checked against its published data.
 
 For each draw: a surface point p (area-weighted) with outward normal n; a ray direction uniform
 in solid angle within `cone_half_angle` of -n; one second contact q on that ray (see below);
@@ -11,7 +11,7 @@ R_k = R0 Rx(2 pi k / n_rolls). Poses where the open gripper comes closer than
 `collision_tolerance` to the mesh, or with nothing between the pads, are dropped.
 
 Second contact (`second_contact`): "first_exit" is where the ray first leaves the solid (the
-wording of DESIGN.md §7). "farthest_hit" is the last intersection along the whole ray, the rule
+wording of docs/design.md §7). "farthest_hit" is the last intersection along the whole ray, the rule
 of NVIDIA's graspsampling AntipodalSampler ("choose most distant point"). The ACRONYM mug data
 says the second contact is not the first exit for 39 % of its grasps (mostly whole-mug grasps
 across the cavity), one pair per ray; "farthest_hit" reproduces its open-gripper clearance
@@ -54,7 +54,9 @@ class SamplerParams:
     surface_spacing: float  # m, surface sample spacing for clearance (error <= spacing/sqrt 2)
     batch_points: int  # surface points drawn per round
     max_rounds: int  # rounds before giving up and returning fewer than n_grasps
-    suction_cone_half_angle: float  # rad, suction grippers: approach within this angle of the inward normal
+    suction_cone_half_angle: (
+        float  # rad, suction grippers: approach within this angle of the inward normal
+    )
 
     def validate(self) -> None:
         if self.n_grasps < 1:
@@ -66,13 +68,9 @@ class SamplerParams:
         if self.n_rolls < 1:
             raise ValueError(f"n_rolls must be >= 1, got {self.n_rolls}")
         if self.collision_tolerance < 0:
-            raise ValueError(
-                f"collision_tolerance must be >= 0 m, got {self.collision_tolerance}"
-            )
+            raise ValueError(f"collision_tolerance must be >= 0 m, got {self.collision_tolerance}")
         if not 0 < self.surface_spacing <= 0.01:
-            raise ValueError(
-                f"surface_spacing must be in (0, 0.01] m, got {self.surface_spacing}"
-            )
+            raise ValueError(f"surface_spacing must be in (0, 0.01] m, got {self.surface_spacing}")
         if not 0 < self.suction_cone_half_angle < np.pi / 2:
             raise ValueError(
                 f"suction_cone_half_angle must be in (0, pi/2) rad, got {self.suction_cone_half_angle}"
@@ -115,8 +113,17 @@ def sample_antipodal(
         )
     check_sampling_mesh(mesh)
     geo = MeshGeometry(mesh, params.surface_spacing)
-    keys = ("rounds", "points", "no_hit", "too_wide", "pairs", "candidates", "collision",
-            "empty_closing_region", "valid")
+    keys = (
+        "rounds",
+        "points",
+        "no_hit",
+        "too_wide",
+        "pairs",
+        "candidates",
+        "collision",
+        "empty_closing_region",
+        "valid",
+    )
     stats = dict.fromkeys(keys, 0)
     poses, widths = [], []
     need = params.n_grasps

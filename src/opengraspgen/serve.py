@@ -94,7 +94,7 @@ def split_envelope(frames: list[bytes]) -> tuple[list[bytes], list[bytes]]:
     sends [id, b"", body]; a DEALER peer may leave the delimiter out: [id, body]."""
     for i in range(1, len(frames)):
         if frames[i] == b"":
-            return frames[: i + 1], frames[i + 1:]
+            return frames[: i + 1], frames[i + 1 :]
     return frames[:1], frames[1:]
 
 
@@ -111,8 +111,12 @@ class GraspServer:
         self.replies = 0
         self.endpoint = ""
         self._health = packb({"status": "ok"})
-        limits = {**service.metadata["limits"], "max_bytes": cfg.max_bytes, "workers": cfg.workers,
-                  "max_queue": cfg.max_queue}
+        limits = {
+            **service.metadata["limits"],
+            "max_bytes": cfg.max_bytes,
+            "workers": cfg.workers,
+            "max_queue": cfg.max_queue,
+        }
         self._metadata = packb({**service.metadata, "limits": limits})
 
     # -- workers ---------------------------------------------------------------------------
@@ -145,17 +149,38 @@ class GraspServer:
     # -- broker ----------------------------------------------------------------------------
     def _send(self, front: zmq.Socket, envelope: list[bytes], body: bytes) -> None:
         try:
-            front.send_multipart([*envelope, body], flags=zmq.NOBLOCK)  # ROUTER drops replies to gone peers
+            front.send_multipart(
+                [*envelope, body], flags=zmq.NOBLOCK
+            )  # ROUTER drops replies to gone peers
             self.replies += 1
         except zmq.ZMQError as e:
             log.warning("serve: reply not sent (%s)", e)
 
-    def _log(self, action: str, points: int, grasps: int, t0: float, status: str, error: str = "") -> None:
+    def _log(
+        self, action: str, points: int, grasps: int, t0: float, status: str, error: str = ""
+    ) -> None:
         ms = (time.monotonic() - t0) * 1000
         tail = f" error={short(error, 160)}" if error else ""
-        log.info("serve: action=%s points=%d grasps=%d ms=%.1f status=%s%s", action, points, grasps, ms, status, tail)
+        log.info(
+            "serve: action=%s points=%d grasps=%d ms=%.1f status=%s%s",
+            action,
+            points,
+            grasps,
+            ms,
+            status,
+            tail,
+        )
 
-    def _error(self, front, envelope, message: str, action: str, t0: float, points: int = 0, status: str = "error"):
+    def _error(
+        self,
+        front,
+        envelope,
+        message: str,
+        action: str,
+        t0: float,
+        points: int = 0,
+        status: str = "error",
+    ):
         self._send(front, envelope, packb({"error": message}))
         self._log(action, points, 0, t0, status, message)
 
@@ -165,16 +190,26 @@ class GraspServer:
         action, points = "?", 0
         try:
             if len(body) != 1:
-                raise RequestError(f"expected one message frame after the envelope, got {len(body)}")
+                raise RequestError(
+                    f"expected one message frame after the envelope, got {len(body)}"
+                )
             req = as_request(unpackb(body[0]))
             cloud = req.get("point_cloud")
-            points = len(cloud) if isinstance(cloud, (list, tuple)) or getattr(cloud, "ndim", 0) >= 1 else 0
+            points = (
+                len(cloud)
+                if isinstance(cloud, (list, tuple)) or getattr(cloud, "ndim", 0) >= 1
+                else 0
+            )
             raw_action = req.get("action")
             action = raw_action if isinstance(raw_action, str) and raw_action in ACTIONS else "?"
             if raw_action is None:
-                raise RequestError("missing 'action': send {'action': 'health' | 'metadata' | 'infer', ...}")
+                raise RequestError(
+                    "missing 'action': send {'action': 'health' | 'metadata' | 'infer', ...}"
+                )
             if raw_action not in ACTIONS:
-                raise RequestError(f"Unknown action: {short(raw_action)} (one of {', '.join(ACTIONS)})")
+                raise RequestError(
+                    f"Unknown action: {short(raw_action)} (one of {', '.join(ACTIONS)})"
+                )
             if stopping:
                 raise RequestError("server is shutting down")
             if action == "health":
@@ -186,8 +221,15 @@ class GraspServer:
             r = self.service.parse(req)
             busy = len(self.inflight) >= self.cfg.workers + self.cfg.max_queue
             if busy:
-                return self._error(front, envelope, f"server busy: {len(self.inflight)} infer requests in flight; "
-                                   "retry later", action, t0, points, "busy")
+                return self._error(
+                    front,
+                    envelope,
+                    f"server busy: {len(self.inflight)} infer requests in flight; retry later",
+                    action,
+                    t0,
+                    points,
+                    "busy",
+                )
             job = Job(next(self.ids), envelope, r, t0, t0 + r.timeout_s)
             self.awaiting[job.id] = job
             self.inflight.add(job.id)
@@ -196,7 +238,9 @@ class GraspServer:
             self._error(front, envelope, str(e), action, t0, points)
         except Exception as e:  # never let one message stop the broker
             log.exception("serve: request failed")
-            self._error(front, envelope, f"internal error: {type(e).__name__}: {e}", action, t0, points)
+            self._error(
+                front, envelope, f"internal error: {type(e).__name__}: {e}", action, t0, points
+            )
 
     def _result(self, front: zmq.Socket, frames: list[bytes]) -> None:
         head, body = msgpack.unpackb(frames[0]), frames[1]
@@ -205,23 +249,37 @@ class GraspServer:
         if job is None:  # timed out (already answered) or skipped
             log.debug("serve: late result of request %d dropped", head["id"])
             return
-        if time.monotonic() > job.deadline:  # in before _expire saw it: still a timeout (maybe cut short)
+        if (
+            time.monotonic() > job.deadline
+        ):  # in before _expire saw it: still a timeout (maybe cut short)
             return self._timeout(front, job)
         self._send(front, job.envelope, body)
-        self._log("infer", job.points, head["grasps"], job.received, head["status"], head.get("error", ""))
+        self._log(
+            "infer", job.points, head["grasps"], job.received, head["status"], head.get("error", "")
+        )
 
     def _timeout(self, front: zmq.Socket, job: Job) -> None:
         job.cancelled = True
         self.awaiting.pop(job.id, None)
-        self._error(front, job.envelope, f"timeout: no result within {job.request.timeout_s:g} s "
-                    "(server busy or request too large)", "infer", job.received, job.points, "timeout")
+        self._error(
+            front,
+            job.envelope,
+            f"timeout: no result within {job.request.timeout_s:g} s "
+            "(server busy or request too large)",
+            "infer",
+            job.received,
+            job.points,
+            "timeout",
+        )
 
     def _expire(self, front: zmq.Socket) -> None:
         now = time.monotonic()
         for job in [j for j in self.awaiting.values() if now > j.deadline]:
             self._timeout(front, job)
 
-    def serve(self, stop: threading.Event | None = None, ready: Callable[[str], None] | None = None) -> int:
+    def serve(
+        self, stop: threading.Event | None = None, ready: Callable[[str], None] | None = None
+    ) -> int:
         stop = stop or threading.Event()
         restore = {}
         if threading.current_thread() is threading.main_thread():
@@ -230,7 +288,9 @@ class GraspServer:
         ctx = zmq.Context()
         front = ctx.socket(zmq.ROUTER)
         front.setsockopt(zmq.MAXMSGSIZE, self.cfg.max_bytes)
-        front.setsockopt(zmq.RCVHWM, 100)  # per peer; beyond it ZMQ stops reading that connection (no loss)
+        front.setsockopt(
+            zmq.RCVHWM, 100
+        )  # per peer; beyond it ZMQ stops reading that connection (no loss)
         front.setsockopt(zmq.LINGER, 1000)
         results = ctx.socket(zmq.PULL)
         workers: list[threading.Thread] = []
@@ -240,11 +300,19 @@ class GraspServer:
             addr = f"inproc://grasp-results-{id(self)}"
             results.bind(addr)
             for i in range(self.cfg.workers):
-                t = threading.Thread(target=self._work, args=(ctx, addr), name=f"grasp-worker-{i}", daemon=True)
+                t = threading.Thread(
+                    target=self._work, args=(ctx, addr), name=f"grasp-worker-{i}", daemon=True
+                )
                 t.start()
                 workers.append(t)
-            log.info("serve: listening on %s (workers=%d, timeout=%gs, max points=%d, max bytes=%d)", self.endpoint,
-                     self.cfg.workers, self.service.limits.timeout_s, self.service.limits.max_points, self.cfg.max_bytes)
+            log.info(
+                "serve: listening on %s (workers=%d, timeout=%gs, max points=%d, max bytes=%d)",
+                self.endpoint,
+                self.cfg.workers,
+                self.service.limits.timeout_s,
+                self.service.limits.max_points,
+                self.cfg.max_bytes,
+            )
             if ready:
                 ready(self.endpoint)
             self._loop(front, results, stop)
@@ -255,8 +323,12 @@ class GraspServer:
                 t.join(timeout=1.0)
             results.close(linger=0)
             front.close()
-            if any(t.is_alive() for t in workers):  # a worker still inside predict: leave it to process exit
-                log.warning("serve: %d workers still busy at exit", sum(t.is_alive() for t in workers))
+            if any(
+                t.is_alive() for t in workers
+            ):  # a worker still inside predict: leave it to process exit
+                log.warning(
+                    "serve: %d workers still busy at exit", sum(t.is_alive() for t in workers)
+                )
             else:
                 ctx.term()
             for sig, handler in restore.items():
@@ -272,12 +344,22 @@ class GraspServer:
         while True:
             if stop.is_set() and drain_until is None:
                 drain_until = time.monotonic() + self.cfg.grace_s
-                log.info("serve: stopping: finishing %d running requests (at most %g s)", len(self.awaiting),
-                         self.cfg.grace_s)
+                log.info(
+                    "serve: stopping: finishing %d running requests (at most %g s)",
+                    len(self.awaiting),
+                    self.cfg.grace_s,
+                )
             if drain_until is not None and (not self.awaiting or time.monotonic() > drain_until):
                 for job in list(self.awaiting.values()):
-                    self._error(front, job.envelope, "server shut down before the result", "infer", job.received,
-                                job.points, "shutdown")
+                    self._error(
+                        front,
+                        job.envelope,
+                        "server shut down before the result",
+                        "infer",
+                        job.received,
+                        job.points,
+                        "shutdown",
+                    )
                     job.cancelled = True
                 self.awaiting.clear()
                 return
@@ -300,8 +382,18 @@ class GraspServer:
             self._expire(front)
 
 
-def check_options(port: int, workers: int, torch_threads: int, timeout: float, max_points: int, max_bytes: int,
-                  max_queue: int, max_grasps: int, filter_margin: float, grace: float) -> None:
+def check_options(
+    port: int,
+    workers: int,
+    torch_threads: int,
+    timeout: float,
+    max_points: int,
+    max_bytes: int,
+    max_queue: int,
+    max_grasps: int,
+    filter_margin: float,
+    grace: float,
+) -> None:
     checks = [
         (0 <= port <= 65535, f"--port must be in [0, 65535] (0: any free port), got {port}"),
         (workers >= 1, f"--workers must be >= 1, got {workers}"),
@@ -311,7 +403,10 @@ def check_options(port: int, workers: int, torch_threads: int, timeout: float, m
         (max_bytes >= 1024, f"--max-bytes must be >= 1024, got {max_bytes}"),
         (max_queue >= 0, f"--max-queue must be >= 0, got {max_queue}"),
         (max_grasps >= 1, f"--max-grasps must be >= 1, got {max_grasps}"),
-        (math.isfinite(filter_margin) and 0 <= filter_margin <= 0.05, f"--filter-margin must be in [0, 0.05] m, got {filter_margin}"),
+        (
+            math.isfinite(filter_margin) and 0 <= filter_margin <= 0.05,
+            f"--filter-margin must be in [0, 0.05] m, got {filter_margin}",
+        ),
         (math.isfinite(grace) and grace >= 0, f"--grace must be >= 0 s, got {grace}"),
     ]
     for ok, message in checks:
@@ -321,31 +416,75 @@ def check_options(port: int, workers: int, torch_threads: int, timeout: float, m
 
 @app.command()
 def main(
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path("data/train_generator"),
+    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
+        "data/train_generator"
+    ),
     discriminator: Annotated[Path, typer.Option(help="Discriminator checkpoint.")] = Path(
-        "data/train_discriminator/on_generator"),
-    host: Annotated[str, typer.Option(help="Interface to listen on (0.0.0.0: every interface, for a robot "
-                                           "on another machine; there is no authentication).")] = "127.0.0.1",
-    port: Annotated[int, typer.Option(help="TCP port (GraspGen's: 5556; 0: any free port).")] = DEFAULT_PORT,
-    workers: Annotated[int, typer.Option(help="Inference threads sharing the model (about cores / torch threads).")] = 2,
+        "data/train_discriminator/on_generator"
+    ),
+    host: Annotated[
+        str,
+        typer.Option(
+            help="Interface to listen on (0.0.0.0: every interface, for a robot "
+            "on another machine; there is no authentication)."
+        ),
+    ] = "127.0.0.1",
+    port: Annotated[
+        int, typer.Option(help="TCP port (GraspGen's: 5556; 0: any free port).")
+    ] = DEFAULT_PORT,
+    workers: Annotated[
+        int, typer.Option(help="Inference threads sharing the model (about cores / torch threads).")
+    ] = 2,
     torch_threads: Annotated[int, typer.Option(help="torch intra-op threads (process-wide).")] = 1,
-    timeout: Annotated[float, typer.Option(help="s; an infer request gets an error if not answered by then.")] = 30.0,
+    timeout: Annotated[
+        float, typer.Option(help="s; an infer request gets an error if not answered by then.")
+    ] = 30.0,
     max_points: Annotated[int, typer.Option(help="Largest point cloud accepted.")] = 1_000_000,
-    max_bytes: Annotated[int, typer.Option(help="Largest message (ZMQ_MAXMSGSIZE; larger ones are dropped "
-                                                "and the peer disconnected).")] = 32 * MiB,
-    max_queue: Annotated[int, typer.Option(help="Infer requests that may wait for a worker; more: 'busy'.")] = 16,
-    max_grasps: Annotated[int, typer.Option(help="Largest num_grasps / topk_num_grasps accepted.")] = 4000,
-    cloud_filter: Annotated[bool, typer.Option(help="Default of the request key cloud_filter: drop grasps the "
-                                                    "cloud shows colliding or empty (as make infer).")] = True,
-    filter_margin: Annotated[float, typer.Option(help="Default of the request key filter_margin (m).")] = FILTER_DEFAULT.margin,
-    gripper: Annotated[str | None, typer.Option(help="Gripper name or description YAML [the checkpoint's].")] = None,
-    grace: Annotated[float, typer.Option(help="s; on SIGTERM / SIGINT, how long running requests may finish.")] = 10.0,
+    max_bytes: Annotated[
+        int,
+        typer.Option(
+            help="Largest message (ZMQ_MAXMSGSIZE; larger ones are dropped "
+            "and the peer disconnected)."
+        ),
+    ] = 32 * MiB,
+    max_queue: Annotated[
+        int, typer.Option(help="Infer requests that may wait for a worker; more: 'busy'.")
+    ] = 16,
+    max_grasps: Annotated[
+        int, typer.Option(help="Largest num_grasps / topk_num_grasps accepted.")
+    ] = 4000,
+    cloud_filter: Annotated[
+        bool,
+        typer.Option(
+            help="Default of the request key cloud_filter: drop grasps the "
+            "cloud shows colliding or empty (as make infer)."
+        ),
+    ] = True,
+    filter_margin: Annotated[
+        float, typer.Option(help="Default of the request key filter_margin (m).")
+    ] = FILTER_DEFAULT.margin,
+    gripper: Annotated[
+        str | None, typer.Option(help="Gripper name or description YAML [the checkpoint's].")
+    ] = None,
+    grace: Annotated[
+        float, typer.Option(help="s; on SIGTERM / SIGINT, how long running requests may finish.")
+    ] = 10.0,
 ) -> None:
     """Load the models once and answer GraspGen-protocol requests until SIGTERM / SIGINT."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", stream=sys.stderr)
     with user_errors():
-        check_options(port, workers, torch_threads, timeout, max_points, max_bytes, max_queue, max_grasps,
-                      filter_margin, grace)
+        check_options(
+            port,
+            workers,
+            torch_threads,
+            timeout,
+            max_points,
+            max_bytes,
+            max_queue,
+            max_grasps,
+            filter_margin,
+            grace,
+        )
         import torch
 
         from opengraspgen.grippers import GripperParams
@@ -355,10 +494,16 @@ def main(
         predictor = GraspPredictor.load(generator, discriminator)
         desc = GripperParams(gripper or predictor.gripper).load()
         if desc.name != predictor.gripper:
-            raise ValueError(f"--gripper {gripper!r} is {desc.name!r}, but the checkpoints were trained for {predictor.gripper!r}")
+            raise ValueError(
+                f"--gripper {gripper!r} is {desc.name!r}, but the checkpoints were trained for {predictor.gripper!r}"
+            )
         limits = Limits(max_points=max_points, max_num_grasps=max_grasps, timeout_s=timeout)
-        service = GraspService(predictor, desc, generator, discriminator, limits, cloud_filter, filter_margin)
-        server = GraspServer(service, ServerConfig(host, port, workers, max_bytes, max_queue, grace))
+        service = GraspService(
+            predictor, desc, generator, discriminator, limits, cloud_filter, filter_margin
+        )
+        server = GraspServer(
+            service, ServerConfig(host, port, workers, max_bytes, max_queue, grace)
+        )
         try:
             server.serve()
         except zmq.ZMQError as e:

@@ -43,7 +43,9 @@ from opengraspgen.provenance import LABEL_LIBRARIES, library_versions
 
 SCHEMA_VERSION = "2"  # 2: libraries + rows_sha256 in the metadata
 SHARD_SUFFIX = ".parquet"
-SHARD_FILES = ("*" + SHARD_SUFFIX,)  # what a shard-writing stage owns in its folder (opengraspgen.io.claim_dir)
+SHARD_FILES = (
+    "*" + SHARD_SUFFIX,
+)  # what a shard-writing stage owns in its folder (opengraspgen.io.claim_dir)
 SOURCES = ("offline", "on_generator", "imported")
 POSE_LAYOUT = "4x4 row-major: gripper base frame in the object mesh frame (metres)"
 
@@ -96,7 +98,9 @@ def list_shards(folder: str | Path) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():
         raise ShardError(f"{folder}: shard folder not found")
-    return sorted(p for p in folder.iterdir() if p.suffix == SHARD_SUFFIX and not p.name.startswith("."))
+    return sorted(
+        p for p in folder.iterdir() if p.suffix == SHARD_SUFFIX and not p.name.startswith(".")
+    )
 
 
 def libraries_json(names: tuple[str, ...] = LABEL_LIBRARIES) -> str:
@@ -129,17 +133,40 @@ class ShardMeta:
         return {(_META_PREFIX + k).encode(): v.encode() for k, v in kv.items()}
 
     @classmethod
-    def from_kv(cls, kv: dict[bytes, bytes], where: str) -> "ShardMeta":
-        d = {k.decode()[len(_META_PREFIX):]: v.decode() for k, v in kv.items() if k.startswith(_META_PREFIX.encode())}
+    def from_kv(cls, kv: dict[bytes, bytes], where: str) -> ShardMeta:
+        d = {
+            k.decode()[len(_META_PREFIX) :]: v.decode()
+            for k, v in kv.items()
+            if k.startswith(_META_PREFIX.encode())
+        }
         if d.get("schema_version") != SCHEMA_VERSION:
-            raise ShardError(f"{where}: shard schema version {d.get('schema_version')!r}, expected {SCHEMA_VERSION!r}")
-        fixed = {"schema_version", "gripper", "sim_params_hash", "code_version", "outcome_names", "pose_layout",
-                 "libraries", "rows_sha256"}
-        missing = sorted({"gripper", "sim_params_hash", "code_version", "libraries", "rows_sha256"} - set(d))
+            raise ShardError(
+                f"{where}: shard schema version {d.get('schema_version')!r}, expected {SCHEMA_VERSION!r}"
+            )
+        fixed = {
+            "schema_version",
+            "gripper",
+            "sim_params_hash",
+            "code_version",
+            "outcome_names",
+            "pose_layout",
+            "libraries",
+            "rows_sha256",
+        }
+        missing = sorted(
+            {"gripper", "sim_params_hash", "code_version", "libraries", "rows_sha256"} - set(d)
+        )
         if missing:
             raise ShardError(f"{where}: shard metadata lacks {missing}")
         extra = tuple(sorted((k, v) for k, v in d.items() if k not in fixed))
-        return cls(d["gripper"], d["sim_params_hash"], d["code_version"], extra, d["libraries"], d["rows_sha256"])
+        return cls(
+            d["gripper"],
+            d["sim_params_hash"],
+            d["code_version"],
+            extra,
+            d["libraries"],
+            d["rows_sha256"],
+        )
 
     def library_versions(self) -> dict[str, str]:
         return json.loads(self.libraries)
@@ -167,14 +194,21 @@ def make_table(
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
     outcome = np.asarray(outcome, dtype=np.int8)
-    idx = np.arange(n, dtype=np.int32) if grasp_index is None else np.asarray(grasp_index, dtype=np.int32)
+    idx = (
+        np.arange(n, dtype=np.int32)
+        if grasp_index is None
+        else np.asarray(grasp_index, dtype=np.int32)
+    )
     cols = {
         "object_id": pa.array([object_id] * n, pa.string()),
         "grasp_index": pa.array(idx, pa.int32()),
         "pose": pa.FixedSizeListArray.from_arrays(pa.array(poses.reshape(-1), pa.float64()), 16),
         "label": pa.array(outcome == 0, pa.bool_()),
         "outcome": pa.array(outcome, pa.int8()),
-        **{c: pa.array(np.asarray(motion[c], dtype=np.float64), pa.float64()) for c in MOTION_COLUMNS},
+        **{
+            c: pa.array(np.asarray(motion[c], dtype=np.float64), pa.float64())
+            for c in MOTION_COLUMNS
+        },
         "initial_penetration": pa.array(np.asarray(initial_penetration, np.float64), pa.float64()),
         "clearance": pa.array(np.asarray(clearance, np.float64), pa.float64()),
         "source": pa.array([source] * n, pa.string()),
@@ -223,7 +257,9 @@ def read_shard_meta(path: str | Path) -> ShardMeta:
     except FileNotFoundError:
         raise ShardError(f"{path}: shard not found") from None
     except (pa.ArrowInvalid, OSError) as e:
-        raise ShardError(f"{path}: not a readable Parquet shard (truncated or corrupt?): {e}") from None
+        raise ShardError(
+            f"{path}: not a readable Parquet shard (truncated or corrupt?): {e}"
+        ) from None
     return ShardMeta.from_kv(md.metadata or {}, str(path))
 
 
@@ -234,17 +270,23 @@ def read_shard(path: str | Path) -> tuple[pa.Table, ShardMeta]:
     try:
         table = pq.read_table(path)
     except (pa.ArrowInvalid, OSError) as e:
-        raise ShardError(f"{path}: not a readable Parquet shard (truncated or corrupt?): {e}") from None
+        raise ShardError(
+            f"{path}: not a readable Parquet shard (truncated or corrupt?): {e}"
+        ) from None
     table = table.replace_schema_metadata(None)
     if not table.schema.equals(SCHEMA):
-        raise ShardError(f"{path}: columns {table.schema.names} do not match the shard schema {SCHEMA.names}")
+        raise ShardError(
+            f"{path}: columns {table.schema.names} do not match the shard schema {SCHEMA.names}"
+        )
     outcome = table.column("outcome").to_numpy()
     if len(outcome) and (outcome.min() < NOT_SIMULATED or outcome.max() >= len(OUTCOME_NAMES)):
         raise ShardError(f"{path}: outcome codes outside {NOT_SIMULATED}..{len(OUTCOME_NAMES) - 1}")
     if not np.array_equal(table.column("label").to_numpy(zero_copy_only=False), outcome == 0):
         raise ShardError(f"{path}: label column disagrees with outcome == held")
     if rows_digest(table) != meta.rows_sha256:
-        raise ShardError(f"{path}: rows do not match the checksum in the file's metadata (overwritten or corrupt)")
+        raise ShardError(
+            f"{path}: rows do not match the checksum in the file's metadata (overwritten or corrupt)"
+        )
     return table, meta
 
 

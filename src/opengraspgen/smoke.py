@@ -32,11 +32,15 @@ def deep_merge(base: dict, over: dict, where: str = "") -> dict:
         key = f"{where}.{k}" if where else k
         if k not in base:
             raise KeyError(f"override {key!r} does not exist in params.yaml")
-        out[k] = deep_merge(base[k], v, key) if isinstance(v, dict) and isinstance(base[k], dict) else v
+        out[k] = (
+            deep_merge(base[k], v, key) if isinstance(v, dict) and isinstance(base[k], dict) else v
+        )
     return out
 
 
-def make_workspace(repo: Path, overrides: Path | list[Path], workdir: Path, scm: bool = False) -> Path:
+def make_workspace(
+    repo: Path, overrides: Path | list[Path], workdir: Path, scm: bool = False
+) -> Path:
     """Copy the pipeline into workdir with merged params and initialise DVC there; with `scm`,
     as a git repository with one commit (what `dvc exp` needs), else with `dvc init --no-scm`."""
     for name in ("dvc.yaml",):
@@ -89,9 +93,14 @@ def declared_metrics(workdir: Path) -> list[Path]:
 
 @app.command()
 def main(
-    repo: Annotated[Path, typer.Option(help="Repository root (holds dvc.yaml, params.yaml).")] = Path("."),
+    repo: Annotated[
+        Path, typer.Option(help="Repository root (holds dvc.yaml, params.yaml).")
+    ] = Path("."),
     overrides: Annotated[
-        list[Path], typer.Option(help="YAML merged over params.yaml; repeat it to merge several, later ones win.")
+        list[Path],
+        typer.Option(
+            help="YAML merged over params.yaml; repeat it to merge several, later ones win."
+        ),
     ] = [Path("smoke-params.yaml")],  # noqa: B006 - typer reads the default, never mutates it
     keep: Annotated[bool, typer.Option(help="Keep the workspace and print its path.")] = False,
 ) -> None:
@@ -105,32 +114,61 @@ def main(
         make_workspace(repo, [o if o.is_absolute() else repo / o for o in overrides], workdir)
         env = _env(workdir)
         t0 = time.perf_counter()
-        proc = subprocess.run([*DVC, "repro"], cwd=workdir, env=env)
+        proc = subprocess.run([*DVC, "repro"], cwd=workdir, env=env, check=False)
         wall = time.perf_counter() - t0
         if proc.returncode != 0:
-            typer.secho(f"smoke-test: dvc repro failed (workspace kept at {workdir})", fg="red", err=True)
+            typer.secho(
+                f"smoke-test: dvc repro failed (workspace kept at {workdir})", fg="red", err=True
+            )
             keep = True
             raise typer.Exit(1)
-        missing = [str(p.relative_to(workdir)) for p in declared_metrics(workdir) if not p.is_file()]
+        missing = [
+            str(p.relative_to(workdir)) for p in declared_metrics(workdir) if not p.is_file()
+        ]
         if missing:
             keep = True
-            typer.secho(f"smoke-test: metrics not written: {missing} ({workdir})", fg="red", err=True)
+            typer.secho(
+                f"smoke-test: metrics not written: {missing} ({workdir})", fg="red", err=True
+            )
             raise typer.Exit(1)
-        shown = subprocess.run([*DVC, "metrics", "show", "--json"], cwd=workdir, env=env, check=True,
-                               capture_output=True, text=True)
+        shown = subprocess.run(
+            [*DVC, "metrics", "show", "--json"],
+            cwd=workdir,
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
         json.loads(shown.stdout)  # `dvc metrics show` reads every metrics file
-        subprocess.run([*DVC, "plots", "show", "-o", str(workdir / "plots")], cwd=workdir, env=env, check=True,
-                       capture_output=True)
+        subprocess.run(
+            [*DVC, "plots", "show", "-o", str(workdir / "plots")],
+            cwd=workdir,
+            env=env,
+            check=True,
+            capture_output=True,
+        )
         if not (workdir / "plots" / "index.html").is_file():
             keep = True
-            typer.secho(f"smoke-test: `dvc plots show` wrote no index.html ({workdir})", fg="red", err=True)
+            typer.secho(
+                f"smoke-test: `dvc plots show` wrote no index.html ({workdir})", fg="red", err=True
+            )
             raise typer.Exit(1)
         ev = workdir / "reports/evaluate/metrics.json"
         if ev.is_file():
             m = json.loads(ev.read_text())
-            heads = ("auc/on_generator", "auc/offline", "auc/no_discriminator", "precision_top10/on_generator")
-            typer.echo("smoke-test (tiny models, numbers not meaningful): " + ", ".join(f"{k} {m.get(k)}" for k in heads))
-        typer.echo(f"smoke-test: whole DAG OK in {wall:.1f} s (dvc metrics show + dvc plots show OK)")
+            heads = (
+                "auc/on_generator",
+                "auc/offline",
+                "auc/no_discriminator",
+                "precision_top10/on_generator",
+            )
+            typer.echo(
+                "smoke-test (tiny models, numbers not meaningful): "
+                + ", ".join(f"{k} {m.get(k)}" for k in heads)
+            )
+        typer.echo(
+            f"smoke-test: whole DAG OK in {wall:.1f} s (dvc metrics show + dvc plots show OK)"
+        )
     finally:
         if keep:
             typer.echo(f"workspace: {workdir}")

@@ -1,4 +1,4 @@
-"""Suction grasps: candidate sampling and the analytic seal test (DESIGN.md §6, after Dex-Net 3.0).
+"""Suction grasps: candidate sampling and the analytic seal test (docs/design.md §6, after Dex-Net 3.0).
 
 A suction grasp is the pose of the tool flange (gripper base frame, +z approach); the cup's lip
 is the ring of radius r = `cup.radius` in the plane z = `depth`, centred on the z axis.
@@ -66,18 +66,26 @@ _BISECT_STEPS = 40  # apex-height search: 40 halvings of a 2 * height bracket ~ 
 @dataclass(frozen=True)
 class SealResult:
     outcome: np.ndarray  # (n,) int8 Outcome codes
-    delta: np.ndarray  # (n,) m, lip-to-surface gap along the approach at the pose (NaN: no ring hit)
-    perimeter_strain: np.ndarray  # (n,) largest |length / rest - 1| of the perimeter springs (NaN: not all hit)
+    delta: (
+        np.ndarray
+    )  # (n,) m, lip-to-surface gap along the approach at the pose (NaN: no ring hit)
+    perimeter_strain: (
+        np.ndarray
+    )  # (n,) largest |length / rest - 1| of the perimeter springs (NaN: not all hit)
     flexion_strain: np.ndarray  # (n,) the same for the flexion springs, apex placed at its best
 
 
 def _check_suction(gripper: GripperDescription) -> SuctionCup:
     if gripper.kind != "suction" or gripper.cup is None:
-        raise ValueError(f"gripper {gripper.name!r} is not a suction gripper (kind {gripper.kind!r})")
+        raise ValueError(
+            f"gripper {gripper.name!r} is not a suction gripper (kind {gripper.kind!r})"
+        )
     return gripper.cup
 
 
-def suction_poses(points: np.ndarray, approach: np.ndarray, roll: np.ndarray, depth: float) -> np.ndarray:
+def suction_poses(
+    points: np.ndarray, approach: np.ndarray, roll: np.ndarray, depth: float
+) -> np.ndarray:
     """Flange poses (n, 4, 4) with +z along `approach` (n, 3), rolled by `roll` (n,) rad, and the
     lip centre (z = depth) on `points` (n, 3)."""
     R = rotation_from_z(approach)
@@ -91,8 +99,13 @@ def suction_poses(points: np.ndarray, approach: np.ndarray, roll: np.ndarray, de
     return T
 
 
-def sample_suction(mesh: trimesh.Trimesh, gripper: GripperDescription, n: int, cone_half_angle: float,
-                   rng: np.random.Generator) -> SampleResult:
+def sample_suction(
+    mesh: trimesh.Trimesh,
+    gripper: GripperDescription,
+    n: int,
+    cone_half_angle: float,
+    rng: np.random.Generator,
+) -> SampleResult:
     """`n` suction candidates (see the module doc) -> sampler.SampleResult (clearance NaN: the
     seal test measures the lip gap itself; width = the cup diameter)."""
     _check_suction(gripper)
@@ -121,7 +134,9 @@ class SealTester:
         ring = self.cup.radius * np.stack([np.cos(ang), np.sin(ang)], 1)
         ang_i = 2 * np.pi * np.arange(INTERIOR_RAYS) / INTERIOR_RAYS
         inner = 0.5 * self.cup.radius * np.stack([np.cos(ang_i), np.sin(ang_i)], 1)
-        self._offsets = np.concatenate([ring, np.zeros((1, 2)), inner])  # (K + 1 + INTERIOR_RAYS, 2)
+        self._offsets = np.concatenate(
+            [ring, np.zeros((1, 2)), inner]
+        )  # (K + 1 + INTERIOR_RAYS, 2)
 
     def run(self, poses: np.ndarray) -> SealResult:
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
@@ -151,8 +166,12 @@ class SealTester:
         flex = np.full(n, np.nan)
         if ring_all.any():
             perim[ring_all], flex[ring_all] = self._strains(ring[ring_all])
-        sealed = ring_all & np.isfinite(interior).all(1) & (perim <= cup.spring_tolerance) & (
-            flex <= cup.spring_tolerance)
+        sealed = (
+            ring_all
+            & np.isfinite(interior).all(1)
+            & (perim <= cup.spring_tolerance)
+            & (flex <= cup.spring_tolerance)
+        )
 
         outcome = np.full(n, int(Outcome.NO_SEAL), dtype=np.int8)
         outcome[sealed] = int(Outcome.HELD)
@@ -218,7 +237,12 @@ class SealTester:
             local = (self._samples[np.asarray(idx)] - base[i]) @ R[i]  # flange frame
             z, rho = local[:, 2], np.hypot(local[:, 0], local[:, 1])
             top = lip[i] - cup.height  # the cup's top (inside), from the flange
-            wall = (rho >= cup.radius) & (rho <= outer) & (z >= top) & (z < lip[i] - cup.collision_tolerance)
+            wall = (
+                (rho >= cup.radius)
+                & (rho <= outer)
+                & (z >= top)
+                & (z < lip[i] - cup.collision_tolerance)
+            )
             cap = (rho <= outer) & (z >= top - cup.wall) & (z < top)
             shaft = (rho <= cup.shaft_radius) & (z >= 0) & (z < top)
             out[i] = bool(np.any(wall | cap | shaft))

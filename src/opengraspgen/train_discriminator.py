@@ -1,4 +1,4 @@
-"""Training the grasp discriminator (DESIGN §13) on offline and on-generator labelled grasps.
+"""Training the grasp discriminator (docs/design.md §13) on offline and on-generator labelled grasps.
 
 The object encoder is the trained generator's, frozen (the paper's design). A frozen encoder maps a
 given augmented cloud to a fixed embedding, so the embeddings of `embed_views` augmented clouds per
@@ -70,11 +70,15 @@ class TrainDiscriminatorParams:
     warmup_steps: int
     lr_final_fraction: float
     grad_clip: float  # 0 = off
-    hard_mining_keep: float  # BCE averaged over the hardest share of the batch (1.0 = plain BCE; official 0.75)
+    hard_mining_keep: (
+        float  # BCE averaged over the hardest share of the batch (1.0 = plain BCE; official 0.75)
+    )
     mix_on_generator: BatchMix  # the on-generator discriminator's batch mix
     mix_offline: BatchMix  # the offline-only baseline's batch mix (no on-generator shares)
     embed_views: int  # augmented clouds per object whose frozen embeddings are cached
-    free_space_margin: tuple[float, float]  # m, free-space TCPs lie this far beyond the object's radius
+    free_space_margin: tuple[
+        float, float
+    ]  # m, free-space TCPs lie this far beyond the object's radius
     hidden: int  # discriminator MLP width
     fourier_bands: int  # Fourier features of the grasp state (0 = raw state)
     n_res_blocks: int
@@ -107,7 +111,9 @@ def build_pools(objs: list[ObjectGrasps]) -> dict[str, Pools]:
             p = o.positives(source) if kind == "pos" else o.negatives(source)
             idx.append(np.full(len(p), i))
             poses.append(p)
-        pools[cat] = Pools(np.concatenate(idx).astype(int), np.concatenate(poses) if poses else np.zeros((0, 4, 4)))
+        pools[cat] = Pools(
+            np.concatenate(idx).astype(int), np.concatenate(poses) if poses else np.zeros((0, 4, 4))
+        )
     return pools
 
 
@@ -120,8 +126,14 @@ class EmbeddingBank:
 
 @torch.no_grad()
 def build_bank(
-    encoder: torch.nn.Module, objs: list[ObjectGrasps], clouds: CloudParams, kappa: float, k: int, seed: int,
-    device: torch.device, progress: bool,
+    encoder: torch.nn.Module,
+    objs: list[ObjectGrasps],
+    clouds: CloudParams,
+    kappa: float,
+    k: int,
+    seed: int,
+    device: torch.device,
+    progress: bool,
 ) -> EmbeddingBank:
     embs, tcs, rads = [], [], []
     for o in tqdm(objs, desc="embed clouds", disable=not progress, unit="obj"):
@@ -155,8 +167,13 @@ def free_space_states(
 
 
 def draw_batch(
-    pools: dict[str, Pools], mix: BatchMix, bank: EmbeddingBank, n: int, kappa: float,
-    margin: tuple[float, float], rng: np.random.Generator,
+    pools: dict[str, Pools],
+    mix: BatchMix,
+    bank: EmbeddingBank,
+    n: int,
+    kappa: float,
+    margin: tuple[float, float],
+    rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(obj (n,), view (n,), states (n,6), labels (n,)) of one global batch."""
     shares = np.array([getattr(mix, c) for c in CATEGORIES])
@@ -184,7 +201,12 @@ def draw_batch(
         views.append(v)
         states.append(x)
         labels.append(lab)
-    return np.concatenate(objs), np.concatenate(views), np.concatenate(states), np.concatenate(labels)
+    return (
+        np.concatenate(objs),
+        np.concatenate(views),
+        np.concatenate(states),
+        np.concatenate(labels),
+    )
 
 
 def bce(logits: torch.Tensor, labels: torch.Tensor, keep: float) -> torch.Tensor:
@@ -205,7 +227,11 @@ def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
 
 @torch.no_grad()
 def validate(
-    model: GraspDiscriminator, val: list[ObjectGrasps], clouds: CloudParams, kappa: float, seed: int,
+    model: GraspDiscriminator,
+    val: list[ObjectGrasps],
+    clouds: CloudParams,
+    kappa: float,
+    seed: int,
     device: torch.device,
 ) -> dict:
     scores, labels, sources = [], [], []
@@ -214,7 +240,9 @@ def validate(
         emb = model.embed(torch.from_numpy(ex.points)[None].to(device))
         for src in sorted(o.poses):
             x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ o.poses[src], kappa)).to(device)
-            s = torch.sigmoid(model.logits(emb, torch.zeros(len(x), dtype=torch.long, device=device), x))
+            s = torch.sigmoid(
+                model.logits(emb, torch.zeros(len(x), dtype=torch.long, device=device), x)
+            )
             scores.append(s.cpu().numpy())
             labels.append(o.labels[src])
             sources += [src] * len(x)
@@ -231,8 +259,16 @@ def validate(
 
 def train_discriminator(
     *,
-    variant: Variant, objects_dir: Path, offline_dir: Path, on_generator_dir: Path | None, generator_dir: Path,
-    clouds: CloudParams, p: TrainDiscriminatorParams, out_dir: Path, plots_dir: Path, progress: bool = True,
+    variant: Variant,
+    objects_dir: Path,
+    offline_dir: Path,
+    on_generator_dir: Path | None,
+    generator_dir: Path,
+    clouds: CloudParams,
+    p: TrainDiscriminatorParams,
+    out_dir: Path,
+    plots_dir: Path,
+    progress: bool = True,
 ) -> tuple[dict, dict]:
     t0 = time.perf_counter()
     d = ddp.setup(p.device)
@@ -252,17 +288,37 @@ def train_discriminator(
     pools = build_pools(train)
     if len(pools["offline_pos"].obj) == 0:
         raise ValueError(f"{offline_dir}: no positive offline grasp on the training objects")
-    bank = build_bank(generator.encoder, train, clouds, kappa, p.embed_views, p.seed, d.device, progress and d.main)
+    bank = build_bank(
+        generator.encoder,
+        train,
+        clouds,
+        kappa,
+        p.embed_views,
+        p.seed,
+        d.device,
+        progress and d.main,
+    )
     torch.manual_seed(p.seed)
-    cfg = DiscriminatorConfig(encoder=generator.cfg.encoder, hidden=p.hidden, n_res_blocks=p.n_res_blocks,
-                              fourier_bands=p.fourier_bands)
+    cfg = DiscriminatorConfig(
+        encoder=generator.cfg.encoder,
+        hidden=p.hidden,
+        n_res_blocks=p.n_res_blocks,
+        fourier_bands=p.fourier_bands,
+    )
     model = GraspDiscriminator(cfg, encoder=generator.encoder).to(d.device)
     net = ddp.wrap(model, d)
-    opt = torch.optim.AdamW([q for q in model.parameters() if q.requires_grad], lr=p.lr, weight_decay=p.weight_decay)
+    opt = torch.optim.AdamW(
+        [q for q in model.parameters() if q.requires_grad], lr=p.lr, weight_decay=p.weight_decay
+    )
     mix = p.mix_on_generator if variant == "on_generator" else p.mix_offline
     t_prep = time.perf_counter() - t0
     curve, val_rows = LossCurve(p.log_every, p.steps), []
-    bar = tqdm(range(p.steps), desc=f"train discriminator ({variant})", disable=not (progress and d.main), unit="step")
+    bar = tqdm(
+        range(p.steps),
+        desc=f"train discriminator ({variant})",
+        disable=not (progress and d.main),
+        unit="step",
+    )
     for step in bar:
         lr = cosine_lr(step, p.lr, p.steps, p.warmup_steps, p.lr_final_fraction)
         for g in opt.param_groups:
@@ -279,7 +335,9 @@ def train_discriminator(
         if row:
             bar.set_postfix(loss=f"{row['loss']:.4f}")
         if d.main and val and due(step, p.val_every, p.steps):
-            val_rows.append({"step": step + 1, **validate(model, val, clouds, kappa, p.seed, d.device)})
+            val_rows.append(
+                {"step": step + 1, **validate(model, val, clouds, kappa, p.seed, d.device)}
+            )
     t_train = time.perf_counter() - t0 - t_prep
     result = {
         "variant": variant,
@@ -289,8 +347,13 @@ def train_discriminator(
         **{f"train_{c}": len(pools[c].obj) for c in CATEGORIES[:4]},
         **{k: val for k, val in (val_rows[-1] if val_rows else {}).items() if k != "step"},
     }
-    info = CheckpointInfo(kappa, clouds.num_points, gcfg.gripper, to_dict(clouds), to_dict(p), variant=variant)
+    info = CheckpointInfo(
+        kappa, clouds.num_points, gcfg.gripper, to_dict(clouds), to_dict(p), variant=variant
+    )
     if not finish(d, out_dir, "discriminator", model, cfg, info, plots_dir, curve.rows, val_rows):
         return {}, {}  # only rank 0 reports
-    return result, {"seconds_prepare": round(t_prep, 2), "seconds_train": round(t_train, 2), "processes": d.world}
-
+    return result, {
+        "seconds_prepare": round(t_prep, 2),
+        "seconds_train": round(t_train, 2),
+        "processes": d.world,
+    }

@@ -1,4 +1,4 @@
-"""Training the grasp generator (DESIGN §12) on the offline positives of the train split.
+"""Training the grasp generator (docs/design.md §12) on the offline positives of the train split.
 
 Each step draws a global batch of `batch_objects` objects (with replacement) x
 `grasps_per_object` positives (with replacement). An object's example comes from one of its
@@ -86,7 +86,11 @@ def lr_at(step: int, p: TrainGeneratorParams) -> float:
 
 
 def prepare_objects(
-    objs: list[ObjectGrasps], clouds: CloudParams, gripper: GripperDescription, n_partial: int, seed: int,
+    objs: list[ObjectGrasps],
+    clouds: CloudParams,
+    gripper: GripperDescription,
+    n_partial: int,
+    seed: int,
     progress: bool = False,
 ) -> list[TrainObject]:
     out = []
@@ -98,12 +102,19 @@ def prepare_objects(
         vis = [visible(v, pos, gripper.depth, clouds.visible_radius) for v in views]
         out.append(TrainObject(o, pos, views, vis))
     if not out:
-        raise ValueError("no training object has a positive grasp: nothing to train the generator on")
+        raise ValueError(
+            "no training object has a positive grasp: nothing to train the generator on"
+        )
     return out
 
 
 def draw_item(
-    objs: list[TrainObject], clouds: CloudParams, kappa: float, grasps: int, num_steps: int, rng: np.random.Generator
+    objs: list[TrainObject],
+    clouds: CloudParams,
+    kappa: float,
+    grasps: int,
+    num_steps: int,
+    rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One batch item: (points (N,3), states (G,6), timesteps (G,), noise (G,6))."""
     o = objs[int(rng.integers(len(objs)))]
@@ -130,7 +141,12 @@ def collate(items: list[tuple]) -> tuple[torch.Tensor, ...]:
 
 @torch.no_grad()
 def generate(
-    model: GraspGenerator, points: np.ndarray, n: int, kappa: float, to_cloud: np.ndarray, seed: int,
+    model: GraspGenerator,
+    points: np.ndarray,
+    n: int,
+    kappa: float,
+    to_cloud: np.ndarray,
+    seed: int,
     device: torch.device | str = "cpu",
 ) -> np.ndarray:
     """n grasps (n, 4, 4) in the original frame for one prepared cloud (N, 3) (cloud frame x kappa)."""
@@ -141,8 +157,14 @@ def generate(
 
 
 def validate(
-    model: GraspGenerator, val: list[ObjectGrasps], clouds: CloudParams, kappa: float, n: int, seed: int,
-    device: torch.device, symmetry: metrics.Symmetry = True,
+    model: GraspGenerator,
+    val: list[ObjectGrasps],
+    clouds: CloudParams,
+    kappa: float,
+    n: int,
+    seed: int,
+    device: torch.device,
+    symmetry: metrics.Symmetry = True,
 ) -> dict:
     trans, rot, cov = [], [], []
     for o in val:
@@ -150,18 +172,22 @@ def validate(
         if len(gt) == 0:
             continue
         ex = validation_example(o.mesh, o.id, clouds, kappa, seed)
-        poses = generate(model, ex.points, n, kappa, ex.to_cloud, derive_seed(seed, "val-sample", o.id), device)
+        poses = generate(
+            model, ex.points, n, kappa, ex.to_cloud, derive_seed(seed, "val-sample", o.id), device
+        )
         te, re = metrics.nearest_errors(poses, gt, symmetry)
         trans.append(float(np.mean(te)))
         rot.append(float(np.mean(re)))
         cov.append(float(metrics.coverage_matrix(poses, gt).any(0).mean()))
     if not trans:
         return {}
-    return finite_or_none({
-        "val_trans_err_m": float(np.mean(trans)),
-        "val_rot_err_rad": float(np.mean(rot)),
-        "val_coverage": float(np.mean(cov)),
-    })
+    return finite_or_none(
+        {
+            "val_trans_err_m": float(np.mean(trans)),
+            "val_rot_err_rad": float(np.mean(rot)),
+            "val_coverage": float(np.mean(cov)),
+        }
+    )
 
 
 def train_generator(
@@ -191,26 +217,43 @@ def train_generator(
     opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
     curve, val_rows = LossCurve(p.log_every, p.steps), []
     t_prep = time.perf_counter() - t0
-    bar = tqdm(range(p.steps), desc="train generator", disable=not (progress and d.main), unit="step")
+    bar = tqdm(
+        range(p.steps), desc="train generator", disable=not (progress and d.main), unit="step"
+    )
     for step in bar:
         lr = lr_at(step, p)
         for gparam in opt.param_groups:
             gparam["lr"] = lr
         items = [
-            draw_item(tobjs, clouds, kappa, p.grasps_per_object, model.num_steps,
-                      np.random.default_rng(derive_seed(p.seed, "step", step, "item", i)))
+            draw_item(
+                tobjs,
+                clouds,
+                kappa,
+                p.grasps_per_object,
+                model.num_steps,
+                np.random.default_rng(derive_seed(p.seed, "step", step, "item", i)),
+            )
             for i in d.items(p.batch_objects)
         ]
         pts, index, x0, t, noise = (a.to(d.device) for a in collate(items))
         model.train()
-        loss = net(pts, index, x0, t, noise)  # forward() is the loss; under DDP it all-reduces grads
+        loss = net(
+            pts, index, x0, t, noise
+        )  # forward() is the loss; under DDP it all-reduces grads
         optimizer_step(opt, loss, model.parameters(), p.grad_clip)
         row = curve.add(step, ddp.mean_across(float(loss.item()), d), lr)
         if row:
             bar.set_postfix(loss=f"{row['loss']:.4f}")
         if d.main and val and due(step, p.val_every, p.steps):
             model.eval()
-            val_rows.append({"step": step + 1, **validate(model, val, clouds, kappa, p.val_grasps, p.seed, d.device, gripper.symmetry)})
+            val_rows.append(
+                {
+                    "step": step + 1,
+                    **validate(
+                        model, val, clouds, kappa, p.val_grasps, p.seed, d.device, gripper.symmetry
+                    ),
+                }
+            )
     t_train = time.perf_counter() - t0 - t_prep
     result = {
         "final_loss": curve.rows[-1]["loss"],
@@ -218,13 +261,20 @@ def train_generator(
         "n_val_objects": len(val),
         **{k: v for k, v in (val_rows[-1] if val_rows else {}).items() if k != "step"},
     }
-    info = CheckpointInfo(kappa, clouds.num_points, gripper.name, to_dict(clouds),
-                          {k: v for k, v in to_dict(p).items() if k != "model"}, val_objects=tuple(o.id for o in val))
+    info = CheckpointInfo(
+        kappa,
+        clouds.num_points,
+        gripper.name,
+        to_dict(clouds),
+        {k: v for k, v in to_dict(p).items() if k != "model"},
+        val_objects=tuple(o.id for o in val),
+    )
     if not finish(d, out_dir, "generator", model, p.model, info, plots_dir, curve.rows, val_rows):
         return {}, {}  # only rank 0 reports
     timings = {
-        "seconds_prepare": round(t_prep, 2), "seconds_train": round(t_train, 2),
-        "steps_per_second": round(p.steps / t_train, 3) if t_train else None, "processes": d.world,
+        "seconds_prepare": round(t_prep, 2),
+        "seconds_train": round(t_train, 2),
+        "steps_per_second": round(p.steps / t_train, 3) if t_train else None,
+        "processes": d.world,
     }
     return result, timings
-

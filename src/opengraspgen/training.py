@@ -50,17 +50,22 @@ class LossCurve:
         self._running.append(loss)
         if not due(step, self.every, self.steps):
             return None
-        self.rows.append({"step": step + 1, "loss": round(float(np.mean(self._running)), 6),
-                          "lr": round(lr, 8)})
+        self.rows.append(
+            {"step": step + 1, "loss": round(float(np.mean(self._running)), 6), "lr": round(lr, 8)}
+        )
         self._running = []
         return self.rows[-1]
 
 
-def finish(d, out_dir, kind: str, model, model_config, info: CheckpointInfo, plots_dir, loss_rows, val_rows) -> bool:
+def finish(
+    d, out_dir, kind: str, model, model_config, info: CheckpointInfo, plots_dir, loss_rows, val_rows
+) -> bool:
     """End of a training stage: rank 0 writes the checkpoint and the curves; every rank waits and
     leaves the process group. Returns whether this rank reports (rank 0)."""
     if d.main:
-        info = dataclasses.replace(info, libraries=library_versions(MODEL_LIBRARIES))  # what trained these weights
+        info = dataclasses.replace(
+            info, libraries=library_versions(MODEL_LIBRARIES)
+        )  # what trained these weights
         save_checkpoint(out_dir, kind, model, model_config, info)
         write_csv(plots_dir / "loss.csv", loss_rows)
         write_csv(plots_dir / "val.csv", val_rows)

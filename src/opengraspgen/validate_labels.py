@@ -39,7 +39,12 @@ from opengraspgen.outcomes import OUTCOME_NAMES
 from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, TrialBatch, sim_params_hash
 
 # Initial-clearance buckets of the report, mm: [lo, hi)
-CLEARANCE_BINS_MM = (("<2", -np.inf, 2.0), ("2-5", 2.0, 5.0), ("5-10", 5.0, 10.0), (">=10", 10.0, np.inf))
+CLEARANCE_BINS_MM = (
+    ("<2", -np.inf, 2.0),
+    ("2-5", 2.0, 5.0),
+    ("5-10", 5.0, 10.0),
+    (">=10", 10.0, np.inf),
+)
 
 
 def cohen_kappa(reference: np.ndarray, predicted: np.ndarray) -> float:
@@ -51,7 +56,7 @@ def cohen_kappa(reference: np.ndarray, predicted: np.ndarray) -> float:
 
 
 def _rates(y: np.ndarray, p: np.ndarray) -> dict:
-    n = int(len(y))
+    n = len(y)
     if n == 0:
         return {"n": 0, "accuracy": None, "success_rate": None, "reference_success_rate": None}
     return {
@@ -71,14 +76,27 @@ def _closing_rotation(reference: np.ndarray, ours: np.ndarray) -> dict:
     this distribution is evidence of the right closing mechanism, beyond matching labels. Our
     trials that stopped before closing ended (initial collision, unstable) have NaN and are left out."""
     ok = np.isfinite(ours)
-    q = lambda v: [round(float(x), 6) for x in np.quantile(v, CLOSING_QUANTILES)] if len(v) else None  # noqa: E731
-    return {"quantiles": list(CLOSING_QUANTILES), "sim": q(ours[ok]), "reference": q(reference[ok]),
-            "share_above_0.16_sim": round(float(np.mean(ours[ok] > 0.16)), 6) if ok.any() else None,
-            "share_above_0.16_reference": round(float(np.mean(reference[ok] > 0.16)), 6) if ok.any() else None}
+    q = lambda v: (
+        [round(float(x), 6) for x in np.quantile(v, CLOSING_QUANTILES)] if len(v) else None
+    )
+    return {
+        "quantiles": list(CLOSING_QUANTILES),
+        "sim": q(ours[ok]),
+        "reference": q(reference[ok]),
+        "share_above_0.16_sim": round(float(np.mean(ours[ok] > 0.16)), 6) if ok.any() else None,
+        "share_above_0.16_reference": round(float(np.mean(reference[ok] > 0.16)), 6)
+        if ok.any()
+        else None,
+    }
 
 
-def agreement_report(reference: np.ndarray, batch: TrialBatch, clearance: np.ndarray, simhash: str,
-                     reference_closing_angular: np.ndarray | None = None) -> dict:
+def agreement_report(
+    reference: np.ndarray,
+    batch: TrialBatch,
+    clearance: np.ndarray,
+    simhash: str,
+    reference_closing_angular: np.ndarray | None = None,
+) -> dict:
     """The report dict (without file metadata) from reference labels, our trials and clearances (m);
     with the reference's closing rotations (rad) it also compares the closing motion."""
     y, p = np.asarray(reference, bool), batch.label
@@ -86,16 +104,24 @@ def agreement_report(reference: np.ndarray, batch: TrialBatch, clearance: np.nda
     report["cohen_kappa"] = round(cohen_kappa(y, p), 6)
     report["success_rate_difference"] = round(float(p.mean() - y.mean()), 6)
     mm = np.asarray(clearance) * 1000.0
-    report["by_clearance_mm"] = {name: _rates(y[(mm >= lo) & (mm < hi)], p[(mm >= lo) & (mm < hi)])
-                                 for name, lo, hi in CLEARANCE_BINS_MM}
-    report["outcomes"] = {name: int(np.sum(batch.outcome == code)) for code, name in OUTCOME_NAMES.items()}
+    report["by_clearance_mm"] = {
+        name: _rates(y[(mm >= lo) & (mm < hi)], p[(mm >= lo) & (mm < hi)])
+        for name, lo, hi in CLEARANCE_BINS_MM
+    }
+    report["outcomes"] = {
+        name: int(np.sum(batch.outcome == code)) for code, name in OUTCOME_NAMES.items()
+    }
     report["confusion"] = {
         "reference_held": {"sim_held": int(np.sum(y & p)), "sim_not_held": int(np.sum(y & ~p))},
-        "reference_not_held": {"sim_held": int(np.sum(~y & p)), "sim_not_held": int(np.sum(~y & ~p))},
+        "reference_not_held": {
+            "sim_held": int(np.sum(~y & p)),
+            "sim_not_held": int(np.sum(~y & ~p)),
+        },
     }
     if reference_closing_angular is not None:
-        report["closing_rotation_rad"] = _closing_rotation(np.asarray(reference_closing_angular, float),
-                                                          np.asarray(batch.closing_angular, float))
+        report["closing_rotation_rad"] = _closing_rotation(
+            np.asarray(reference_closing_angular, float), np.asarray(batch.closing_angular, float)
+        )
     report["sim_params_hash"] = simhash
     return report
 
@@ -114,8 +140,9 @@ class LoadedObject:
         return out
 
 
-def load_acronym_object(grasps: AcronymGrasps, mesh_root: Path, decompose: DecomposeParams,
-                        parts_cache: Path | None) -> LoadedObject:
+def load_acronym_object(
+    grasps: AcronymGrasps, mesh_root: Path, decompose: DecomposeParams, parts_cache: Path | None
+) -> LoadedObject:
     """Mesh (scaled), mass properties at the file's density, and convex parts (cached if asked)."""
     path = resolve_mesh(grasps.object_file, mesh_root)
     mesh = trimesh.load(path, force="mesh")
@@ -124,23 +151,37 @@ def load_acronym_object(grasps: AcronymGrasps, mesh_root: Path, decompose: Decom
     mesh.apply_scale(grasps.scale)
     if not mesh.is_watertight:
         raise AcronymError(f"{path}: mesh is not watertight, mass properties would be wrong")
-    mesh, origin = recentre(mesh)  # as the objects stage does: MuJoCo is precise near the origin only
+    mesh, origin = recentre(
+        mesh
+    )  # as the objects stage does: MuJoCo is precise near the origin only
     origin = np.asarray(origin)
     mesh.density = grasps.density
     parts = _parts(mesh, path, grasps.scale, decompose, parts_cache)
-    obj = SimObject(Path(path).stem, parts, float(mesh.mass), np.asarray(mesh.center_mass), np.asarray(mesh.moment_inertia))
+    obj = SimObject(
+        Path(path).stem,
+        parts,
+        float(mesh.mass),
+        np.asarray(mesh.center_mass),
+        np.asarray(mesh.moment_inertia),
+    )
     check = {
         "mass": round(float(mesh.mass), 9),
         "reference_mass": round(grasps.mass, 9),
         "mass_relative_error": round(abs(mesh.mass - grasps.mass) / grasps.mass, 6),
         "com_error_m": round(float(np.linalg.norm(mesh.center_mass + origin - grasps.com)), 9),
-        "inertia_relative_error": round(float(np.abs(mesh.moment_inertia - grasps.inertia).max()
-                                              / np.abs(grasps.inertia).max()), 6),
+        "inertia_relative_error": round(
+            float(
+                np.abs(mesh.moment_inertia - grasps.inertia).max() / np.abs(grasps.inertia).max()
+            ),
+            6,
+        ),
     }
     return LoadedObject(mesh, obj, check, origin)
 
 
-def _parts(mesh: trimesh.Trimesh, path: Path, scale: float, params: DecomposeParams, cache: Path | None) -> list:
+def _parts(
+    mesh: trimesh.Trimesh, path: Path, scale: float, params: DecomposeParams, cache: Path | None
+) -> list:
     if cache is None:
         return decompose_mesh(mesh, params).parts
     key = cache_key(file_sha256(path, 64), params) + f"-s{scale:.12g}-recentred"
@@ -158,7 +199,9 @@ def _run_chunk(args: tuple[GripperDescription, SimParams, SimObject, np.ndarray]
     return ShakeSimulator(gripper, params, obj).run(poses)
 
 
-def simulate(gripper: GripperDescription, params: SimParams, obj: SimObject, poses: np.ndarray, workers: int) -> TrialBatch:
+def simulate(
+    gripper: GripperDescription, params: SimParams, obj: SimObject, poses: np.ndarray, workers: int
+) -> TrialBatch:
     """Run the trials, split into contiguous chunks over `workers` processes (same result for any
     worker count: each trial starts from a reset state)."""
     if workers <= 1 or len(poses) < 2:
@@ -166,7 +209,9 @@ def simulate(gripper: GripperDescription, params: SimParams, obj: SimObject, pos
     chunks = np.array_split(poses, workers)
     with ProcessPoolExecutor(workers) as ex:
         parts = list(ex.map(_run_chunk, [(gripper, params, obj, c) for c in chunks]))
-    return TrialBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in TrialBatch.__dataclass_fields__))
+    return TrialBatch(
+        *(np.concatenate([getattr(b, f) for b in parts]) for f in TrialBatch.__dataclass_fields__)
+    )
 
 
 def jitter_poses(poses: np.ndarray, mm: float, deg: float, seed: int) -> np.ndarray:
@@ -181,14 +226,22 @@ def jitter_poses(poses: np.ndarray, mm: float, deg: float, seed: int) -> np.ndar
     return poses @ se3.make_pose(se3.so3_exp(w * np.deg2rad(deg)), u * mm / 1000.0)
 
 
-def jitter_report(reference: np.ndarray, base: TrialBatch, moved: TrialBatch, mm: float, deg: float, seed: int) -> dict:
+def jitter_report(
+    reference: np.ndarray, base: TrialBatch, moved: TrialBatch, mm: float, deg: float, seed: int
+) -> dict:
     """Repeatability of our labels under a small pose change, and the moved grasps' agreement."""
     y = np.asarray(reference, bool)
     a, b = base.label, moved.label
-    return {"translation_mm": mm, "rotation_deg": deg, "seed": seed,
-            "self_agreement": round(float(np.mean(a == b)), 6), "self_kappa": round(cohen_kappa(a, b), 6),
-            "accuracy": round(float(np.mean(y == b)), 6), "cohen_kappa": round(cohen_kappa(y, b), 6),
-            "success_rate": round(float(b.mean()), 6)}
+    return {
+        "translation_mm": mm,
+        "rotation_deg": deg,
+        "seed": seed,
+        "self_agreement": round(float(np.mean(a == b)), 6),
+        "self_kappa": round(cohen_kappa(a, b), 6),
+        "accuracy": round(float(np.mean(y == b)), 6),
+        "cohen_kappa": round(cohen_kappa(y, b), 6),
+        "success_rate": round(float(b.mean()), 6),
+    }
 
 
 def subset(n_total: int, limit: int | None, seed: int) -> np.ndarray:
@@ -205,16 +258,26 @@ def sim_with_overrides(params_path: Path, overrides: list[str]) -> SimParams:
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep:
-            raise ParamsError(f"--set {item!r}: expected key=value, e.g. --set finger_force_limit=20")
+            raise ParamsError(
+                f"--set {item!r}: expected key=value, e.g. --set finger_force_limit=20"
+            )
         if key not in raw:
             raise ParamsError(f"--set {key}: unknown sim key (known: {sorted(raw)})")
         raw[key] = load_yaml(value)
     return from_dict(SimParams, raw, f"{params_path.name}: sim")
 
 
-def validate(h5: Path, meshes: Path, params_path: Path, limit: int | None = None, subset_seed: int = 0,
-             workers: int = 1, parts_cache: Path | None = None, overrides: list[str] | None = None,
-             jitter: tuple[float, float] | None = None) -> dict:
+def validate(
+    h5: Path,
+    meshes: Path,
+    params_path: Path,
+    limit: int | None = None,
+    subset_seed: int = 0,
+    workers: int = 1,
+    parts_cache: Path | None = None,
+    overrides: list[str] | None = None,
+    jitter: tuple[float, float] | None = None,
+) -> dict:
     """Label an ACRONYM file's reference grasps with our simulator; return the agreement report."""
     from opengraspgen.gripper_geometry import open_gripper_clearance
 
@@ -223,7 +286,9 @@ def validate(h5: Path, meshes: Path, params_path: Path, limit: int | None = None
     dec_p = load_section(params_path, "decompose", DecomposeParams)
     grasps = read_acronym(h5)
     if grasps.gripper != "panda" or gripper.name != "franka_panda":
-        raise AcronymError(f"{h5}: grasps are for gripper {grasps.gripper!r}; params use {gripper.name!r} (need panda/franka_panda)")
+        raise AcronymError(
+            f"{h5}: grasps are for gripper {grasps.gripper!r}; params use {gripper.name!r} (need panda/franka_panda)"
+        )
     obj = load_acronym_object(grasps, meshes, dec_p, parts_cache)
     idx = subset(len(grasps), limit, subset_seed)
     poses = obj.from_file_frame(grasps.transforms[idx])
@@ -231,16 +296,33 @@ def validate(h5: Path, meshes: Path, params_path: Path, limit: int | None = None
     batch = simulate(gripper, sim_p, obj.sim_object, poses, workers)
     wall = time.perf_counter() - t0
     # timing goes to stderr, never into the (deterministic) report
-    print(f"simulated {len(idx)} grasps in {wall:.1f} s ({int(batch.steps.sum())} steps, {workers} worker(s))", file=sys.stderr)
+    print(
+        f"simulated {len(idx)} grasps in {wall:.1f} s ({int(batch.steps.sum())} steps, {workers} worker(s))",
+        file=sys.stderr,
+    )
     clearance = open_gripper_clearance(obj.mesh, poses, gripper)
-    report = agreement_report(grasps.labels[idx], batch, clearance, sim_params_hash(gripper, sim_p),
-                              grasps.closing_angular[idx])
-    report["object"] = {"file": grasps.object_file, "scale": grasps.scale, "density": grasps.density,
-                        "n_parts": len(obj.sim_object.parts), **obj.mass_check}
+    report = agreement_report(
+        grasps.labels[idx],
+        batch,
+        clearance,
+        sim_params_hash(gripper, sim_p),
+        grasps.closing_angular[idx],
+    )
+    report["object"] = {
+        "file": grasps.object_file,
+        "scale": grasps.scale,
+        "density": grasps.density,
+        "n_parts": len(obj.sim_object.parts),
+        **obj.mass_check,
+    }
     report["subset"] = {"limit": limit, "seed": subset_seed, "n_total": len(grasps)}
     if jitter is not None:
-        moved = simulate(gripper, sim_p, obj.sim_object, jitter_poses(poses, *jitter, seed=subset_seed), workers)
-        report["jitter"] = jitter_report(grasps.labels[idx], batch, moved, *jitter, seed=subset_seed)
+        moved = simulate(
+            gripper, sim_p, obj.sim_object, jitter_poses(poses, *jitter, seed=subset_seed), workers
+        )
+        report["jitter"] = jitter_report(
+            grasps.labels[idx], batch, moved, *jitter, seed=subset_seed
+        )
     return report
 
 

@@ -2,7 +2,7 @@
 sampling, evaluation and inference.
 
 A `View` is one source of points for an object: the complete surface (a dense sample) or one
-partial single-view render (DESIGN §11). Rendering is the slow part (ray casting), so training
+partial single-view render (docs/design.md §11). Rendering is the slow part (ray casting), so training
 renders a few views per object once (`build_views`) and draws fresh examples from them every step
 (`make_example`: resample the points, add outliers, rotate cloud and grasps together about the
 cloud mean, centre, scale by kappa). Every draw takes an explicit `np.random.Generator`.
@@ -42,12 +42,16 @@ def partial_view(mesh: trimesh.Trimesh, params: pc.CloudParams, rng: np.random.G
     return View(v.points, v)
 
 
-def build_views(mesh: trimesh.Trimesh, params: pc.CloudParams, n_partial: int, seed: int) -> list[View]:
+def build_views(
+    mesh: trimesh.Trimesh, params: pc.CloudParams, n_partial: int, seed: int
+) -> list[View]:
     """[complete, partial_1 .. partial_n]; a partial view that sees too little is skipped."""
     views = [complete_view(mesh, params, np.random.default_rng(derive_seed(seed, "complete")))]
     for i in range(n_partial):
         try:
-            views.append(partial_view(mesh, params, np.random.default_rng(derive_seed(seed, "partial", i))))
+            views.append(
+                partial_view(mesh, params, np.random.default_rng(derive_seed(seed, "partial", i)))
+            )
         except pc.NotVisibleError:
             continue
     return views
@@ -87,9 +91,13 @@ def make_example(
     T = np.eye(4)
     if augment:
         if view.is_partial:
-            pts = pc.add_silhouette_outliers(pts, view.partial, params.outlier_fraction, params.outlier_max_offset, rng)
+            pts = pc.add_silhouette_outliers(
+                pts, view.partial, params.outlier_fraction, params.outlier_max_offset, rng
+            )
         else:
-            pts = pc.add_offset_outliers(pts, params.outlier_fraction, params.outlier_max_offset, rng)
+            pts = pc.add_offset_outliers(
+                pts, params.outlier_fraction, params.outlier_max_offset, rng
+            )
         pts, _, T = pc.random_rotation_about_mean(pts, np.zeros((0, 4, 4)), rng)
     pts, shift = pc.centre(pts)
     to_cloud = shift @ T
@@ -97,10 +105,18 @@ def make_example(
     return Example((pts * kappa).astype(np.float32), to_cloud, states)
 
 
-def validation_example(mesh: trimesh.Trimesh, object_id: str, params: pc.CloudParams, kappa: float, seed: int) -> Example:
+def validation_example(
+    mesh: trimesh.Trimesh, object_id: str, params: pc.CloudParams, kappa: float, seed: int
+) -> Example:
     """The fixed, unaugmented complete-cloud input of a validation object."""
     view = build_views(mesh, params, 0, derive_seed(seed, "val-view", object_id))[0]
-    return make_example(view, params, kappa, np.random.default_rng(derive_seed(seed, "val", object_id)), augment=False)
+    return make_example(
+        view,
+        params,
+        kappa,
+        np.random.default_rng(derive_seed(seed, "val", object_id)),
+        augment=False,
+    )
 
 
 def cloud_example(points: np.ndarray, kappa: float) -> Example:
@@ -113,4 +129,3 @@ def from_cloud(to_cloud: np.ndarray, poses_cloud: np.ndarray) -> np.ndarray:
     """Poses in the cloud frame (G, 4, 4) -> the original (mesh / input) frame."""
     inv = np.linalg.inv(to_cloud)
     return inv[None] @ poses_cloud
-

@@ -35,8 +35,13 @@ def encode(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         if obj.dtype.kind not in NUMERIC_KINDS:
             raise TypeError(f"cannot send a {obj.dtype} array: numeric dtypes only")
-        return {b"nd": True, b"type": obj.dtype.str, b"kind": b"", b"shape": list(obj.shape),
-                b"data": obj.tobytes(order="C")}
+        return {
+            b"nd": True,
+            b"type": obj.dtype.str,
+            b"kind": b"",
+            b"shape": list(obj.shape),
+            b"data": obj.tobytes(order="C"),
+        }
     if isinstance(obj, np.generic) and obj.dtype.kind in NUMERIC_KINDS:
         return {b"nd": False, b"type": obj.dtype.str, b"data": obj.tobytes()}
     raise TypeError(f"cannot serialize {type(obj).__name__}")
@@ -86,7 +91,9 @@ def decode(m: dict) -> Any:
         return np.frombuffer(data, dtype=dt)[0]
     kind = _field(m, "kind")
     if kind not in (b"", ""):
-        raise WireError(f"array kind {kind!r} refused: only plain numeric arrays (kind b'') are accepted")
+        raise WireError(
+            f"array kind {kind!r} refused: only plain numeric arrays (kind b'') are accepted"
+        )
     shape = _field(m, "shape")
     if not isinstance(shape, (list, tuple)) or not all(type(d) is int and d >= 0 for d in shape):
         raise WireError(f"array shape must be a list of non-negative ints, got {shape!r}")
@@ -94,7 +101,9 @@ def decode(m: dict) -> Any:
     for d in shape:
         n *= d
     if n * dt.itemsize != len(data):
-        raise WireError(f"array of shape {tuple(shape)} and type {dt.str} needs {n * dt.itemsize} bytes, got {len(data)}")
+        raise WireError(
+            f"array of shape {tuple(shape)} and type {dt.str} needs {n * dt.itemsize} bytes, got {len(data)}"
+        )
     return np.frombuffer(data, dtype=dt).reshape(shape)
 
 
@@ -110,6 +119,10 @@ def unpackb(raw: bytes | memoryview) -> Any:
         return msgpack.unpackb(raw, raw=False, object_hook=decode)
     except WireError:
         raise
-    except (ValueError, TypeError, msgpack.UnpackException) as e:  # ExtraData, FormatError, StackError, ...
+    except (
+        ValueError,
+        TypeError,
+        msgpack.UnpackException,
+    ) as e:  # ExtraData, FormatError, StackError, ...
         detail = f": {e}" if str(e) else ""
         raise WireError(f"not a msgpack message ({type(e).__name__}{detail})") from None

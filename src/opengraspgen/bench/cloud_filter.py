@@ -55,14 +55,24 @@ def _row(keep: np.ndarray, success: np.ndarray, collision: np.ndarray) -> dict:
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    shards: Annotated[Path, typer.Option(help="Simulated shards of generated grasps.")] = Path("data/resimulate/shards"),
-    split: Annotated[str, typer.Option(help="Object split those shards are of: train | test.")] = "train",
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path("data/objects"),
-    offline: Annotated[Path, typer.Option(help="Offline label shards (to load the objects).")] = Path("data/label/shards"),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint (its kappa made the clouds).")] = Path(
-        "data/train_generator"
+    shards: Annotated[Path, typer.Option(help="Simulated shards of generated grasps.")] = Path(
+        "data/resimulate/shards"
     ),
-    out: Annotated[Path, typer.Option(help="Report JSON.")] = Path("reports/bench/cloud_filter.json"),
+    split: Annotated[
+        str, typer.Option(help="Object split those shards are of: train | test.")
+    ] = "train",
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
+        "data/objects"
+    ),
+    offline: Annotated[
+        Path, typer.Option(help="Offline label shards (to load the objects).")
+    ] = Path("data/label/shards"),
+    generator: Annotated[
+        Path, typer.Option(help="Generator checkpoint (its kappa made the clouds).")
+    ] = Path("data/train_generator"),
+    out: Annotated[Path, typer.Option(help="Report JSON.")] = Path(
+        "reports/bench/cloud_filter.json"
+    ),
 ) -> None:
     """Sweep the cloud filter's settings over simulated generator grasps."""
     with user_errors():
@@ -84,12 +94,16 @@ def main(
             poses = poses_of(table)
             seed = derive_seed(int(meta.get("seed", 0)), oid)
             for kind, rows in cloud_layout(meta):
-                ex = object_cloud(objs[oid].mesh, kind, clouds, kappa, derive_seed(seed, "cloud", kind))
+                ex = object_cloud(
+                    objs[oid].mesh, kind, clouds, kappa, derive_seed(seed, "cloud", kind)
+                )
                 pts = cloud_points(ex, kappa)
                 for m in margins:
                     inside[m].append(points_in_boxes(pts, poses[rows], boxes, m))
                 between.append(points_in_boxes(pts, poses[rows], (gripper.closing_region(),)))
-                success.append(table.column("label").to_numpy(zero_copy_only=False)[rows].astype(bool))
+                success.append(
+                    table.column("label").to_numpy(zero_copy_only=False)[rows].astype(bool)
+                )
                 outcome.append(table.column("outcome").to_numpy(zero_copy_only=False)[rows])
         ins = {m: np.concatenate(v) for m, v in inside.items()}
         bet, succ, oc = np.concatenate(between), np.concatenate(success), np.concatenate(outcome)
@@ -101,22 +115,34 @@ def main(
             return keep_mask(ins[c.margin], between_counts, c)
 
         sweep = [
-            {"margin": m, "max_points_inside": k, "min_points_between": b,
-             **_row(keep_of(CloudFilterParams(m, k, b)), succ, coll)}
+            {
+                "margin": m,
+                "max_points_inside": k,
+                "min_points_between": b,
+                **_row(keep_of(CloudFilterParams(m, k, b)), succ, coll),
+            }
             for m, k, b in itertools.product(MARGINS, MAX_INSIDE, MIN_BETWEEN)
         ]
         report = {
-            "shards": str(shards), "split": split, "n_grasps": len(succ), "n_objects": len(paths),
+            "shards": str(shards),
+            "split": split,
+            "n_grasps": len(succ),
+            "n_objects": len(paths),
             "success_rate": round(float(succ.mean()), 4),
-            "outcomes": {o.name.lower(): round(float((oc == int(o)).mean()), 4) for o in Outcome
-                         if (oc == int(o)).any()},
+            "outcomes": {
+                o.name.lower(): round(float((oc == int(o)).mean()), 4)
+                for o in Outcome
+                if (oc == int(o)).any()
+            },
             "params": {**to_dict(chosen), **_row(keep_of(chosen), succ, coll)},
             "sweep": sweep,
         }
         write_json(out, report)
-    typer.echo(f"cloud filter on {report['n_grasps']} {split} grasps: success {report['success_rate']} -> "
-               f"{report['params']['precision_kept']} among the {report['params']['kept']} kept "
-               f"({report['params']['successes_dropped']} of the successes dropped) -> {out}")
+    typer.echo(
+        f"cloud filter on {report['n_grasps']} {split} grasps: success {report['success_rate']} -> "
+        f"{report['params']['precision_kept']} among the {report['params']['kept']} kept "
+        f"({report['params']['successes_dropped']} of the successes dropped) -> {out}"
+    )
 
 
 if __name__ == "__main__":

@@ -29,25 +29,30 @@ import trimesh
 import typer
 
 from opengraspgen.config import load_section, to_dict
-from opengraspgen.predictor import GraspPredictor
 from opengraspgen.io import write_json
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.pointcloud import complete_cloud
+from opengraspgen.predictor import GraspPredictor
 from opengraspgen.train_discriminator import TrainDiscriminatorParams
 from opengraspgen.train_generator import TrainGeneratorParams
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
 
-def predictor(params: Path, gen_dir: Path, disc_dir: Path, device: str) -> tuple[GraspPredictor, str]:
+def predictor(
+    params: Path, gen_dir: Path, disc_dir: Path, device: str
+) -> tuple[GraspPredictor, str]:
     if (gen_dir / "weights.pt").is_file() and (disc_dir / "weights.pt").is_file():
         return GraspPredictor.load(gen_dir, disc_dir, device), "trained"
     tg = load_section(params, "train_generator", TrainGeneratorParams)
     td = load_section(params, "train_discriminator", TrainDiscriminatorParams)
     torch.manual_seed(0)
     g = GraspGenerator(tg.model)
-    d = GraspDiscriminator(DiscriminatorConfig(tg.model.encoder, td.hidden, td.n_res_blocks, td.fourier_bands), encoder=g.encoder)
+    d = GraspDiscriminator(
+        DiscriminatorConfig(tg.model.encoder, td.hidden, td.n_res_blocks, td.fourier_bands),
+        encoder=g.encoder,
+    )
     info = {"kappa": 4.0, "num_points": 2048, "gripper": "franka_panda"}
     return GraspPredictor(g.to(device), info, d.to(device), info, device), "untrained (random init)"
 
@@ -57,7 +62,9 @@ def test_cloud(n: int) -> np.ndarray:
     return complete_cloud(mesh, n, np.random.default_rng(0))
 
 
-def latency(pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int, device: str) -> list[float]:
+def latency(
+    pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int, device: str
+) -> list[float]:
     out = []
     for i in range(repeats + 3):
         if device == "cuda":
@@ -90,16 +97,32 @@ def memory(params: Path, gen_dir: Path, disc_dir: Path, grasps: int, points: int
 
 def measure_memory(params: Path, gen_dir: Path, disc_dir: Path, grasps: int, points: int) -> float:
     r = subprocess.run(
-        [sys.executable, "-m", "opengraspgen.bench.infer", "memory", str(params), str(gen_dir), str(disc_dir),
-         str(grasps), str(points)], capture_output=True, text=True, check=True,
+        [
+            sys.executable,
+            "-m",
+            "opengraspgen.bench.infer",
+            "memory",
+            str(params),
+            str(gen_dir),
+            str(disc_dir),
+            str(grasps),
+            str(points),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
     )
     return round(json.loads(r.stdout.strip().splitlines()[-1])["peak_mb"], 2)
 
 
 @app.command("run")
 def main(
-    params: Annotated[Path, typer.Option(help="params.yaml (architecture if no checkpoint).")] = Path("params.yaml"),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path("data/train_generator"),
+    params: Annotated[
+        Path, typer.Option(help="params.yaml (architecture if no checkpoint).")
+    ] = Path("params.yaml"),
+    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
+        "data/train_generator"
+    ),
     discriminator: Annotated[Path, typer.Option(help="Discriminator checkpoint.")] = Path(
         "data/train_discriminator/on_generator"
     ),
@@ -115,18 +138,34 @@ def main(
     result = {
         "infer_ms_median": round(statistics.median(ms), 2),
         "infer_ms_p90": round(float(np.percentile(ms, 90)), 2),
-        "points": 2048, "grasps": 200, "diffusion_steps": pred.generator.num_steps, "repeats": repeats,
-        "weights": weights, "encoder": pred.generator.cfg.encoder.kind,
+        "points": 2048,
+        "grasps": 200,
+        "diffusion_steps": pred.generator.num_steps,
+        "repeats": repeats,
+        "weights": weights,
+        "encoder": pred.generator.cfg.encoder.kind,
         "device": device if device == "cpu" else torch.cuda.get_device_name(0),
-        "torch_threads": torch.get_num_threads(), "cpu": platform.processor() or platform.machine(),
+        "torch_threads": torch.get_num_threads(),
+        "cpu": platform.processor() or platform.machine(),
         "shared_encoder_pass": pred.shared_encoder,
     }
     if device == "cpu":
-        mem = [{"grasps": g, "points": n, "peak_mb": measure_memory(params, generator, discriminator, g, n)}
-               for g, n in ((500, 2048), (2000, 2048), (8000, 2048), (2000, 4096))]
-        result["disc_peak_mb_2000"] = next(m["peak_mb"] for m in mem if m["grasps"] == 2000 and m["points"] == 2048)
+        mem = [
+            {
+                "grasps": g,
+                "points": n,
+                "peak_mb": measure_memory(params, generator, discriminator, g, n),
+            }
+            for g, n in ((500, 2048), (2000, 2048), (8000, 2048), (2000, 4096))
+        ]
+        result["disc_peak_mb_2000"] = next(
+            m["peak_mb"] for m in mem if m["grasps"] == 2000 and m["points"] == 2048
+        )
         result["disc_memory"] = mem
-    result["model"] = {"generator": to_dict(pred.generator.cfg)["hidden"], "encoder": pred.generator.cfg.encoder.kind}
+    result["model"] = {
+        "generator": to_dict(pred.generator.cfg)["hidden"],
+        "encoder": pred.generator.cfg.encoder.kind,
+    }
     write_json(out, result)
     typer.echo(json.dumps({k: v for k, v in result.items() if k != "disc_memory"}, indent=1))
 

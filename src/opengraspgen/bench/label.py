@@ -60,21 +60,34 @@ def _per_object_rate(mesh, parts, rec, gripper, sampler, sim, seed):
 
 
 @app.command()
-def _single_core(recs, objects: Path, parts: Path, gripper, sampler, sim, repeats: int) -> tuple[list, list]:
+def _single_core(
+    recs, objects: Path, parts: Path, gripper, sampler, sim, repeats: int
+) -> tuple[list, list]:
     """Per object: sample + simulate in this process, `repeats` identical passes; the fastest and
     the first pass's rate."""
     per_object, first_pass = [], []
     for rec in recs:
         mesh, p = load_object_mesh(objects, rec), load_parts(parts, rec.id)
-        passes = [_per_object_rate(mesh, p, rec, gripper, sampler, sim, derive_seed(0, rec.id)) for _ in range(repeats)]
+        passes = [
+            _per_object_rate(mesh, p, rec, gripper, sampler, sim, derive_seed(0, rec.id))
+            for _ in range(repeats)
+        ]
         first_pass.append(passes[0]["grasps_per_second"])
-        best = max(passes, key=lambda r: r["grasps_per_second"])  # identical work; the fastest is the least disturbed
-        per_object.append({**best, "passes_grasps_per_second": [r["grasps_per_second"] for r in passes]})
-        typer.echo(f"  {rec.id}: {best['grasps_per_second']} grasps/s (passes {per_object[-1]['passes_grasps_per_second']})")
+        best = max(
+            passes, key=lambda r: r["grasps_per_second"]
+        )  # identical work; the fastest is the least disturbed
+        per_object.append(
+            {**best, "passes_grasps_per_second": [r["grasps_per_second"] for r in passes]}
+        )
+        typer.echo(
+            f"  {rec.id}: {best['grasps_per_second']} grasps/s (passes {per_object[-1]['passes_grasps_per_second']})"
+        )
     return per_object, first_pass
 
 
-def _parallel_walls(recs, objects: Path, parts: Path, gripper, sampler, sim, repeats: int) -> dict[int, float]:
+def _parallel_walls(
+    recs, objects: Path, parts: Path, gripper, sampler, sim, repeats: int
+) -> dict[int, float]:
     """Wall seconds of the same label tasks through the real executor with 1 and 2 processes."""
     tmp = Path(tempfile.mkdtemp(prefix="bench-label-"))
     meta = ShardMeta(gripper.name, sim_params_hash(gripper, sim))
@@ -82,13 +95,24 @@ def _parallel_walls(recs, objects: Path, parts: Path, gripper, sampler, sim, rep
     try:
         for workers in (1, 2):
             tasks = [
-                LabelTask(r, str(objects), str(parts), str(tmp / f"{workers}-{r.id}.parquet"), gripper, sampler, sim,
-                          derive_seed(0, r.id), meta)
+                LabelTask(
+                    r,
+                    str(objects),
+                    str(parts),
+                    str(tmp / f"{workers}-{r.id}.parquet"),
+                    gripper,
+                    sampler,
+                    sim,
+                    derive_seed(0, r.id),
+                    meta,
+                )
                 for r in recs
             ]
             for _ in range(repeats):
                 t0 = time.perf_counter()
-                for _ in run_tasks(label_object, tasks, "local", workers, f"{workers} proc", progress=False):
+                for _ in run_tasks(
+                    label_object, tasks, "local", workers, f"{workers} proc", progress=False
+                ):
                     pass
                 walls[workers] = min(walls.get(workers, np.inf), time.perf_counter() - t0)
     finally:
@@ -101,8 +125,15 @@ def _coacd_times(recs, objects: Path, dec: DecomposeParams) -> list[dict]:
     coacd = []
     for rec in recs:
         d = decompose_mesh(load_object_mesh(objects, rec), dec)
-        coacd.append({"id": rec.id, "seconds": round(d.seconds, 2), "method": d.method, "n_parts": len(d.parts),
-                      "hull_volume_ratio": round(d.hull_volume_ratio, 3)})
+        coacd.append(
+            {
+                "id": rec.id,
+                "seconds": round(d.seconds, 2),
+                "method": d.method,
+                "n_parts": len(d.parts),
+                "hull_volume_ratio": round(d.hull_volume_ratio, 3),
+            }
+        )
     return coacd
 
 
@@ -110,13 +141,24 @@ def main(
     params: Annotated[Path, typer.Option(help="params.yaml")] = Path("params.yaml"),
     objects: Annotated[Path, typer.Option(help="objects stage output")] = Path("data/objects"),
     parts: Annotated[Path, typer.Option(help="decompose stage output")] = Path("data/decompose"),
-    out: Annotated[Path, typer.Option(help="JSON report to write")] = Path("reports/bench/label.json"),
+    out: Annotated[Path, typer.Option(help="JSON report to write")] = Path(
+        "reports/bench/label.json"
+    ),
     grasps: Annotated[int, typer.Option(help="candidates per object")] = 300,
-    max_objects: Annotated[int, typer.Option(help="YCB objects to time (0 = all default ones)")] = 0,
+    max_objects: Annotated[
+        int, typer.Option(help="YCB objects to time (0 = all default ones)")
+    ] = 0,
     parallel_objects: Annotated[int, typer.Option(help="objects in the 1-vs-2-process run")] = 8,
-    coacd_objects: Annotated[int, typer.Option(help="YCB meshes decomposed fresh for timing (0 = all timed objects)")] = 0,
-    repeats: Annotated[int, typer.Option(help="timed passes per measurement; the fastest counts (a shared VM's "
-                                               "neighbours only ever slow a pass down)")] = 2,
+    coacd_objects: Annotated[
+        int, typer.Option(help="YCB meshes decomposed fresh for timing (0 = all timed objects)")
+    ] = 0,
+    repeats: Annotated[
+        int,
+        typer.Option(
+            help="timed passes per measurement; the fastest counts (a shared VM's "
+            "neighbours only ever slow a pass down)"
+        ),
+    ] = 2,
 ) -> None:
     """Measure labelling throughput and CoACD time; write reports/bench/label.json."""
     gripper = load_section(params, "gripper", GripperParams).load()
@@ -125,7 +167,9 @@ def main(
     dec = load_section(params, "decompose", DecomposeParams)
     recs = [r for r in read_manifest(objects) if r.ok and r.source == "ycb"]
     if not recs:
-        raise typer.BadParameter(f"{objects}: no YCB objects in the manifest (run `dvc repro decompose`)")
+        raise typer.BadParameter(
+            f"{objects}: no YCB objects in the manifest (run `dvc repro decompose`)"
+        )
     if max_objects:
         recs = recs[:max_objects]
 
@@ -138,17 +182,24 @@ def main(
         "grasps_per_second_per_core": round(statistics.median(rates), 2),
         "grasps_per_second_per_core_first_pass": round(statistics.median(first_pass), 2),
         "repeats": repeats,
-        "sim_grasps_per_second_per_core": round(statistics.median(o["sim_grasps_per_second"] for o in per_object), 2),
+        "sim_grasps_per_second_per_core": round(
+            statistics.median(o["sim_grasps_per_second"] for o in per_object), 2
+        ),
         "parallel_efficiency_2": round(walls[1] / (2 * walls[2]), 3),
         "parallel_wall_seconds": {str(k): round(v, 2) for k, v in walls.items()},
         "coacd_seconds_median": round(statistics.median(c["seconds"] for c in coacd), 2),
         "coacd_parts_median": statistics.median(c["n_parts"] for c in coacd),
-        "coacd_hull_volume_ratio_median": round(statistics.median(c["hull_volume_ratio"] for c in coacd), 3),
+        "coacd_hull_volume_ratio_median": round(
+            statistics.median(c["hull_volume_ratio"] for c in coacd), 3
+        ),
         "coacd": coacd,
         "per_object": per_object,
         "grasps_per_object": grasps,
-        "machine": {"cpu_count": __import__("os").cpu_count(), "python": platform.python_version(),
-                    "processor": platform.machine()},
+        "machine": {
+            "cpu_count": __import__("os").cpu_count(),
+            "python": platform.python_version(),
+            "processor": platform.machine(),
+        },
         "sim_params_hash": sim_params_hash(gripper, sim),
     }
     write_json(out, result)

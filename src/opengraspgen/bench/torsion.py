@@ -42,8 +42,13 @@ def _object(kind: str, density: float = 150.0) -> SimObject:
     else:
         m = trimesh.creation.box([0.05, 0.05, 0.05])
     m.density = density
-    return SimObject(kind, [(m.vertices, m.faces.astype(np.int32))], float(m.mass), m.center_mass,
-                     np.asarray(m.moment_inertia))
+    return SimObject(
+        kind,
+        [(m.vertices, m.faces.astype(np.int32))],
+        float(m.mass),
+        m.center_mass,
+        np.asarray(m.moment_inertia),
+    )
 
 
 def capacity(sim: ShakeSimulator) -> float:
@@ -52,7 +57,7 @@ def capacity(sim: ShakeSimulator) -> float:
     pose[:3, 3] = [0.0, 0.0, -sim.gripper.depth]  # object origin at the pad centre
     sim._reset(pose)
     sim._depenetrate()
-    out, step, _ = sim._close(0)
+    out, _, _ = sim._close(0)
     if out is not None:
         return 0.0
     d, m, ix = sim.data, sim.model, sim.ix
@@ -68,7 +73,9 @@ def capacity(sim: ShakeSimulator) -> float:
 
 
 def main(
-    params: Annotated[Path, typer.Option(help="params.yaml (gripper and sim sections)")] = Path("params.yaml"),
+    params: Annotated[Path, typer.Option(help="params.yaml (gripper and sim sections)")] = Path(
+        "params.yaml"
+    ),
     out: Annotated[Path, typer.Option(help="report JSON")] = Path("reports/bench/torsion.json"),
 ) -> None:
     """Torsional capacity of the simulated grasp with and without torsional friction."""
@@ -90,8 +97,10 @@ def main(
         "rows": rows,
     }
     write_json(out, report)
-    typer.echo(f"two rubber pads (a = {sim.contact_patch_radius * 1000:.1f} mm, {sim.finger_force_limit:.0f} N each): "
-               f"{hertz:.4f} N m; a 100 g object 5 cm off the grasp axis asks {0.1 * 9.81 * 0.05:.4f} N m -> {out}")
+    typer.echo(
+        f"two rubber pads (a = {sim.contact_patch_radius * 1000:.1f} mm, {sim.finger_force_limit:.0f} N each): "
+        f"{hertz:.4f} N m; a 100 g object 5 cm off the grasp axis asks {0.1 * 9.81 * 0.05:.4f} N m -> {out}"
+    )
 
 
 if __name__ == "__main__":

@@ -31,4 +31,12 @@ class GripperParams:
         return desc
 
 
-__all__ = ["BUILTIN", "Box", "GripperDescription", "GripperError", "GripperParams", "SuctionCup", "load_description"]
+__all__ = [
+    "BUILTIN",
+    "Box",
+    "GripperDescription",
+    "GripperError",
+    "GripperParams",
+    "SuctionCup",
+    "load_description",
+]

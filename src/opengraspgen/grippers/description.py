@@ -2,7 +2,7 @@
 
 The description carries what the sampler and the simulator need: opening, TCP depth, where the
 antipodal sampler places the contact midpoint, and the collision geometry as boxes in the gripper
-base frame (DESIGN.md §2, §6). The shake test's MuJoCo model is built from it in
+base frame (docs/design.md §2, §6). The shake test's MuJoCo model is built from it in
 `opengraspgen.sim.model`; an optional `mjcf:` block (kept in `extra`) names the user's own MJCF
 model instead, validated by `opengraspgen.grippers.user_mjcf` (docs/grippers.md).
 """
@@ -42,13 +42,15 @@ class Box:
     def half_size(self) -> np.ndarray:
         return (np.array(self.hi) - np.array(self.lo)) / 2
 
-    def mirrored_x(self, name: str) -> "Box":
-        return Box(name, (-self.hi[0], self.lo[1], self.lo[2]), (-self.lo[0], self.hi[1], self.hi[2]))
+    def mirrored_x(self, name: str) -> Box:
+        return Box(
+            name, (-self.hi[0], self.lo[1], self.lo[2]), (-self.lo[0], self.hi[1], self.hi[2])
+        )
 
 
 @dataclass(frozen=True)
 class SuctionCup:
-    """A suction cup for the analytic seal test (`opengraspgen.suction`, DESIGN.md §6).
+    """A suction cup for the analytic seal test (`opengraspgen.suction`, docs/design.md §6).
 
     The cup's lip is a ring of `radius` in the plane z = `depth` of the gripper base frame; the
     cup is a hollow cylinder (`wall` thick, `height` tall) on a shaft of `shaft_radius` that
@@ -63,7 +65,9 @@ class SuctionCup:
     ring_vertices: int  # vertices of the spring ring (Dex-Net 3.0: 15)
     spring_tolerance: float  # every spring within this fraction of its rest length (0.1 = +-10 %)
     contact_tolerance: float  # m, the lip may meet the surface this far before/after the pose
-    collision_tolerance: float  # m, surface this close in front of the lip is lip contact, not collision
+    collision_tolerance: (
+        float  # m, surface this close in front of the lip is lip contact, not collision
+    )
 
 
 @dataclass(frozen=True)
@@ -121,7 +125,9 @@ class GripperDescription:
         """(+x finger, -x finger) at the given total opening (default: fully open)."""
         shift = 0.0 if opening is None else (opening - self.max_opening) / 2
         f = self.finger
-        right = Box("finger_pos", (f.lo[0] + shift, f.lo[1], f.lo[2]), (f.hi[0] + shift, f.hi[1], f.hi[2]))
+        right = Box(
+            "finger_pos", (f.lo[0] + shift, f.lo[1], f.lo[2]), (f.hi[0] + shift, f.hi[1], f.hi[2])
+        )
         return right, right.mirrored_x("finger_neg")
 
     def open_collision_boxes(self) -> tuple[Box, ...]:
@@ -131,7 +137,9 @@ class GripperDescription:
     def closing_region(self) -> Box:
         """The volume swept between the open pads: it must contain part of the object."""
         f = self.finger
-        return Box("closing_region", (-f.lo[0], f.lo[1], self.pad_z[0]), (f.lo[0], f.hi[1], self.pad_z[1]))
+        return Box(
+            "closing_region", (-f.lo[0], f.lo[1], self.pad_z[0]), (f.lo[0], f.hi[1], self.pad_z[1])
+        )
 
 
 def _box(d: dict, where: str, name: str | None = None) -> Box:
@@ -147,8 +155,14 @@ def _box(d: dict, where: str, name: str | None = None) -> Box:
 
 _REQUIRED = ("name", "kind", "max_opening", "depth", "grasp_center")
 _PARALLEL_REQUIRED = ("finger_joint_z", "hand_mass", "finger_mass", "palm", "finger", "pad_z")
-_NUMBERS = {"max_opening": "m", "depth": "m", "finger_joint_z": "m", "hand_mass": "kg", "finger_mass": "kg",
-            "object_width": "m"}
+_NUMBERS = {
+    "max_opening": "m",
+    "depth": "m",
+    "finger_joint_z": "m",
+    "hand_mass": "kg",
+    "finger_mass": "kg",
+    "object_width": "m",
+}
 _VECTORS = {"grasp_center": 3, "pad_z": 2}
 
 
@@ -160,15 +174,21 @@ def _check_types(raw: dict, source: str) -> None:
     """Wrong value types as one GripperError naming the file and key (e.g. `max_opening: "7cm"`)."""
     for key, unit in _NUMBERS.items():
         if key in raw and not _is_number(raw[key]):
-            raise GripperError(f"{source}: {key}: expected a number in {unit} (no unit suffix), got {raw[key]!r}")
+            raise GripperError(
+                f"{source}: {key}: expected a number in {unit} (no unit suffix), got {raw[key]!r}"
+            )
     for key, n in _VECTORS.items():
         v = raw.get(key)
-        if key in raw and not (isinstance(v, list) and len(v) == n and all(_is_number(x) for x in v)):
+        if key in raw and not (
+            isinstance(v, list) and len(v) == n and all(_is_number(x) for x in v)
+        ):
             raise GripperError(f"{source}: {key}: expected a list of {n} numbers in m, got {v!r}")
     if "palm" in raw and not isinstance(raw["palm"], list):
         raise GripperError(f"{source}: palm: expected a list of boxes, got {raw['palm']!r}")
     if "finger" in raw and not isinstance(raw["finger"], dict):
-        raise GripperError(f"{source}: finger: expected a box mapping (x, y, z as [min, max]), got {raw['finger']!r}")
+        raise GripperError(
+            f"{source}: finger: expected a box mapping (x, y, z as [min, max]), got {raw['finger']!r}"
+        )
 
 
 def parse_description(raw: dict, source: str) -> GripperDescription:
@@ -182,7 +202,9 @@ def parse_description(raw: dict, source: str) -> GripperDescription:
         raise GripperError(f"{source}: missing key(s) {missing}")
     _check_types(raw, source)
     if raw["kind"] not in ("parallel_jaw", "suction"):
-        raise GripperError(f"{source}: kind must be 'parallel_jaw' or 'suction', got {raw['kind']!r}")
+        raise GripperError(
+            f"{source}: kind must be 'parallel_jaw' or 'suction', got {raw['kind']!r}"
+        )
     if not 0 < float(raw["max_opening"]) < 1.0:
         raise GripperError(f"{source}: max_opening {raw['max_opening']} m is not in (0, 1)")
     gc = tuple(float(v) for v in raw["grasp_center"])
@@ -197,8 +219,20 @@ def parse_description(raw: dict, source: str) -> GripperDescription:
         extra.pop("cup")
         dummy = Box("none", (0, 0, 0), (1e-6, 1e-6, 1e-6))
         return GripperDescription(
-            str(raw["name"]), "suction", float(raw["max_opening"]), float(raw["depth"]), gc, 0.0, 0.0, 0.0,
-            (), dummy, (0.0, 0.0), extra, source, cup,
+            str(raw["name"]),
+            "suction",
+            float(raw["max_opening"]),
+            float(raw["depth"]),
+            gc,
+            0.0,
+            0.0,
+            0.0,
+            (),
+            dummy,
+            (0.0, 0.0),
+            extra,
+            source,
+            cup,
         )
     palm = tuple(_box(b, f"{source}: palm[{i}]") for i, b in enumerate(raw["palm"]))
     finger = _box(raw["finger"], f"{source}: finger", "finger_pos")
@@ -241,7 +275,9 @@ def _numbers_block(raw: dict, key: str, cls: type, source: str, optional_fields:
     unknown = sorted(set(d) - set(names))
     missing = [] if optional_fields else sorted(set(names) - set(d))
     if unknown or missing:
-        raise GripperError(f"{source}: {key}: unknown key(s) {unknown}, missing key(s) {missing} (keys: {names})")
+        raise GripperError(
+            f"{source}: {key}: unknown key(s) {unknown}, missing key(s) {missing} (keys: {names})"
+        )
     for k, v in d.items():
         if not _is_number(v) or v <= 0:
             raise GripperError(f"{source}: {key}.{k}: expected a positive number, got {v!r}")
@@ -264,17 +300,27 @@ def _cup(raw: dict, source: str) -> SuctionCup:
     if not 0.001 <= cup.radius <= 0.1:
         raise GripperError(f"{source}: cup.radius {cup.radius} m is not in [0.001, 0.1]")
     if abs(2 * cup.radius - float(raw["max_opening"])) > 1e-6:
-        raise GripperError(f"{source}: max_opening must be the cup diameter 2 * cup.radius = {2 * cup.radius}")
+        raise GripperError(
+            f"{source}: max_opening must be the cup diameter 2 * cup.radius = {2 * cup.radius}"
+        )
     if not 0 < cup.height < float(raw["depth"]):
-        raise GripperError(f"{source}: cup.height {cup.height} m must be in (0, depth = {raw['depth']})")
+        raise GripperError(
+            f"{source}: cup.height {cup.height} m must be in (0, depth = {raw['depth']})"
+        )
     if not 0 < cup.shaft_radius <= cup.radius + cup.wall or cup.wall < 0:
-        raise GripperError(f"{source}: need 0 < cup.shaft_radius <= cup.radius + cup.wall and cup.wall >= 0")
+        raise GripperError(
+            f"{source}: need 0 < cup.shaft_radius <= cup.radius + cup.wall and cup.wall >= 0"
+        )
     if cup.ring_vertices < 3:
         raise GripperError(f"{source}: cup.ring_vertices must be >= 3, got {cup.ring_vertices}")
     if not 0 < cup.spring_tolerance < 1:
-        raise GripperError(f"{source}: cup.spring_tolerance must be a fraction in (0, 1), got {cup.spring_tolerance}")
+        raise GripperError(
+            f"{source}: cup.spring_tolerance must be a fraction in (0, 1), got {cup.spring_tolerance}"
+        )
     if cup.contact_tolerance < 0 or cup.collision_tolerance < 0:
-        raise GripperError(f"{source}: cup.contact_tolerance and cup.collision_tolerance must be >= 0")
+        raise GripperError(
+            f"{source}: cup.contact_tolerance and cup.collision_tolerance must be >= 0"
+        )
     return cup
 
 
@@ -292,5 +338,7 @@ def load_description(name_or_path: str | Path) -> GripperDescription:
     name = str(name_or_path)
     ref = resources.files("opengraspgen.grippers") / "data" / f"{name}.yaml"
     if not ref.is_file():
-        raise GripperError(f"unknown gripper {name!r}: use one of {BUILTIN} or a path to a YAML file")
+        raise GripperError(
+            f"unknown gripper {name!r}: use one of {BUILTIN} or a path to a YAML file"
+        )
     return parse_description(load_yaml(ref.read_text()), f"builtin:{name}")

@@ -112,7 +112,9 @@ class UserMjcf:
     fingers: tuple[UserFinger, UserFinger]  # the +x finger first
     tendons: tuple[UserTendon, ...]
     mass: float  # kg, the whole gripper (base subtree) as compiled from the file
-    open_x: tuple[tuple[float, float], tuple[float, float]]  # x extent of each open finger's colliding geoms
+    open_x: tuple[
+        tuple[float, float], tuple[float, float]
+    ]  # x extent of each open finger's colliding geoms
 
 
 def _line(msg: object) -> str:
@@ -141,19 +143,31 @@ def _offset(raw: object, where: _Where) -> np.ndarray:
     if raw is None:
         raw = {}
     if not isinstance(raw, dict) or set(raw) - {"pos", "quat"}:
-        raise GripperError(f"{where.source}: mjcf: offset must be a mapping with pos [x, y, z] and quat [w, x, y, z]")
+        raise GripperError(
+            f"{where.source}: mjcf: offset must be a mapping with pos [x, y, z] and quat [w, x, y, z]"
+        )
     try:
         pos = np.asarray(raw.get("pos", [0, 0, 0]), dtype=np.float64)
         quat = np.asarray(raw.get("quat", [1, 0, 0, 0]), dtype=np.float64)
     except (TypeError, ValueError) as e:
-        raise GripperError(f"{where.source}: mjcf: offset pos [x, y, z] and quat [w, x, y, z] must be numbers ({e})") from None
-    if pos.shape != (3,) or quat.shape != (4,) or not np.isclose(np.linalg.norm(quat), 1.0, atol=1e-3):
-        raise GripperError(f"{where.source}: mjcf: offset needs pos of 3 numbers and a unit quat (w, x, y, z)")
+        raise GripperError(
+            f"{where.source}: mjcf: offset pos [x, y, z] and quat [w, x, y, z] must be numbers ({e})"
+        ) from None
+    if (
+        pos.shape != (3,)
+        or quat.shape != (4,)
+        or not np.isclose(np.linalg.norm(quat), 1.0, atol=1e-3)
+    ):
+        raise GripperError(
+            f"{where.source}: mjcf: offset needs pos of 3 numbers and a unit quat (w, x, y, z)"
+        )
     return se3.pq_to_pose(pos, quat / np.linalg.norm(quat))
 
 
 def _names(raw: object, key: str, where: _Where, n: tuple[int, ...]) -> tuple[str, ...]:
-    names = (raw,) if isinstance(raw, str) else tuple(raw) if isinstance(raw, (list, tuple)) else None
+    names = (
+        (raw,) if isinstance(raw, str) else tuple(raw) if isinstance(raw, (list, tuple)) else None
+    )
     if names is None or len(names) not in n or not all(isinstance(x, str) and x for x in names):
         want = " or ".join(map(str, n))
         raise where.key(key, f"must be a list of {want} names, got {raw!r}")
@@ -182,7 +196,9 @@ def _colliding(model: mujoco.MjModel, bodies: np.ndarray) -> np.ndarray:
     return np.flatnonzero(col & bodies[model.geom_bodyid])
 
 
-def _aabb(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray, T: np.ndarray) -> np.ndarray:
+def _aabb(
+    model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray, T: np.ndarray
+) -> np.ndarray:
     """(2, 3) lo/hi of the geoms' bounding boxes in the frame T (T maps world -> that frame)."""
     pts = []
     signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
@@ -195,7 +211,9 @@ def _aabb(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray, T: np.n
     return np.stack([pts.min(0), pts.max(0)])
 
 
-def _set_fingers(model: mujoco.MjModel, data: mujoco.MjData, jids: list[int], qs: list[float]) -> None:
+def _set_fingers(
+    model: mujoco.MjModel, data: mujoco.MjData, jids: list[int], qs: list[float]
+) -> None:
     mujoco.mj_resetData(model, data)
     for j, q in zip(jids, qs):
         data.qpos[model.jnt_qposadr[j]] = q
@@ -207,7 +225,11 @@ def model_file(desc: GripperDescription) -> Path | None:
     raw = desc.extra.get("mjcf") if desc.extra else None
     if not isinstance(raw, dict) or "file" not in raw:
         return None
-    base_dir = Path(desc.source).parent if desc.source and not desc.source.startswith("builtin:") else Path(".")
+    base_dir = (
+        Path(desc.source).parent
+        if desc.source and not desc.source.startswith("builtin:")
+        else Path(".")
+    )
     return (base_dir / str(raw["file"])).resolve()
 
 
@@ -218,12 +240,18 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
     if not isinstance(raw, dict):
         raise GripperError(f"{desc.source}: mjcf: must be a mapping with keys {list(KEYS)}")
     if desc.kind != "parallel_jaw":
-        raise GripperError(f"{desc.source}: mjcf: a user MJCF model is only for kind parallel_jaw, got {desc.kind!r}")
+        raise GripperError(
+            f"{desc.source}: mjcf: a user MJCF model is only for kind parallel_jaw, got {desc.kind!r}"
+        )
     missing = [k for k in _REQUIRED if k not in raw]
     unknown = sorted(set(raw) - set(KEYS))
     if missing or unknown:
-        what = "; ".join(f"{w} key(s) {ks}" for w, ks in (("missing", missing), ("unknown", unknown)) if ks)
-        raise GripperError(f"{desc.source}: mjcf: {what} (the keys are {list(KEYS)}, offset optional)")
+        what = "; ".join(
+            f"{w} key(s) {ks}" for w, ks in (("missing", missing), ("unknown", unknown)) if ks
+        )
+        raise GripperError(
+            f"{desc.source}: mjcf: {what} (the keys are {list(KEYS)}, offset optional)"
+        )
     path = model_file(desc)
     if not path.is_file():
         raise where.key("file", f"{path} not found")
@@ -240,7 +268,9 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
     # --- the base body and the joints under it -------------------------------------------
     base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, str(raw["base_body"]))
     if base <= 0:
-        raise where.at(f"no body named {raw['base_body']!r} (the world body cannot be the base)", "base_body")
+        raise where.at(
+            f"no body named {raw['base_body']!r} (the world body cannot be the base)", "base_body"
+        )
     sub = _subtree(model, base)
     for j in range(model.body_jntadr[base], model.body_jntadr[base] + model.body_jntnum[base]):
         if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE:
@@ -251,7 +281,9 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
                 "base_body",
             )
     if model.nflex:
-        raise where.el("flex", "deformable (flex) elements are not supported in a gripper model", "file")
+        raise where.el(
+            "flex", "deformable (flex) elements are not supported in a gripper model", "file"
+        )
     jids = []
     for name in joints:
         j = mujoco.mj_name2id(model, J, name)
@@ -262,11 +294,22 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
         if kind in ("hinge", "ball"):
             raise where.at(f"{el} is not a slide joint but a {kind}: {LINKAGE}", "finger_joints")
         if kind != "slide":
-            raise where.at(f"{el} is not a slide joint but a {kind}; a finger moves on one slide joint", "finger_joints")
+            raise where.at(
+                f"{el} is not a slide joint but a {kind}; a finger moves on one slide joint",
+                "finger_joints",
+            )
         if not sub[model.jnt_bodyid[j]] or model.jnt_bodyid[j] == base:
-            raise where.el(el, f"must move a finger body below the base body {raw['base_body']!r}", "finger_joints")
+            raise where.el(
+                el,
+                f"must move a finger body below the base body {raw['base_body']!r}",
+                "finger_joints",
+            )
         if not model.jnt_limited[j]:
-            raise where.el(el, "has no range: the joint range gives the finger's open and closed ends", "finger_joints")
+            raise where.el(
+                el,
+                "has no range: the joint range gives the finger's open and closed ends",
+                "finger_joints",
+            )
         jids.append(j)
     for j in range(model.njnt):
         if j in jids or not sub[model.jnt_bodyid[j]] or (model.jnt_bodyid[j] == base):
@@ -275,12 +318,18 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
         el = _name(model, J, j, f"{kind} joint")
         if kind in ("hinge", "ball"):
             raise where.el(el, f"moves in the gripper besides the two finger joints: {LINKAGE}")
-        raise where.el(el, "an extra degree of freedom in the gripper besides the two finger joints: the shake "
-                       "test moves only the two finger slides")
+        raise where.el(
+            el,
+            "an extra degree of freedom in the gripper besides the two finger joints: the shake "
+            "test moves only the two finger slides",
+        )
     fb = [int(model.jnt_bodyid[j]) for j in jids]
     if fb[0] == fb[1] or _subtree(model, fb[0])[fb[1]] or _subtree(model, fb[1])[fb[0]]:
-        raise where.el(f"joints {list(joints)}", "must move two separate finger bodies, neither carried by the other",
-                       "finger_joints")
+        raise where.el(
+            f"joints {list(joints)}",
+            "must move two separate finger bodies, neither carried by the other",
+            "finger_joints",
+        )
 
     # --- mass --------------------------------------------------------------------------
     for j, b, name in zip(jids, fb, joints):
@@ -295,7 +344,11 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
     fingers_mass = float(sum(model.body_subtreemass[b] for b in fb))
     total = float(model.body_subtreemass[base])
     if total - fingers_mass <= 1e-6:
-        raise where.el(f"body {raw['base_body']!r}", "the gripper's base has no mass: give it an <inertial>", "base_body")
+        raise where.el(
+            f"body {raw['base_body']!r}",
+            "the gripper's base has no mass: give it an <inertial>",
+            "base_body",
+        )
 
     # --- frames: axes along x, a finger on each side, which end is open ----------------
     data = mujoco.MjData(model)
@@ -307,8 +360,10 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
     for j, b, name in zip(jids, fb, joints):
         geoms = _colliding(model, _subtree(model, b))
         if not len(geoms):
-            raise where.el(_name(model, mujoco.mjtObj.mjOBJ_BODY, b, "finger body"),
-                           f"(joint {name!r}) has no colliding geom (contype/conaffinity 0 everywhere)")
+            raise where.el(
+                _name(model, mujoco.mjtObj.mjOBJ_BODY, b, "finger body"),
+                f"(joint {name!r}) has no colliding geom (contype/conaffinity 0 everywhere)",
+            )
         axis = Tw[:3, :3] @ data.xmat[b].reshape(3, 3) @ model.jnt_axis[j]
         if abs(abs(axis[0]) - 1.0) > AXIS_TOL:
             raise where.el(
@@ -342,8 +397,18 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
                 "finger_joints",
             )
         shift = model.jnt_axis[j] * (q_open - ref)  # body frame
-        fingers.append(UserFinger(side, joints[i], sign, q_open, ref, float(model.qpos_spring[model.jnt_qposadr[j]]),
-                                  travel, tuple(float(v) for v in shift)))
+        fingers.append(
+            UserFinger(
+                side,
+                joints[i],
+                sign,
+                q_open,
+                ref,
+                float(model.qpos_spring[model.jnt_qposadr[j]]),
+                travel,
+                tuple(float(v) for v in shift),
+            )
+        )
         open_q[i] = q_open
 
     # --- the open gripper against the description -------------------------------------
@@ -381,7 +446,10 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
         fingers=(fingers[0], fingers[1]),
         tendons=tuple(tendons.values()),
         mass=total,
-        open_x=((float(boxes[0][0, 0]), float(boxes[0][1, 0])), (float(boxes[1][0, 0]), float(boxes[1][1, 0]))),
+        open_x=(
+            (float(boxes[0][0, 0]), float(boxes[0][1, 0])),
+            (float(boxes[1][0, 0]), float(boxes[1][1, 0])),
+        ),
     )
     _insert(user, desc, where)
     return user
@@ -400,8 +468,10 @@ def _involves(model: mujoco.MjModel, objtype: int, i: int, sub: np.ndarray) -> b
     if objtype == mujoco.mjtObj.mjOBJ_GEOM:
         return bool(sub[model.geom_bodyid[i]])
     if objtype == mujoco.mjtObj.mjOBJ_TENDON:
-        return any(_involves(model, _WRAP_OBJ.get(int(model.wrap_type[w]), -1), model.wrap_objid[w], sub)
-                   for w in range(model.tendon_adr[i], model.tendon_adr[i] + model.tendon_num[i]))
+        return any(
+            _involves(model, _WRAP_OBJ.get(int(model.wrap_type[w]), -1), model.wrap_objid[w], sub)
+            for w in range(model.tendon_adr[i], model.tendon_adr[i] + model.tendon_num[i])
+        )
     return True  # anything else: treat as part of the gripper
 
 
@@ -414,7 +484,9 @@ _WRAP_OBJ = {
 }
 
 
-def coupled_polycoef(c0: float, c1: float, f1: UserFinger, f2: UserFinger | None) -> tuple[float, float]:
+def coupled_polycoef(
+    c0: float, c1: float, f1: UserFinger, f2: UserFinger | None
+) -> tuple[float, float]:
     """A joint equality q1 - ref1 = c0 + c1 (q2 - ref2) in the asset's joint variables, rewritten
     in the simulator's (q = 0 open, positive closing, ref 0): returns (c0', c1')."""
     a1, s1, r1 = f1.open_q, f1.sign, f1.ref
@@ -441,25 +513,40 @@ def _check_equalities(model, sub, jids, side_of, where) -> set[frozenset[int]]:
             ot = int(objtype[e]) if objtype is not None else mujoco.mjtObj.mjOBJ_BODY
         else:
             ot = None
-        kind = {int(mujoco.mjtEq.mjEQ_JOINT): "joint", int(mujoco.mjtEq.mjEQ_TENDON): "tendon",
-                int(mujoco.mjtEq.mjEQ_CONNECT): "connect", int(mujoco.mjtEq.mjEQ_WELD): "weld"}.get(int(t), f"type {int(t)}")
+        kind = {
+            int(mujoco.mjtEq.mjEQ_JOINT): "joint",
+            int(mujoco.mjtEq.mjEQ_TENDON): "tendon",
+            int(mujoco.mjtEq.mjEQ_CONNECT): "connect",
+            int(mujoco.mjtEq.mjEQ_WELD): "weld",
+        }.get(int(t), f"type {int(t)}")
         el = _name(model, E, e, f"equality {kind}")
         if ot is not None and not (_involves(model, ot, o1, sub) or _involves(model, ot, o2, sub)):
             continue  # about elements outside the gripper (an arm): not inserted
         if t in (mujoco.mjtEq.mjEQ_CONNECT, mujoco.mjtEq.mjEQ_WELD):
             raise where.el(el, f"closes a kinematic loop in the gripper: {LINKAGE}")
         if t != mujoco.mjtEq.mjEQ_JOINT:
-            raise where.el(el, "only joint equalities coupling the two finger joints are supported in a gripper")
+            raise where.el(
+                el,
+                "only joint equalities coupling the two finger joints are supported in a gripper",
+            )
         if o1 not in jids or (o2 >= 0 and o2 not in jids):
-            raise where.el(el, "couples a finger joint with a joint outside the gripper; only the two finger joints "
-                           "may be coupled")
+            raise where.el(
+                el,
+                "couples a finger joint with a joint outside the gripper; only the two finger joints "
+                "may be coupled",
+            )
         poly = model.eq_data[e, :5]
         if np.any(np.abs(poly[2:]) > 1e-12):
-            raise where.el(el, f"polycoef {poly.tolist()} is not linear; only q1 = c0 + c1 q2 couplings are supported")
+            raise where.el(
+                el,
+                f"polycoef {poly.tolist()} is not linear; only q1 = c0 + c1 q2 couplings are supported",
+            )
         n1 = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, o1)
         n2 = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, o2) if o2 >= 0 else None
         if n2 is None or o1 == o2:
-            raise where.el(el, f"locks finger joint {n1!r}; the fingers must be free to open and close")
+            raise where.el(
+                el, f"locks finger joint {n1!r}; the fingers must be free to open and close"
+            )
         c0, c1 = coupled_polycoef(float(poly[0]), float(poly[1]), side_of[n1], side_of[n2])
         if abs(c0) > 1e-4 or abs(c1 - 1.0) > 1e-3:
             raise where.el(
@@ -483,10 +570,16 @@ def _check_tendons(model, sub, jids, side_of, where) -> dict[int, UserTendon]:
         ws = range(model.tendon_adr[t], model.tendon_adr[t] + model.tendon_num[t])
         el = _name(model, T, t, "tendon")
         if any(model.wrap_type[w] != mujoco.mjtWrap.mjWRAP_JOINT for w in ws):
-            raise where.el(el, "spatial tendons are not supported in a gripper; only fixed tendons over the finger joints")
+            raise where.el(
+                el,
+                "spatial tendons are not supported in a gripper; only fixed tendons over the finger joints",
+            )
         js = [int(model.wrap_objid[w]) for w in ws]
         if any(j not in jids for j in js):
-            raise where.el(el, "spans a joint outside the gripper; a gripper tendon may only span the finger joints")
+            raise where.el(
+                el,
+                "spans a joint outside the gripper; a gripper tendon may only span the finger joints",
+            )
         names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in js)
         out[t] = UserTendon(
             index=t,
@@ -495,7 +588,10 @@ def _check_tendons(model, sub, jids, side_of, where) -> dict[int, UserTendon]:
             coefs=tuple(float(model.wrap_prm[w]) for w in ws),
             limited=bool(model.tendon_limited[t]),
             range=(float(model.tendon_range[t, 0]), float(model.tendon_range[t, 1])),
-            lengthspring=(float(model.tendon_lengthspring[t, 0]), float(model.tendon_lengthspring[t, 1])),
+            lengthspring=(
+                float(model.tendon_lengthspring[t, 0]),
+                float(model.tendon_lengthspring[t, 1]),
+            ),
             actfrclimited=bool(model.tendon_actfrclimited[t]),
         )
     return out
@@ -514,23 +610,39 @@ def _check_actuators(model, acts, jids, joints, tendons, coupled, side_of, where
         trn, target = model.actuator_trntype[a], int(model.actuator_trnid[a, 0])
         if trn == mujoco.mjtTrn.mjTRN_JOINT:
             if target not in jids:
-                raise where.el(el, f"drives {_name(model, mujoco.mjtObj.mjOBJ_JOINT, target, 'joint')}, not one of the "
-                               f"finger joints {list(joints)}", "actuators")
+                raise where.el(
+                    el,
+                    f"drives {_name(model, mujoco.mjtObj.mjOBJ_JOINT, target, 'joint')}, not one of the "
+                    f"finger joints {list(joints)}",
+                    "actuators",
+                )
             reached.add(target)
         elif trn == mujoco.mjtTrn.mjTRN_TENDON:
             if target not in tendons:
-                raise where.el(el, f"drives {_name(model, mujoco.mjtObj.mjOBJ_TENDON, target, 'tendon')}, which does "
-                               "not span the finger joints", "actuators")
+                raise where.el(
+                    el,
+                    f"drives {_name(model, mujoco.mjtObj.mjOBJ_TENDON, target, 'tendon')}, which does "
+                    "not span the finger joints",
+                    "actuators",
+                )
             ten = tendons[target]
             signs = {}  # per finger joint: how the tendon moves it, + closing
             for n, c in zip(ten.joints, ten.coefs):
                 j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)
                 signs[j] = signs.get(j, 0.0) + c * side_of[n].sign
             if len({np.sign(v) for v in signs.values() if v != 0}) > 1:
-                raise where.el(el, f"its tendon {ten.name!r} closes one finger while it opens the other", "actuators")
+                raise where.el(
+                    el,
+                    f"its tendon {ten.name!r} closes one finger while it opens the other",
+                    "actuators",
+                )
             reached |= {j for j, v in signs.items() if v != 0}
         else:
-            raise where.el(el, "transmission must be a finger joint or a fixed tendon over the finger joints", "actuators")
+            raise where.el(
+                el,
+                "transmission must be a finger joint or a fixed tendon over the finger joints",
+                "actuators",
+            )
     for pair in coupled:  # a coupled finger follows the driven one
         if pair & reached:
             reached |= pair
@@ -557,7 +669,9 @@ def _insert(user: UserMjcf, desc: GripperDescription, where: _Where) -> None:
     from opengraspgen.sim.user_hand import attach_user_fingers  # the simulator's own insertion
 
     spec = mujoco.MjSpec()
-    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE  # as the shake world
+    spec.compiler.inertiafromgeom = (
+        mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    )  # as the shake world
     hand = spec.worldbody.add_body()
     hand.name = "hand"
     hand.add_freejoint()
@@ -566,10 +680,17 @@ def _insert(user: UserMjcf, desc: GripperDescription, where: _Where) -> None:
         attach_user_fingers(spec, hand, desc, user)
         model = spec.compile()
     except (ValueError, KeyError, AttributeError) as e:
-        raise where.at(f"cannot be inserted into the shake-test world ({type(e).__name__}: {e})") from None
-    mass = float(model.body_subtreemass[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "hand")]) - 1e-4
+        raise where.at(
+            f"cannot be inserted into the shake-test world ({type(e).__name__}: {e})"
+        ) from None
+    mass = (
+        float(model.body_subtreemass[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "hand")])
+        - 1e-4
+    )
     if abs(mass - user.mass) > 1e-9 + 1e-6 * user.mass:
-        raise where.at(f"weighs {mass:.6g} kg in the shake-test world but {user.mass:.6g} kg on its own")
+        raise where.at(
+            f"weighs {mass:.6g} kg in the shake-test world but {user.mass:.6g} kg on its own"
+        )
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     T = np.eye(4)  # the hand sits at the world origin: world = gripper frame
@@ -577,5 +698,8 @@ def _insert(user: UserMjcf, desc: GripperDescription, where: _Where) -> None:
         b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f.side)
         box = _aabb(model, data, _colliding(model, _subtree(model, b)), T)
         if not np.allclose(box[:, 0], x, atol=1e-6):
-            raise where.el(f"joint {f.joint!r}", f"open finger at x {box[:, 0].tolist()} once inserted, {list(x)} on its own")
+            raise where.el(
+                f"joint {f.joint!r}",
+                f"open finger at x {box[:, 0].tolist()} once inserted, {list(x)} on its own",
+            )
     _INSERTED[key] = None

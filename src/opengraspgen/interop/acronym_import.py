@@ -85,8 +85,9 @@ def import_acronym(
             g = read_acronym(path)
             parts = Path(g.object_file).parts
             name = parts[-2] if len(parts) >= 2 else Path(g.object_file).stem
-            mesh, notes = repair_mesh(read_mesh(resolve_mesh(g.object_file, mesh_root), g.scale),
-                                      MIN_SIZE, MAX_SIZE)
+            mesh, notes = repair_mesh(
+                read_mesh(resolve_mesh(g.object_file, mesh_root), g.scale), MIN_SIZE, MAX_SIZE
+            )
         except Exception as e:  # noqa: BLE001 - one bad file never stops the import
             records.append(_empty_record(oid, "acronym", name, 0.0, _reason(e)))
             continue
@@ -96,26 +97,46 @@ def import_acronym(
         mp = mass_properties(mesh, g.density)  # volume and extents of the mesh we write
         rel = write_object_mesh(objects_out, oid, mesh)
         rec = ObjectRecord(
-            id=oid, source="acronym", name=name, file=rel, scale=g.scale, density=g.density,
-            mass=g.mass, volume=mp.volume, com=tuple(float(c - o) for c, o in zip(g.com, origin)),
-            inertia=tuple(tuple(float(v) for v in row) for row in g.inertia), extents=mp.extents,
-            split="", status="ok", reason="; ".join(notes), origin=origin,
+            id=oid,
+            source="acronym",
+            name=name,
+            file=rel,
+            scale=g.scale,
+            density=g.density,
+            mass=g.mass,
+            volume=mp.volume,
+            com=tuple(float(c - o) for c, o in zip(g.com, origin)),
+            inertia=tuple(tuple(float(v) for v in row) for row in g.inertia),
+            extents=mp.extents,
+            split="",
+            status="ok",
+            reason="; ".join(notes),
+            origin=origin,
         )
         accepted.append((rec, g))
     splits = assign_splits([r.id for r, _ in accepted], seed, test_fraction)
     for rec, g in accepted:
         rec = dataclasses.replace(rec, split=splits[rec.id])
         n = len(g)
-        motion = dict(zip(MOTION_COLUMNS, (g.closing_linear, g.closing_angular,
-                                           g.shaking_linear, g.shaking_angular)))
+        motion = dict(
+            zip(
+                MOTION_COLUMNS,
+                (g.closing_linear, g.closing_angular, g.shaking_linear, g.shaking_angular),
+            )
+        )
         outcome = np.where(g.labels, 0, IMPORTED_FAILURE).astype(np.int8)
         nan = np.full(n, np.nan)
         poses = np.array(g.transforms, dtype=np.float64)
         poses[:, :3, 3] -= np.asarray(rec.origin)
         table = make_table(rec.id, poses, outcome, motion, nan, nan, "imported")
-        extra = (("imported_from", Path(g.path).name), ("acronym_gripper", g.gripper),
-                 ("acronym_object_file", g.object_file))
-        write_shard(shards_out / shard_name(rec.id), table, ShardMeta(gripper_name, SIM_HASH, extra=extra))
+        extra = (
+            ("imported_from", Path(g.path).name),
+            ("acronym_gripper", g.gripper),
+            ("acronym_object_file", g.object_file),
+        )
+        write_shard(
+            shards_out / shard_name(rec.id), table, ShardMeta(gripper_name, SIM_HASH, extra=extra)
+        )
         records.append(rec)
     write_manifest(objects_out, records)
     return sorted(records, key=lambda r: r.id)

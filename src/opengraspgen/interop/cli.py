@@ -18,17 +18,27 @@ from opengraspgen.objects.build import summary
 
 app = typer.Typer(add_completion=False, help=__doc__, no_args_is_help=True)
 
-ObjectsOut = Annotated[Path, typer.Option("--objects-out", help="Objects folder to write (rewritten).")]
+ObjectsOut = Annotated[
+    Path, typer.Option("--objects-out", help="Objects folder to write (rewritten).")
+]
 ShardsOut = Annotated[Path, typer.Option("--shards-out", help="Shard folder to write (rewritten).")]
-Meshes = Annotated[Path, typer.Option("--meshes", help="Mesh root the grasp files' mesh paths are relative to.")]
-TestFraction = Annotated[float, typer.Option("--test-fraction", help="Share of objects hashed into the test split.")]
+Meshes = Annotated[
+    Path, typer.Option("--meshes", help="Mesh root the grasp files' mesh paths are relative to.")
+]
+TestFraction = Annotated[
+    float, typer.Option("--test-fraction", help="Share of objects hashed into the test split.")
+]
 Seed = Annotated[int, typer.Option("--seed", help="Seed of the train/test split hash.")]
 Gripper = Annotated[str, typer.Option("--gripper", help="Our gripper name recorded in the shards.")]
-_OFFSET_HELP = ("GraspGen's transform_offset_from_asset_to_graspgen_convention of the gripper: "
-                "identity, franka_panda (-90 deg about z) or x,y,z,qx,qy,qz,qw.")
+_OFFSET_HELP = (
+    "GraspGen's transform_offset_from_asset_to_graspgen_convention of the gripper: "
+    "identity, franka_panda (-90 deg about z) or x,y,z,qx,qy,qz,qw."
+)
 OffsetIn = Annotated[
     str | None,
-    typer.Option("--gripper-offset", help=_OFFSET_HELP + " Default: the file's own, else identity."),
+    typer.Option(
+        "--gripper-offset", help=_OFFSET_HELP + " Default: the file's own, else identity."
+    ),
 ]
 OffsetOut = Annotated[
     str | None, typer.Option("--gripper-offset", help=_OFFSET_HELP + " Default: identity.")
@@ -54,22 +64,36 @@ def acronym_cmd(
 @app.command("to-graspgen")
 def to_graspgen_cmd(
     shards: Annotated[Path, typer.Option("--shards", help="Shard folder to export.")],
-    objects: Annotated[Path, typer.Option("--objects", help="Objects folder (manifest) of the shards.")],
+    objects: Annotated[
+        Path, typer.Option("--objects", help="Objects folder (manifest) of the shards.")
+    ],
     out: Annotated[Path, typer.Option("--out", help="GraspGen folder to write (rewritten).")],
-    splits: Annotated[str, typer.Option("--splits", help="Our splits to export, comma-separated.")] = "train,test",
+    splits: Annotated[
+        str, typer.Option("--splits", help="Our splits to export, comma-separated.")
+    ] = "train,test",
     gripper_offset: OffsetOut = None,
 ) -> None:
     """Export shards as GraspGen JSON (grasp_data/*.json, splits/{train,valid}.txt)."""
     with user_errors():
         offset = parse_offset(gripper_offset) if gripper_offset else None
-        result = shards_to_graspgen(shards, objects, out, tuple(s for s in splits.split(",") if s), offset)
-    typer.echo("to-graspgen: " + json.dumps({k: v for k, v in result.items() if k != "skipped"}
-                                            | {"skipped": len(result["skipped"])}, sort_keys=True))
+        result = shards_to_graspgen(
+            shards, objects, out, tuple(s for s in splits.split(",") if s), offset
+        )
+    typer.echo(
+        "to-graspgen: "
+        + json.dumps(
+            {k: v for k, v in result.items() if k != "skipped"}
+            | {"skipped": len(result["skipped"])},
+            sort_keys=True,
+        )
+    )
 
 
 @app.command("from-graspgen")
 def from_graspgen_cmd(
-    graspgen_dir: Annotated[Path, typer.Argument(help="GraspGen folder (grasp JSONs + split files).")],
+    graspgen_dir: Annotated[
+        Path, typer.Argument(help="GraspGen folder (grasp JSONs + split files).")
+    ],
     meshes: Meshes,
     objects_out: ObjectsOut,
     shards_out: ShardsOut,
@@ -81,8 +105,9 @@ def from_graspgen_cmd(
     """Import a GraspGen JSON folder: one object + one shard (success/failure only) per JSON."""
     with user_errors():
         offset = parse_offset(gripper_offset) if gripper_offset else None
-        records = graspgen_to_shards(graspgen_dir, meshes, objects_out, shards_out, gripper,
-                                     test_fraction, seed, offset)
+        records = graspgen_to_shards(
+            graspgen_dir, meshes, objects_out, shards_out, gripper, test_fraction, seed, offset
+        )
     typer.echo(f"from-graspgen: {summary(records)}")
 
 

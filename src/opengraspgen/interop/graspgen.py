@@ -107,11 +107,17 @@ class GraspGenFormatError(ValueError):
 class GraspGenObject:
     path: str  # the JSON file read
     key: str  # object.file: the key split files list (mesh path relative to the object root, or a uuid)
-    mesh_file: str  # the mesh path relative to the object root: object.file (uuids resolve on import)
+    mesh_file: (
+        str  # the mesh path relative to the object root: object.file (uuids resolve on import)
+    )
     scale: float  # object.scale, applied to the mesh file's coordinates
-    transforms: np.ndarray  # (N,4,4) float64 as stored: gripper asset base link in the scaled mesh frame
+    transforms: (
+        np.ndarray
+    )  # (N,4,4) float64 as stored: gripper asset base link in the scaled mesh frame
     success: np.ndarray  # (N,) bool, object_in_gripper
-    offset: np.ndarray | None  # (4,4) asset -> GraspGen offset the file carries, None if it has none
+    offset: (
+        np.ndarray | None
+    )  # (4,4) asset -> GraspGen offset the file carries, None if it has none
     gripper_name: str | None  # gripper.name if the file carries one
 
     def __len__(self) -> int:
@@ -122,8 +128,11 @@ class GraspGenObject:
 
 
 def _signed_permutation(r: np.ndarray) -> bool:
-    return bool(np.isin(r, (-1.0, 0.0, 1.0)).all() and (np.abs(r).sum(axis=0) == 1).all()
-                and (np.abs(r).sum(axis=1) == 1).all())
+    return bool(
+        np.isin(r, (-1.0, 0.0, 1.0)).all()
+        and (np.abs(r).sum(axis=0) == 1).all()
+        and (np.abs(r).sum(axis=1) == 1).all()
+    )
 
 
 def offset_from_yaml(value) -> np.ndarray:
@@ -140,8 +149,12 @@ def offset_from_yaml(value) -> np.ndarray:
     else:
         m = np.asarray(value, dtype=np.float64).reshape(4, 4)
     R = m[:3, :3]
-    if not (np.isfinite(m).all() and np.allclose(m[3], [0, 0, 0, 1])
-            and np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0):
+    if not (
+        np.isfinite(m).all()
+        and np.allclose(m[3], [0, 0, 0, 1])
+        and np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+        and np.linalg.det(R) > 0
+    ):
         raise ValueError(f"offset {value!r} is not a rigid transform")
     r = np.round(m[:3, :3])
     if _signed_permutation(r) and np.abs(m[:3, :3] - r).max() < 1e-6:
@@ -211,7 +224,9 @@ def invert_offset(offset: np.ndarray | None) -> np.ndarray | None:
 
 def _need(d, key: str, where: str, path: Path):
     if not isinstance(d, dict) or key not in d:
-        raise GraspGenFormatError(f"{path}: missing key {where + key!r} (not a GraspGen grasp file?)")
+        raise GraspGenFormatError(
+            f"{path}: missing key {where + key!r} (not a GraspGen grasp file?)"
+        )
     return d[key]
 
 
@@ -232,18 +247,24 @@ def read_graspgen_object(json_path: str | Path) -> GraspGenObject:
     s_raw = _need(grasps, "object_in_gripper", "grasps.", p)
     if not isinstance(key, str) or not key:
         raise GraspGenFormatError(f"{p}: object.file must be a non-empty string, got {key!r}")
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (
-        math.isfinite(scale) and scale > 0
+    if (
+        isinstance(scale, bool)
+        or not isinstance(scale, (int, float))
+        or not (math.isfinite(scale) and scale > 0)
     ):
         raise GraspGenFormatError(f"{p}: object.scale must be a positive number, got {scale!r}")
     try:
         transforms = np.asarray(t_raw, dtype=np.float64)
     except (TypeError, ValueError):
-        raise GraspGenFormatError(f"{p}: grasps.transforms is not an (N,4,4) number array") from None
+        raise GraspGenFormatError(
+            f"{p}: grasps.transforms is not an (N,4,4) number array"
+        ) from None
     if transforms.size == 0:
         transforms = transforms.reshape(0, 4, 4)
     if transforms.ndim != 3 or transforms.shape[1:] != (4, 4):
-        raise GraspGenFormatError(f"{p}: grasps.transforms has shape {transforms.shape}, expected (N,4,4)")
+        raise GraspGenFormatError(
+            f"{p}: grasps.transforms has shape {transforms.shape}, expected (N,4,4)"
+        )
     success = np.asarray(s_raw)
     if success.ndim == 2 and success.shape[1] == 1:
         success = success[:, 0]
@@ -298,15 +319,23 @@ def graspgen_json_text(
     """The exact text `write_graspgen_object` writes (sorted keys, compact, repr floats)."""
     transforms = np.asarray(transforms, dtype=np.float64)
     success = np.asarray(success, dtype=bool)
-    if transforms.ndim != 3 or transforms.shape[1:] != (4, 4) or success.shape != (len(transforms),):
-        raise ValueError(f"transforms must be (N,4,4) and success (N,), got {transforms.shape}, {success.shape}")
+    if (
+        transforms.ndim != 3
+        or transforms.shape[1:] != (4, 4)
+        or success.shape != (len(transforms),)
+    ):
+        raise ValueError(
+            f"transforms must be (N,4,4) and success (N,), got {transforms.shape}, {success.shape}"
+        )
     doc = {
         "object": {"file": key, "scale": float(scale)},
         "grasps": {"transforms": transforms.tolist(), "object_in_gripper": success.tolist()},
     }
     if gripper_name is not None or offset is not None:
         g: dict = {} if gripper_name is None else {"name": gripper_name}
-        g[OFFSET_KEY] = offset_to_yaml(np.eye(4) if offset is None else np.asarray(offset, np.float64))
+        g[OFFSET_KEY] = offset_to_yaml(
+            np.eye(4) if offset is None else np.asarray(offset, np.float64)
+        )
         doc["gripper"] = g
     # Python's float repr is the shortest string that reads back to the same double: bit-exact.
     return json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
@@ -327,7 +356,9 @@ def write_graspgen_object(
     `transforms` are written as given (asset frame). With `gripper_name` or `offset`, a
     GraspDataGen-style `gripper` block records the asset -> GraspGen offset."""
     path = Path(json_path)
-    text = graspgen_json_text(key, scale, transforms, success, gripper_name=gripper_name, offset=offset)
+    text = graspgen_json_text(
+        key, scale, transforms, success, gripper_name=gripper_name, offset=offset
+    )
     with atomic_path(path) as tmp:
         tmp.write_text(text)
     return path
@@ -377,7 +408,9 @@ def shards_to_graspgen(
             raise GraspGenFormatError(f"{path}: shard holds several objects {sorted(ids)}")
         rec = records.get(object_id)
         if rec is None or not rec.ok:
-            why = "not in the manifest" if rec is None else f"rejected in the manifest ({rec.reason})"
+            why = (
+                "not in the manifest" if rec is None else f"rejected in the manifest ({rec.reason})"
+            )
             raise GraspGenFormatError(f"{path}: object {object_id!r} is {why}")
         outcome = table.column("outcome").to_numpy()
         keep = outcome >= 0
@@ -387,19 +420,33 @@ def shards_to_graspgen(
         poses = poses_of(table)[keep]
         success = table.column("label").to_numpy(zero_copy_only=False)[keep]
         name = f"{object_id}.json"
-        write_graspgen_object(grasp_dir / name, rec.file, 1.0, apply_offset(poses, inv), success,
-                              gripper_name=meta.gripper, offset=offset)
+        write_graspgen_object(
+            grasp_dir / name,
+            rec.file,
+            1.0,
+            apply_offset(poses, inv),
+            success,
+            gripper_name=meta.gripper,
+            offset=offset,
+        )
         lists[SPLIT_FILES[rec.split]].append(rec.file)
         uuid_map[rec.file] = name
         n_grasps += int(keep.sum())
     if not uuid_map:
-        raise GraspGenFormatError(f"{shards_dir}: no simulated grasps of the splits {list(splits)} to export")
+        raise GraspGenFormatError(
+            f"{shards_dir}: no simulated grasps of the splits {list(splits)} to export"
+        )
     with atomic_path(grasp_dir / UUID_MAP) as tmp:
         tmp.write_text(json.dumps(uuid_map, sort_keys=True, indent=2) + "\n")
     for stem, keys in lists.items():
         _write_lines(out / SPLIT_DIR / f"{stem}.txt", sorted(keys))
-    return {"objects": len(uuid_map), "grasps": n_grasps, "train": len(lists["train"]),
-            "valid": len(lists["valid"]), "skipped": skipped}
+    return {
+        "objects": len(uuid_map),
+        "grasps": n_grasps,
+        "train": len(lists["train"]),
+        "valid": len(lists["valid"]),
+        "skipped": skipped,
+    }
 
 
 # ---------------------------------------------------------------------------- JSON -> shards
@@ -472,10 +519,25 @@ def resolve_graspgen_mesh(key: str, mesh_root: str | Path) -> Path:
     raise MeshRejected(f"mesh for {key!r} not found under {root} (tried: {', '.join(tried)})")
 
 
-def _empty_record(object_id: str, source: str, name: str, scale: float, reason: str) -> ObjectRecord:
-    return ObjectRecord(id=object_id, source=source, name=name, file="", scale=scale, density=0.0,
-                        mass=0.0, volume=0.0, com=(0.0, 0.0, 0.0), inertia=((0.0, 0.0, 0.0),) * 3,
-                        extents=(0.0, 0.0, 0.0), split="", status="rejected", reason=reason)
+def _empty_record(
+    object_id: str, source: str, name: str, scale: float, reason: str
+) -> ObjectRecord:
+    return ObjectRecord(
+        id=object_id,
+        source=source,
+        name=name,
+        file="",
+        scale=scale,
+        density=0.0,
+        mass=0.0,
+        volume=0.0,
+        com=(0.0, 0.0, 0.0),
+        inertia=((0.0, 0.0, 0.0),) * 3,
+        extents=(0.0, 0.0, 0.0),
+        split="",
+        status="rejected",
+        reason=reason,
+    )
 
 
 def _reason(e: BaseException) -> str:
@@ -508,8 +570,10 @@ def _check_outputs(inputs: Iterable[Path], outputs: Iterable[Path]) -> None:
 
 def write_object_mesh(objects_out: Path, object_id: str, mesh) -> str:
     rel = f"{MESH_DIR}/{object_id}.ply"
-    write_bytes(objects_out / rel, ply_bytes(np.asarray(mesh.vertices, np.float64),
-                                             np.asarray(mesh.faces, np.int64)))
+    write_bytes(
+        objects_out / rel,
+        ply_bytes(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)),
+    )
     return rel
 
 
@@ -557,7 +621,9 @@ def graspgen_to_shards(
     hashed = assign_splits([r.id for r, _ in pending], seed, test_fraction)
     for rec, obj in pending:
         rec = _with_split(rec, obj, hashed[rec.id], split_lists)
-        _write_grasps(rec, obj, offset if offset is not None else obj.offset, shards_out, gripper_name)
+        _write_grasps(
+            rec, obj, offset if offset is not None else obj.offset, shards_out, gripper_name
+        )
         records.append(rec)
     write_manifest(objects_out, records)
     return sorted(records, key=lambda r: r.id)
@@ -571,31 +637,48 @@ def _parse_all(files: list[Path]) -> tuple[list[GraspGenObject | BaseException],
             parsed.append(read_graspgen_object(f))
         except GraspGenFormatError as e:
             parsed.append(e)
-    stems = [os.path.splitext(o.key)[0] if isinstance(o, GraspGenObject) else f.stem
-             for o, f in zip(parsed, files)]
+    stems = [
+        os.path.splitext(o.key)[0] if isinstance(o, GraspGenObject) else f.stem
+        for o, f in zip(parsed, files)
+    ]
     return parsed, _unique_ids(stems, "graspgen")
 
 
-def _import_mesh(oid: str, obj: GraspGenObject, mesh_root: str | Path, objects_out: Path,
-                 density: float) -> ObjectRecord:
+def _import_mesh(
+    oid: str, obj: GraspGenObject, mesh_root: str | Path, objects_out: Path, density: float
+) -> ObjectRecord:
     """The object's mesh repaired, scaled and written; its record (split not yet assigned), or a
     rejected record with the reason."""
     name = Path(obj.key).stem or obj.key
     try:
-        mesh, notes = repair_mesh(read_mesh(resolve_graspgen_mesh(obj.key, mesh_root), obj.scale),
-                                  MIN_SIZE, MAX_SIZE)
+        mesh, notes = repair_mesh(
+            read_mesh(resolve_graspgen_mesh(obj.key, mesh_root), obj.scale), MIN_SIZE, MAX_SIZE
+        )
     except Exception as e:  # noqa: BLE001 - one bad object never stops the import
         return _empty_record(oid, "graspgen", name, obj.scale, _reason(e))
     mp = mass_properties(mesh, density)
     rel = write_object_mesh(objects_out, oid, mesh)
-    return ObjectRecord(id=oid, source="graspgen", name=name, file=rel, scale=obj.scale,
-                        density=density, mass=mp.mass, volume=mp.volume, com=mp.com,
-                        inertia=mp.inertia, extents=mp.extents, split="", status="ok",
-                        reason="; ".join(notes))
+    return ObjectRecord(
+        id=oid,
+        source="graspgen",
+        name=name,
+        file=rel,
+        scale=obj.scale,
+        density=density,
+        mass=mp.mass,
+        volume=mp.volume,
+        com=mp.com,
+        inertia=mp.inertia,
+        extents=mp.extents,
+        split="",
+        status="ok",
+        reason="; ".join(notes),
+    )
 
 
-def _with_split(rec: ObjectRecord, obj: GraspGenObject, hashed: str,
-                split_lists: dict[str, set[str]] | None) -> ObjectRecord:
+def _with_split(
+    rec: ObjectRecord, obj: GraspGenObject, hashed: str, split_lists: dict[str, set[str]] | None
+) -> ObjectRecord:
     """The dataset's own split when its lists name the object (valid -> test), else the hash's."""
     split = hashed
     if split_lists is not None:
@@ -609,12 +692,21 @@ def _with_split(rec: ObjectRecord, obj: GraspGenObject, hashed: str,
     return dataclasses.replace(rec, split=split)
 
 
-def _write_grasps(rec: ObjectRecord, obj: GraspGenObject, offset: np.ndarray | None, shards_out: Path,
-                  gripper_name: str) -> None:
+def _write_grasps(
+    rec: ObjectRecord,
+    obj: GraspGenObject,
+    offset: np.ndarray | None,
+    shards_out: Path,
+    gripper_name: str,
+) -> None:
     """The object's grasps as an "imported" shard (outcome 0 = success, 1 = failure)."""
     poses = apply_offset(obj.transforms, offset)
     nan = np.full(len(poses), np.nan)
     outcome = np.where(obj.success, 0, IMPORTED_FAILURE).astype(np.int8)
-    table = make_table(rec.id, poses, outcome, {c: nan for c in MOTION_COLUMNS}, nan, nan, "imported")
+    table = make_table(
+        rec.id, poses, outcome, {c: nan for c in MOTION_COLUMNS}, nan, nan, "imported"
+    )
     extra = (("imported_from", Path(obj.path).name), ("graspgen_key", obj.key))
-    write_shard(shards_out / shard_name(rec.id), table, ShardMeta(gripper_name, SIM_HASH, extra=extra))
+    write_shard(
+        shards_out / shard_name(rec.id), table, ShardMeta(gripper_name, SIM_HASH, extra=extra)
+    )

@@ -1,1 +1,1 @@
-"""The learning half (DESIGN §12-13): noise schedules, encoders, generator, discriminator."""
+"""The learning half (docs/design.md §12-13): noise schedules, encoders, generator, discriminator."""

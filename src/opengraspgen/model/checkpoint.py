@@ -3,7 +3,7 @@ builds the network plus the data conventions it was trained with: kappa, point c
 and `weights_sha256`, the sha256 of the exact weights.pt bytes).
 
 Loading checks the hash before unpickling anything, then uses `torch.load(..., weights_only=True)`:
-no pickled code runs, and the network is rebuilt from the JSON config alone (DESIGN §3). Every
+no pickled code runs, and the network is rebuilt from the JSON config alone (docs/design.md §3). Every
 failure is one `CheckpointError` line naming the file and what to do.
 """
 
@@ -63,21 +63,42 @@ class CheckpointInfo:
         if missing:
             raise CheckpointError(f"{path}: missing key(s) {missing}; {_RESTORE}")
         kappa, n, gripper = cfg["kappa"], cfg["num_points"], cfg["gripper"]
-        if isinstance(kappa, bool) or not isinstance(kappa, (int, float)) or not math.isfinite(kappa) or kappa <= 0:
-            raise CheckpointError(f"{path}: kappa must be a positive number, got {kappa!r}; {_RESTORE}")
+        if (
+            isinstance(kappa, bool)
+            or not isinstance(kappa, (int, float))
+            or not math.isfinite(kappa)
+            or kappa <= 0
+        ):
+            raise CheckpointError(
+                f"{path}: kappa must be a positive number, got {kappa!r}; {_RESTORE}"
+            )
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise CheckpointError(f"{path}: num_points must be a positive integer, got {n!r}; {_RESTORE}")
+            raise CheckpointError(
+                f"{path}: num_points must be a positive integer, got {n!r}; {_RESTORE}"
+            )
         if not isinstance(gripper, str):
             raise CheckpointError(f"{path}: gripper must be a name, got {gripper!r}; {_RESTORE}")
         variant = cfg.get("variant")
         if variant not in (None, "offline", "on_generator"):
-            raise CheckpointError(f"{path}: variant must be 'offline' or 'on_generator', got {variant!r}")
+            raise CheckpointError(
+                f"{path}: variant must be 'offline' or 'on_generator', got {variant!r}"
+            )
         val = cfg.get("val_objects")
-        return cls(float(kappa), n, gripper, dict(cfg.get("clouds") or {}), dict(cfg.get("train") or {}),
-                   dict(cfg.get("libraries") or {}), variant, None if val is None else tuple(val))
+        return cls(
+            float(kappa),
+            n,
+            gripper,
+            dict(cfg.get("clouds") or {}),
+            dict(cfg.get("train") or {}),
+            dict(cfg.get("libraries") or {}),
+            variant,
+            None if val is None else tuple(val),
+        )
 
 
-def save_checkpoint(folder: str | Path, kind: str, model: torch.nn.Module, model_config, info: CheckpointInfo) -> Path:
+def save_checkpoint(
+    folder: str | Path, kind: str, model: torch.nn.Module, model_config, info: CheckpointInfo
+) -> Path:
     """Write weights + config JSON (the network's config, then `info`'s conventions). config.json
     records the sha256 of the weights bytes; both files are deterministic."""
     folder = Path(folder)
@@ -89,8 +110,16 @@ def save_checkpoint(folder: str | Path, kind: str, model: torch.nn.Module, model
     torch.save(state, buf)
     data = buf.getvalue()
     write_bytes(folder / WEIGHTS, data)
-    write_json(folder / CONFIG, {"format_version": FORMAT_VERSION, "kind": kind, "model": to_dict(model_config),
-                                 **info.to_json(), HASH_KEY: hashlib.sha256(data).hexdigest()})
+    write_json(
+        folder / CONFIG,
+        {
+            "format_version": FORMAT_VERSION,
+            "kind": kind,
+            "model": to_dict(model_config),
+            **info.to_json(),
+            HASH_KEY: hashlib.sha256(data).hexdigest(),
+        },
+    )
     return folder
 
 
@@ -99,23 +128,33 @@ def read_config(folder: str | Path, kind: str) -> dict:
     folder = Path(folder)
     path = folder / CONFIG
     if not path.is_file() or not (folder / WEIGHTS).is_file():
-        raise CheckpointError(f"{folder}: not a checkpoint (needs {CONFIG} and {WEIGHTS}; run the training stage)")
+        raise CheckpointError(
+            f"{folder}: not a checkpoint (needs {CONFIG} and {WEIGHTS}; run the training stage)"
+        )
     try:
         cfg = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise CheckpointError(f"{path}: not a readable JSON checkpoint config ({type(e).__name__}: "
-                              f"{str(e).splitlines()[0] if str(e) else ''}); {_RESTORE}") from None
+        raise CheckpointError(
+            f"{path}: not a readable JSON checkpoint config ({type(e).__name__}: "
+            f"{str(e).splitlines()[0] if str(e) else ''}); {_RESTORE}"
+        ) from None
     if not isinstance(cfg, dict):
-        raise CheckpointError(f"{path}: expected a JSON object, got {type(cfg).__name__}; {_RESTORE}")
+        raise CheckpointError(
+            f"{path}: expected a JSON object, got {type(cfg).__name__}; {_RESTORE}"
+        )
     if cfg.get("kind") != kind:
         raise CheckpointError(f"{path}: checkpoint of kind {cfg.get('kind')!r}, expected {kind!r}")
     if cfg.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path}: checkpoint format {cfg.get('format_version')!r}, expected {FORMAT_VERSION}")
+        raise CheckpointError(
+            f"{path}: checkpoint format {cfg.get('format_version')!r}, expected {FORMAT_VERSION}"
+        )
     if not isinstance(cfg.get("model"), dict):
         raise CheckpointError(f"{path}: no `model` mapping (the network's config); {_RESTORE}")
     sha = cfg.get(HASH_KEY)
     if sha is not None and not (isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha)):
-        raise CheckpointError(f"{path}: {HASH_KEY} must be 64 lowercase hex digits, got {sha!r}; {_RESTORE}")
+        raise CheckpointError(
+            f"{path}: {HASH_KEY} must be 64 lowercase hex digits, got {sha!r}; {_RESTORE}"
+        )
     return cfg
 
 
@@ -126,12 +165,18 @@ def _weight_bytes(folder: Path, cfg: dict) -> bytes:
     try:
         data = path.read_bytes()
     except OSError as e:
-        raise CheckpointError(f"{path}: cannot be read ({e.strerror or type(e).__name__})") from None
+        raise CheckpointError(
+            f"{path}: cannot be read ({e.strerror or type(e).__name__})"
+        ) from None
     if not data:
-        raise CheckpointError(f"{path}: the file is empty (an interrupted write or copy?); {_RESTORE}")
+        raise CheckpointError(
+            f"{path}: the file is empty (an interrupted write or copy?); {_RESTORE}"
+        )
     sha = cfg.get(HASH_KEY)
     if sha is not None and hashlib.sha256(data).hexdigest() != sha:
-        raise CheckpointError(f"{folder}: {WEIGHTS} does not match the sha256 in {CONFIG} (corrupt or edited); {_RESTORE}")
+        raise CheckpointError(
+            f"{folder}: {WEIGHTS} does not match the sha256 in {CONFIG} (corrupt or edited); {_RESTORE}"
+        )
     return data
 
 
@@ -145,7 +190,9 @@ def verify_checkpoint(folder: str | Path, kind: str) -> dict:
     return cfg
 
 
-def read_weights(folder: str | Path, cfg: dict, device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
+def read_weights(
+    folder: str | Path, cfg: dict, device: str | torch.device = "cpu"
+) -> dict[str, torch.Tensor]:
     """The state dict of weights.pt: hash checked first, then `torch.load(weights_only=True)` of
     those same bytes."""
     folder = Path(folder)
@@ -154,10 +201,16 @@ def read_weights(folder: str | Path, cfg: dict, device: str | torch.device = "cp
     try:
         state = torch.load(io.BytesIO(data), map_location=device, weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unpickling failure is a bad file (torch's text advises weights_only=False)
-        raise CheckpointError(f"{path}: not a readable PyTorch state dict ({type(e).__name__}); {_RESTORE}") from None
-    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
-        raise CheckpointError(f"{path}: expected a state dict (parameter name -> tensor), got {type(state).__name__}; "
-                              f"{_RESTORE}")
+        raise CheckpointError(
+            f"{path}: not a readable PyTorch state dict ({type(e).__name__}); {_RESTORE}"
+        ) from None
+    if not isinstance(state, dict) or not all(
+        isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()
+    ):
+        raise CheckpointError(
+            f"{path}: expected a state dict (parameter name -> tensor), got {type(state).__name__}; "
+            f"{_RESTORE}"
+        )
     return state
 
 
@@ -166,8 +219,11 @@ def _mismatch(model: torch.nn.Module, state: dict[str, torch.Tensor]) -> str:
     own = model.state_dict()
     missing = [k for k in own if k not in state]
     unexpected = [k for k in state if k not in own]
-    shapes = [f"{k} {tuple(state[k].shape)} vs {tuple(v.shape)}" for k, v in own.items()
-              if k in state and state[k].shape != v.shape]
+    shapes = [
+        f"{k} {tuple(state[k].shape)} vs {tuple(v.shape)}"
+        for k, v in own.items()
+        if k in state and state[k].shape != v.shape
+    ]
     parts = []
     for label, items in (("missing", missing), ("unexpected", unexpected), ("wrong shape", shapes)):
         if items:
@@ -180,12 +236,16 @@ def _weights(folder: Path, model: torch.nn.Module, device: str | torch.device, c
     state = read_weights(folder, cfg, device)
     diff = _mismatch(model, state)
     if diff:
-        raise CheckpointError(f"{folder / WEIGHTS}: weights do not match the network of {CONFIG}: {diff}")
+        raise CheckpointError(
+            f"{folder / WEIGHTS}: weights do not match the network of {CONFIG}: {diff}"
+        )
     try:
         model.load_state_dict(state)
     except RuntimeError as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(f"{folder / WEIGHTS}: weights do not match the network of {CONFIG}: {first}") from None
+        raise CheckpointError(
+            f"{folder / WEIGHTS}: weights do not match the network of {CONFIG}: {first}"
+        ) from None
 
 
 def _load(folder: str | Path, kind: str, config_cls, model_cls, device: str | torch.device):
@@ -201,9 +261,13 @@ def _load(folder: str | Path, kind: str, config_cls, model_cls, device: str | to
     return model.eval(), info
 
 
-def load_generator(folder: str | Path, device: str | torch.device = "cpu") -> tuple[GraspGenerator, CheckpointInfo]:
+def load_generator(
+    folder: str | Path, device: str | torch.device = "cpu"
+) -> tuple[GraspGenerator, CheckpointInfo]:
     return _load(folder, "generator", GeneratorConfig, GraspGenerator, device)
 
 
-def load_discriminator(folder: str | Path, device: str | torch.device = "cpu") -> tuple[GraspDiscriminator, CheckpointInfo]:
+def load_discriminator(
+    folder: str | Path, device: str | torch.device = "cpu"
+) -> tuple[GraspDiscriminator, CheckpointInfo]:
     return _load(folder, "discriminator", DiscriminatorConfig, GraspDiscriminator, device)

@@ -1,4 +1,4 @@
-"""The grasp discriminator (DESIGN §13): object embedding + MLP grasp embedding -> one logit.
+"""The grasp discriminator (docs/design.md §13): object embedding + MLP grasp embedding -> one logit.
 
 Following the paper, the object encoder is the trained generator's, frozen and reused (the
 official code trains a second encoder instead; not offered here). Because a grasp is
@@ -56,4 +56,6 @@ class GraspDiscriminator(nn.Module):
     def score(self, points: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """Success probabilities (G,) of grasps x (G, 6) on ONE cloud points (1, N, 3)."""
         emb = self.embed(points)
-        return torch.sigmoid(self.logits(emb, torch.zeros(x.shape[0], dtype=torch.long, device=x.device), x))
+        return torch.sigmoid(
+            self.logits(emb, torch.zeros(x.shape[0], dtype=torch.long, device=x.device), x)
+        )

@@ -48,7 +48,10 @@ class EncoderConfig:
             raise ValueError(f"encoder kind must be 'pointnet2' or 'ptv3', got {self.kind!r}")
         if self.active is None:
             raise ValueError(f"encoder kind {self.kind!r} needs its `{self.kind}:` block")
-        for block in (self.pointnet2, self.ptv3):  # a block written for the other kind is still checked
+        for block in (
+            self.pointnet2,
+            self.ptv3,
+        ):  # a block written for the other kind is still checked
             if block is not None:
                 block.validate()
 

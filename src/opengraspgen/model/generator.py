@@ -1,5 +1,5 @@
 """The grasp generator: a DDPM over grasp states x = [kappa t, omega / pi] conditioned on an object
-point cloud (DESIGN §12).
+point cloud (docs/design.md §12).
 
 Network (the official layout, narrower by default for CPU): the object encoder pools the cloud to
 one embedding per object, computed once and shared by all that object's grasps; a sinusoidal
@@ -46,7 +46,9 @@ class GeneratorConfig:
 def timestep_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
     """Sinusoidal embedding of integer timesteps (G,) -> (G, dim) (Transformer/DDPM style)."""
     half = dim // 2
-    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device, dtype=torch.float32) / half)
+    freqs = torch.exp(
+        -math.log(10000.0) * torch.arange(half, device=t.device, dtype=torch.float32) / half
+    )
     a = t.float()[:, None] * freqs[None]
     emb = torch.cat([torch.sin(a), torch.cos(a)], 1)
     return nn.functional.pad(emb, (0, dim - 2 * half))
@@ -61,8 +63,12 @@ class GraspEmbedding(nn.Module):
 
     def __init__(self, bands: int, width: int):
         super().__init__()
-        self.register_buffer("freqs", (2.0 ** torch.arange(bands, dtype=torch.float32)) * math.pi, persistent=False)
-        self.mlp = nn.Sequential(nn.Linear(6 * (1 + 2 * bands), width), nn.SiLU(), nn.Linear(width, width))
+        self.register_buffer(
+            "freqs", (2.0 ** torch.arange(bands, dtype=torch.float32)) * math.pi, persistent=False
+        )
+        self.mlp = nn.Sequential(
+            nn.Linear(6 * (1 + 2 * bands), width), nn.SiLU(), nn.Linear(width, width)
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         a = (x[:, :, None] * self.freqs).flatten(1)
@@ -72,7 +78,9 @@ class GraspEmbedding(nn.Module):
 class ResBlock(nn.Module):
     def __init__(self, width: int):
         super().__init__()
-        self.net = nn.Sequential(nn.LayerNorm(width), nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
+        self.net = nn.Sequential(
+            nn.LayerNorm(width), nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width)
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return x + self.net(x)
@@ -81,8 +89,12 @@ class ResBlock(nn.Module):
 def mlp_head(width: int, out: int) -> nn.Sequential:
     """width -> width/2 -> width/4 -> out (official 1536 -> 768 -> 384 -> 6)."""
     return nn.Sequential(
-        nn.LayerNorm(width), nn.Linear(width, width // 2), nn.SiLU(),
-        nn.Linear(width // 2, width // 4), nn.SiLU(), nn.Linear(width // 4, out),
+        nn.LayerNorm(width),
+        nn.Linear(width, width // 2),
+        nn.SiLU(),
+        nn.Linear(width // 2, width // 4),
+        nn.SiLU(),
+        nn.Linear(width // 4, out),
     )
 
 
@@ -110,20 +122,36 @@ class GraspGenerator(nn.Module):
         """(B, N, 3) clouds (centred, times kappa) -> (B, hidden) object features."""
         return self.obj_proj(self.encoder(points))
 
-    def eps(self, obj: torch.Tensor, index: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    def eps(
+        self, obj: torch.Tensor, index: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor
+    ) -> torch.Tensor:
         """Predicted noise (G, 6) for grasps x_t (G, 6) of objects obj[index] at timesteps t (G,)."""
         f = torch.cat(
-            [obj[index], self.time_mlp(timestep_embedding(t, self.cfg.time_embed_dim)), self.grasp_mlp(x_t)], 1
+            [
+                obj[index],
+                self.time_mlp(timestep_embedding(t, self.cfg.time_embed_dim)),
+                self.grasp_mlp(x_t),
+            ],
+            1,
         )
         return self.head(self.blocks(self.fuse(f)))
 
     def noised(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         return torch.cat(
-            [self.sched_t.add_noise(x0[:, :3], noise[:, :3], t), self.sched_r.add_noise(x0[:, 3:], noise[:, 3:], t)], 1
+            [
+                self.sched_t.add_noise(x0[:, :3], noise[:, :3], t),
+                self.sched_r.add_noise(x0[:, 3:], noise[:, 3:], t),
+            ],
+            1,
         )
 
     def loss(
-        self, points: torch.Tensor, index: torch.Tensor, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor
+        self,
+        points: torch.Tensor,
+        index: torch.Tensor,
+        x0: torch.Tensor,
+        t: torch.Tensor,
+        noise: torch.Tensor,
     ) -> torch.Tensor:
         """Training loss: per-grasp L2 norm of the epsilon error, translation + rotation, averaged.
 
@@ -143,19 +171,28 @@ class GraspGenerator(nn.Module):
         self, obj: torch.Tensor, index: torch.Tensor, generator: torch.Generator | None = None
     ) -> torch.Tensor:
         """The reverse loop: x_T ~ N(0, I) -> x_0 in T steps, for grasps of objects obj[index]."""
-        x = torch.randn((index.shape[0], 6), generator=generator, device=obj.device, dtype=obj.dtype)
+        x = torch.randn(
+            (index.shape[0], 6), generator=generator, device=obj.device, dtype=obj.dtype
+        )
         for t in reversed(range(self.num_steps)):
             tt = torch.full((x.shape[0],), t, dtype=torch.long, device=x.device)
             e = self.eps(obj, index, x, tt)
             x = torch.cat(
-                [self.sched_t.step(e[:, :3], t, x[:, :3], generator), self.sched_r.step(e[:, 3:], t, x[:, 3:], generator)],
+                [
+                    self.sched_t.step(e[:, :3], t, x[:, :3], generator),
+                    self.sched_r.step(e[:, 3:], t, x[:, 3:], generator),
+                ],
                 1,
             )
         return x
 
     @torch.no_grad()
     def denoising_score(
-        self, obj: torch.Tensor, index: torch.Tensor, x0: torch.Tensor, draws: int = 2,
+        self,
+        obj: torch.Tensor,
+        index: torch.Tensor,
+        x0: torch.Tensor,
+        draws: int = 2,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
         """(G,) negative mean squared denoising error over all timesteps and `draws` noise draws:
@@ -165,5 +202,7 @@ class GraspGenerator(nn.Module):
             tt = torch.full((x0.shape[0],), t, dtype=torch.long, device=x0.device)
             for _ in range(draws):
                 noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
-                total += (self.eps(obj, index, self.noised(x0, noise, tt), tt) - noise).pow(2).sum(1)
+                total += (
+                    (self.eps(obj, index, self.noised(x0, noise, tt), tt) - noise).pow(2).sum(1)
+                )
         return -total / (self.num_steps * draws)

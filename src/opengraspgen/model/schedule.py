@@ -1,4 +1,4 @@
-"""DDPM noise schedules for the grasp generator (DESIGN.md §12), as small serialisable objects.
+"""DDPM noise schedules for the grasp generator (docs/design.md §12), as small serialisable objects.
 
 A schedule owns the betas of a T-step forward process and the three operations the training and
 sampling loops need: `add_noise` (forward process q(x_t | x_0)), `predict_x0` (from an
@@ -36,7 +36,9 @@ class ScheduleConfig:
     num_steps: int  # T: diffusion steps at train and sample time (GraspGen: 10)
     beta_start: float | None = None  # linear kinds only (needed there)
     beta_end: float | None = None  # linear kinds only (needed there)
-    cosine_s: float | None = None  # cosine kind only (needed there): small offset keeping beta_0 away from 0 (0.008)
+    cosine_s: float | None = (
+        None  # cosine kind only (needed there): small offset keeping beta_0 away from 0 (0.008)
+    )
     max_beta: float = 0.999  # cap on any beta (cosine's last beta would otherwise be 1)
     logsnr_max: float = 9.0  # log_snr_linear only: log SNR at t = 0
     logsnr_min: float = -9.0  # log_snr_linear only: log SNR at t = T - 1
@@ -47,13 +49,19 @@ class ScheduleConfig:
         if not 0 < self.max_beta <= 1:
             raise ValueError(f"max_beta must be in (0, 1], got {self.max_beta}")
         if self.kind == "log_snr_linear" and not self.logsnr_min < self.logsnr_max:
-            raise ValueError(f"need logsnr_min < logsnr_max, got {self.logsnr_min}, {self.logsnr_max}")
-        if self.kind in ("linear", "scaled_linear") and (self.beta_start is None or self.beta_end is None):
+            raise ValueError(
+                f"need logsnr_min < logsnr_max, got {self.logsnr_min}, {self.logsnr_max}"
+            )
+        if self.kind in ("linear", "scaled_linear") and (
+            self.beta_start is None or self.beta_end is None
+        ):
             raise ValueError(f"kind {self.kind!r} needs beta_start and beta_end")
         if self.kind == "cosine" and self.cosine_s is None:
             raise ValueError("kind 'cosine' needs cosine_s")
         if self.kind in ("linear", "scaled_linear") and not 0 < self.beta_start < self.beta_end < 1:
-            raise ValueError(f"need 0 < beta_start < beta_end < 1, got {self.beta_start}, {self.beta_end}")
+            raise ValueError(
+                f"need 0 < beta_start < beta_end < 1, got {self.beta_start}, {self.beta_end}"
+            )
 
 
 def _betas(c: ScheduleConfig) -> torch.Tensor:
@@ -65,9 +73,12 @@ def _betas(c: ScheduleConfig) -> torch.Tensor:
         ab = torch.sigmoid(c.logsnr_max + (c.logsnr_min - c.logsnr_max) * frac)
         b = 1 - ab / torch.cat([torch.ones(1, dtype=torch.float64), ab[:-1]])
     elif c.kind == "scaled_linear":
-        b = torch.linspace(math.sqrt(c.beta_start), math.sqrt(c.beta_end), T, dtype=torch.float64) ** 2
+        b = (
+            torch.linspace(math.sqrt(c.beta_start), math.sqrt(c.beta_end), T, dtype=torch.float64)
+            ** 2
+        )
     else:
-        f = lambda t: math.cos((t / T + c.cosine_s) / (1 + c.cosine_s) * math.pi / 2) ** 2  # noqa: E731
+        f = lambda t: math.cos((t / T + c.cosine_s) / (1 + c.cosine_s) * math.pi / 2) ** 2
         b = torch.tensor([1 - f(i + 1) / f(i) for i in range(T)], dtype=torch.float64)
     return b.clamp(max=c.max_beta)
 
@@ -94,7 +105,7 @@ class NoiseSchedule:
         return asdict(self.config)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "NoiseSchedule":
+    def from_dict(cls, d: dict) -> NoiseSchedule:
         return cls(ScheduleConfig(**d))
 
     def _at(self, v: torch.Tensor, t: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
@@ -107,7 +118,9 @@ class NoiseSchedule:
         ab = self._at(self.alphas_cumprod, t, x0)
         return ab.sqrt() * x0 + (1 - ab).sqrt() * noise
 
-    def predict_x0(self, x_t: torch.Tensor, eps: torch.Tensor, t: torch.Tensor, clip: bool = True) -> torch.Tensor:
+    def predict_x0(
+        self, x_t: torch.Tensor, eps: torch.Tensor, t: torch.Tensor, clip: bool = True
+    ) -> torch.Tensor:
         ab = self._at(self.alphas_cumprod, t, x_t)
         x0 = (x_t - (1 - ab).sqrt() * eps) / ab.sqrt()
         return x0.clamp(-1.0, 1.0) if clip else x0
@@ -118,10 +131,15 @@ class NoiseSchedule:
         """One reverse step x_t -> x_{t-1} from an epsilon prediction, with x0 clipped to [-1, 1]."""
         tt = torch.full((x_t.shape[0],), t, dtype=torch.long, device=x_t.device)
         x0 = self.predict_x0(x_t, eps, tt)
-        ab, ab_prev = self._at(self.alphas_cumprod, tt, x_t), self._at(self.alphas_cumprod_prev, tt, x_t)
+        ab, ab_prev = (
+            self._at(self.alphas_cumprod, tt, x_t),
+            self._at(self.alphas_cumprod_prev, tt, x_t),
+        )
         beta, alpha = self._at(self.betas, tt, x_t), self._at(self.alphas, tt, x_t)
         # posterior mean of q(x_{t-1} | x_t, x0)
-        mean = (ab_prev.sqrt() * beta / (1 - ab)) * x0 + (alpha.sqrt() * (1 - ab_prev) / (1 - ab)) * x_t
+        mean = (ab_prev.sqrt() * beta / (1 - ab)) * x0 + (
+            alpha.sqrt() * (1 - ab_prev) / (1 - ab)
+        ) * x_t
         if t == 0:
             return mean
         var = self._at(self.posterior_variance, tt, x_t)

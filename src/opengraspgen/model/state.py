@@ -1,4 +1,4 @@
-"""The generator's state vector and the frames around it (DESIGN §2, §12).
+"""The generator's state vector and the frames around it (docs/design.md §2, §12).
 
 A grasp enters the networks as x = [kappa * t, omega / pi] in R^6, where (R, t) is the grasp pose
 in the *cloud frame* (the object mesh frame shifted so that the point cloud's mean is the origin,
@@ -34,7 +34,9 @@ def state_to_poses(x: np.ndarray | torch.Tensor, kappa: float) -> np.ndarray:
     return se3.make_pose(se3.so3_exp(x[:, 3:] * math.pi), x[:, :3] / kappa)
 
 
-def apply_transform(T: np.ndarray, points: np.ndarray | None = None, poses: np.ndarray | None = None):
+def apply_transform(
+    T: np.ndarray, points: np.ndarray | None = None, poses: np.ndarray | None = None
+):
     """Move points (N, 3) and/or poses (G, 4, 4) by the 4x4 transform T (either may be None)."""
     p = None if points is None else (np.asarray(points, np.float64) @ T[:3, :3].T + T[:3, 3])
     g = None if poses is None else T[None] @ np.asarray(poses, np.float64)

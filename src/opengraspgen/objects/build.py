@@ -1,7 +1,7 @@
 """The `objects` stage's library: gather objects from every source, repair them, write them.
 
 `build_objects` turns the `objects:` params section into `<out>/meshes/<id>.ply` (binary PLY,
-metres, object mesh frame) and `<out>/manifest.json` (DESIGN.md §3-4). Every candidate object
+metres, object mesh frame) and `<out>/manifest.json` (docs/design.md §3-4). Every candidate object
 gets a record; the ones that fail get status "rejected" and the reason, and the run goes on.
 Downstream stages read a mesh back with `load_object_mesh`, which re-validates it.
 
@@ -16,10 +16,10 @@ import dataclasses
 import functools
 import multiprocessing
 from collections import Counter
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Iterator
 
 import numpy as np
 import trimesh
@@ -167,10 +167,25 @@ def _source_mesh(job: _Job, ctx: _Context) -> trimesh.Trimesh:
 
 
 def _record(job: _Job, status: str, reason: str, **props) -> ObjectRecord:
-    zero = dict(file="", density=0.0, mass=0.0, volume=0.0, com=(0.0, 0.0, 0.0),
-                extents=(0.0, 0.0, 0.0), inertia=((0.0, 0.0, 0.0),) * 3)
-    return ObjectRecord(id=job.id, source=job.source, name=job.name, scale=job.scale, split="",
-                        status=status, reason=reason, **{**zero, **props})
+    zero = {
+        "file": "",
+        "density": 0.0,
+        "mass": 0.0,
+        "volume": 0.0,
+        "com": (0.0, 0.0, 0.0),
+        "extents": (0.0, 0.0, 0.0),
+        "inertia": ((0.0, 0.0, 0.0),) * 3,
+    }
+    return ObjectRecord(
+        id=job.id,
+        source=job.source,
+        name=job.name,
+        scale=job.scale,
+        split="",
+        status=status,
+        reason=reason,
+        **{**zero, **props},
+    )
 
 
 def process_job(job: _Job, ctx: _Context) -> _Result:
@@ -197,9 +212,17 @@ def process_job(job: _Job, ctx: _Context) -> _Result:
         return _Result(_record(job, "rejected", reason), None, None)
     mp = mass_properties(mesh, ctx.density)
     record = _record(
-        job, "ok", "; ".join([*notes, note] if note else notes),
-        file=f"{MESH_DIR}/{job.id}.ply", density=ctx.density, mass=mp.mass, volume=mp.volume,
-        com=mp.com, inertia=mp.inertia, extents=mp.extents, origin=origin,
+        job,
+        "ok",
+        "; ".join([*notes, note] if note else notes),
+        file=f"{MESH_DIR}/{job.id}.ply",
+        density=ctx.density,
+        mass=mp.mass,
+        volume=mp.volume,
+        com=mp.com,
+        inertia=mp.inertia,
+        extents=mp.extents,
+        origin=origin,
     )
     return _Result(record, np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64))
 
@@ -241,7 +264,7 @@ def _run_all(
 
 
 def assign_splits(ids: Iterable[str], seed: int, test_fraction: float) -> dict[str, str]:
-    """"train"/"test" per id, from a hash of (seed, id) alone, so adding an object does not move
+    """ "train"/"test" per id, from a hash of (seed, id) alone, so adding an object does not move
     the others. With >= 2 objects neither split is empty: if hashing left one empty, the object
     with the most extreme hash value (lowest for test, highest for train) is moved into it."""
     u = {i: derive_seed(seed, "split", i) / 2.0**63 for i in sorted(ids)}  # uniform in [0, 1)
@@ -315,7 +338,7 @@ def load_object_mesh(objects_dir: str | Path, record: ObjectRecord) -> trimesh.T
         raise ObjectMeshError(f"{path}: mesh file missing; rerun the objects stage")
     try:
         mesh = trimesh.load(path, file_type="ply", force="mesh", process=False)
-    except Exception as e:
+    except Exception as e:  # noqa: BLE001 - any reader failure is a bad file
         raise ObjectMeshError(
             f"{path}: unreadable mesh ({type(e).__name__}: {e}); rerun the objects stage"
         ) from None

@@ -30,7 +30,8 @@ def folder_entries(folder: str | Path) -> list[tuple[str, Path]]:
             f"objects.folder.path: {root} is not a folder (set it to '' to disable the source)"
         )
     files = sorted(
-        p for p in root.iterdir()
+        p
+        for p in root.iterdir()
         if p.is_file() and not p.name.startswith(".") and p.suffix.lower() not in COMPANION_SUFFIXES
     )
     stems = Counter(safe_name(p.stem) for p in files)

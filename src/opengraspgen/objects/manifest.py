@@ -65,7 +65,9 @@ def write_manifest(objects_dir: str | Path, records: list[ObjectRecord]) -> Path
     if len(set(ids)) != len(ids):
         raise ManifestError(f"{path}: duplicate object ids")
     rows = [asdict(r) for r in sorted(records, key=lambda r: r.id)]
-    libraries = library_versions(OBJECT_LIBRARIES)  # what shaped the meshes and their mass properties
+    libraries = library_versions(
+        OBJECT_LIBRARIES
+    )  # what shaped the meshes and their mass properties
     write_json(path, {"schema_version": MANIFEST_VERSION, "libraries": libraries, "objects": rows})
     return path
 
@@ -79,7 +81,9 @@ def read_manifest(objects_dir: str | Path) -> list[ObjectRecord]:
     except json.JSONDecodeError as e:
         raise ManifestError(f"{path}: not valid JSON ({e})") from None
     if raw.get("schema_version") != MANIFEST_VERSION:
-        raise ManifestError(f"{path}: schema_version {raw.get('schema_version')} != {MANIFEST_VERSION}")
+        raise ManifestError(
+            f"{path}: schema_version {raw.get('schema_version')} != {MANIFEST_VERSION}"
+        )
     out = []
     for i, row in enumerate(raw.get("objects", [])):
         try:

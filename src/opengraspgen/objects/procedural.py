@@ -1,4 +1,4 @@
-"""Procedural objects: shape families drawn from a seed, sized for the gripper (DESIGN.md §4).
+"""Procedural objects: shape families drawn from a seed, sized for the gripper (docs/design.md §4).
 
 Every family is a function `(rng, width) -> manifold3d.Manifold` where `width` is the dimension
 the gripper closes on, drawn as a fraction of its maximum opening; the other dimensions are
@@ -10,7 +10,7 @@ The returned mesh is centred on its bounding-box centre (its mesh frame is other
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import manifold3d as mf
 import numpy as np
@@ -22,7 +22,7 @@ SEGMENTS = 32
 # Graspable width as a fraction of the gripper's max opening: below 0.3 the object is a stick
 # the pads barely touch; above 0.85 there is no room for positioning error when closing.
 WIDTH_RANGE = (0.3, 0.85)
-# Overall size window (largest extent, m): DESIGN §4 sizes objects for a parallel-jaw hand.
+# Overall size window (largest extent, m): docs/design.md §4 sizes objects for a parallel-jaw hand.
 MIN_SIZE, MAX_SIZE = 0.03, 0.25
 MAX_ATTEMPTS = 50
 

@@ -1,4 +1,4 @@
-"""Reading, repairing and validating meshes; mass properties (DESIGN.md §4). Shared by all sources.
+"""Reading, repairing and validating meshes; mass properties (docs/design.md §4). Shared by all sources.
 
 A mesh either comes out of `repair_mesh` as one watertight, outward-wound body of sane size, or
 `MeshRejected` is raised with a one-line reason that goes into the manifest; the caller records it
@@ -102,13 +102,17 @@ def _clean(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 def _hull_volume(mesh: trimesh.Trimesh) -> float:
     try:
         return float(mesh.convex_hull.volume)
-    except Exception:  # qhull fails on flat / collinear point sets: that is zero volume
+    except Exception:  # noqa: BLE001 - qhull fails on flat / collinear point sets: that is zero volume
         return 0.0
 
 
 def _manifold(mesh: trimesh.Trimesh) -> mf.Manifold:
-    return mf.Manifold(mf.Mesh64(vert_properties=np.asarray(mesh.vertices, np.float64),
-                                 tri_verts=np.asarray(mesh.faces, np.uint64)))
+    return mf.Manifold(
+        mf.Mesh64(
+            vert_properties=np.asarray(mesh.vertices, np.float64),
+            tri_verts=np.asarray(mesh.faces, np.uint64),
+        )
+    )
 
 
 def _from_manifold(m: mf.Manifold) -> trimesh.Trimesh:

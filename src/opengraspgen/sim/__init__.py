@@ -1,4 +1,4 @@
-"""MuJoCo shake-test simulator: the labeller every stage trusts (DESIGN §9, docs/calibration.md)."""
+"""MuJoCo shake-test simulator: the labeller every stage trusts (docs/design.md §9, docs/calibration.md)."""
 
 from opengraspgen.sim.model import SimObject
 from opengraspgen.sim.params import SimParams

@@ -26,7 +26,9 @@ def shake_peaks(amplitude: float, frequency: float) -> tuple[float, float]:
 
 def largest_shake(max_speed: float, max_acceleration: float, frequency: float) -> float:
     """The largest amplitude at `frequency` within both limits (what params.yaml's comments give)."""
-    return min(max_speed / (math.pi * frequency), max_acceleration / (2.0 * (math.pi * frequency) ** 2))
+    return min(
+        max_speed / (math.pi * frequency), max_acceleration / (2.0 * (math.pi * frequency) ** 2)
+    )
 
 
 def check_envelope(gripper: GripperDescription, p: SimParams) -> None:
@@ -35,10 +37,26 @@ def check_envelope(gripper: GripperDescription, p: SimParams) -> None:
     arm, src = gripper.arm, gripper.source or gripper.name
     tol = 1.005
     shakes = (
-        ("shake_translation", p.shake_translation_amplitude, p.shake_translation_frequency, p.shake_translation_cycles,
-         "m", arm.max_linear_speed, arm.max_linear_acceleration, "max_linear"),
-        ("shake_rotation", p.shake_rotation_amplitude, p.shake_rotation_frequency, p.shake_rotation_cycles,
-         "rad", arm.max_angular_speed, arm.max_angular_acceleration, "max_angular"),
+        (
+            "shake_translation",
+            p.shake_translation_amplitude,
+            p.shake_translation_frequency,
+            p.shake_translation_cycles,
+            "m",
+            arm.max_linear_speed,
+            arm.max_linear_acceleration,
+            "max_linear",
+        ),
+        (
+            "shake_rotation",
+            p.shake_rotation_amplitude,
+            p.shake_rotation_frequency,
+            p.shake_rotation_cycles,
+            "rad",
+            arm.max_angular_speed,
+            arm.max_angular_acceleration,
+            "max_angular",
+        ),
     )
     for key, amp, freq, cycles, unit, v_max, a_max, limit in shakes:
         if not cycles or amp == 0:

@@ -1,9 +1,9 @@
 """Build the MuJoCo world of one shake trial from the gripper description and one object.
 
-World = the gripper base frame at t = 0 (DESIGN §9.1). Bodies:
+World = the gripper base frame at t = 0 (docs/design.md §9.1). Bodies:
 - `target`: mocap body; the shake is written into its pose.
 - `hand`: free body welded to `target` (a mocap body moved directly makes frictionless contacts,
-  so objects slip out: DESIGN §9.3), carrying the palm boxes and two finger bodies on slide joints
+  so objects slip out: docs/design.md §9.3), carrying the palm boxes and two finger bodies on slide joints
   that close along -x (finger_pos) and +x (finger_neg), each driven by a position actuator.
 - `object`: free body whose frame is the object mesh frame; its geoms are the convex parts and its
   inertia is given explicitly (from the watertight mesh, never from the overlapping hulls).
@@ -73,7 +73,14 @@ def _box_geom(body: mujoco.MjsBody, box: Box, p: SimParams, frame_offset: np.nda
     _contact(g, p, _GRIPPER_BITS)
 
 
-def _finger_geoms(body: mujoco.MjsBody, spec: mujoco.MjSpec, g: GripperDescription, box: Box, p: SimParams, frame_offset: np.ndarray) -> None:
+def _finger_geoms(
+    body: mujoco.MjsBody,
+    spec: mujoco.MjSpec,
+    g: GripperDescription,
+    box: Box,
+    p: SimParams,
+    frame_offset: np.ndarray,
+) -> None:
     """One finger as up to three collision geoms along z: the body below the pad (inner face set
     back by `p.finger_recess`), the rubber pad (z in `g.pad_z`, minus `p.pad_edge` at each end),
     and the fingertip band (the last `p.pad_edge` of the finger, its inner tip edge rounded by
@@ -96,7 +103,12 @@ def _finger_geoms(body: mujoco.MjsBody, spec: mujoco.MjSpec, g: GripperDescripti
         _box_geom(body, lower, p, frame_offset)
     if edge > 0:
         xs = sorted((inner, outer))
-        _box_geom(body, Box(f"{box.name}_pad", (xs[0], box.lo[1], zb), (xs[1], box.hi[1], zt)), p, frame_offset)
+        _box_geom(
+            body,
+            Box(f"{box.name}_pad", (xs[0], box.lo[1], zb), (xs[1], box.hi[1], zt)),
+            p,
+            frame_offset,
+        )
     top = f"{box.name}_tip" if edge > 0 else f"{box.name}_pad"
     z_lo = zt if edge > 0 else z0
     r = min(p.fingertip_radius, abs(outer - inner), z1 - z_lo)
@@ -145,7 +157,7 @@ def _box_inertia(mass: float, half: np.ndarray) -> np.ndarray:
 def _set_options(spec: mujoco.MjSpec, p: SimParams) -> None:
     o = spec.option
     o.timestep = p.timestep
-    o.gravity = [0.0, 0.0, 0.0]  # the shake replaces gravity (DESIGN §9.1)
+    o.gravity = [0.0, 0.0, 0.0]  # the shake replaces gravity (docs/design.md §9.1)
     o.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{p.integrator.upper()}")
     o.solver = getattr(mujoco.mjtSolver, f"mjSOL_{p.solver.upper()}")
     o.cone = getattr(mujoco.mjtCone, f"mjCONE_{p.cone.upper()}")
@@ -159,7 +171,12 @@ def _set_options(spec: mujoco.MjSpec, p: SimParams) -> None:
 
 
 def _add_box_finger(
-    spec: mujoco.MjSpec, hand: mujoco.MjsBody, g: GripperDescription, p: SimParams, box: Box, axis: float
+    spec: mujoco.MjSpec,
+    hand: mujoco.MjsBody,
+    g: GripperDescription,
+    p: SimParams,
+    box: Box,
+    axis: float,
 ) -> str:
     """One finger of a described gripper: a body on a slide joint, positive q closing."""
     finger = hand.add_body()
@@ -222,7 +239,7 @@ def _add_hand(spec: mujoco.MjSpec, g: GripperDescription, p: SimParams) -> None:
     weld.type = mujoco.mjtEq.mjEQ_WELD
     weld.objtype = mujoco.mjtObj.mjOBJ_BODY
     weld.name1, weld.name2 = "hand", "target"
-    # anchor 0, relpose identity, torque scale 1 (DESIGN §9.3: otherwise the hand rotates freely)
+    # anchor 0, relpose identity, torque scale 1 (docs/design.md §9.3: otherwise the hand rotates freely)
     weld.data = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0]
     weld.solref = [p.weld_timeconst, 1.0]
 
@@ -249,10 +266,14 @@ def _add_object(spec: mujoco.MjSpec, obj: SimObject, p: SimParams) -> None:
         _contact(geom, p, _OBJECT_BITS)
 
 
-def build_model(gripper: GripperDescription, params: SimParams, obj: SimObject) -> tuple[mujoco.MjModel, ModelIndex]:
+def build_model(
+    gripper: GripperDescription, params: SimParams, obj: SimObject
+) -> tuple[mujoco.MjModel, ModelIndex]:
     """Compile the trial world once per (gripper, params, object)."""
     if gripper.kind != "parallel_jaw":
-        raise ValueError(f"{gripper.source}: the shake test needs a parallel-jaw gripper, got {gripper.kind!r}")
+        raise ValueError(
+            f"{gripper.source}: the shake test needs a parallel-jaw gripper, got {gripper.kind!r}"
+        )
     if not obj.parts:
         raise ValueError(f"object {obj.id}: no convex parts to simulate (run the decompose stage)")
     spec = mujoco.MjSpec()
@@ -274,8 +295,8 @@ def _geoms_of(model: mujoco.MjModel, body: int, exclude: tuple[int, ...] = ()) -
 
 
 def _index(model: mujoco.MjModel) -> ModelIndex:
-    bid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)  # noqa: E731
-    jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731
+    bid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
+    jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)
     obj_j = jid("object_free")
     return ModelIndex(
         hand_body=bid("hand"),
@@ -283,8 +304,14 @@ def _index(model: mujoco.MjModel) -> ModelIndex:
         object_qpos=int(model.jnt_qposadr[obj_j]),
         object_dof=int(model.jnt_dofadr[obj_j]),
         hand_qpos=int(model.jnt_qposadr[jid("hand_free")]),
-        finger_qpos=(int(model.jnt_qposadr[jid("finger_pos_slide")]), int(model.jnt_qposadr[jid("finger_neg_slide")])),
-        finger_dof=(int(model.jnt_dofadr[jid("finger_pos_slide")]), int(model.jnt_dofadr[jid("finger_neg_slide")])),
+        finger_qpos=(
+            int(model.jnt_qposadr[jid("finger_pos_slide")]),
+            int(model.jnt_qposadr[jid("finger_neg_slide")]),
+        ),
+        finger_dof=(
+            int(model.jnt_dofadr[jid("finger_pos_slide")]),
+            int(model.jnt_dofadr[jid("finger_neg_slide")]),
+        ),
         finger_geoms=(_geoms_of(model, bid("finger_pos")), _geoms_of(model, bid("finger_neg"))),
         palm_geoms=_geoms_of(model, bid("hand"), exclude=(bid("finger_pos"), bid("finger_neg"))),
         object_geoms=_geoms_of(model, bid("object")),

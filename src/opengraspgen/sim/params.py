@@ -13,7 +13,7 @@ from typing import Literal
 
 @dataclass(frozen=True)
 class SimParams:
-    # --- integration and solver (DESIGN §9.5) ---
+    # --- integration and solver (docs/design.md §9.5) ---
     timestep: float  # s, physics step
     integrator: Literal["implicitfast", "implicit", "Euler", "RK4"]
     solver: Literal["Newton", "CG", "PGS"]
@@ -37,7 +37,9 @@ class SimParams:
     weld_timeconst: float  # s, stiffness time constant of the hand-to-mocap weld
     # --- fingers ---
     fingertip_radius: float  # m, rounding of each finger's inner tip edge (0 = sharp box)
-    pad_edge: float  # m, band at each end of the pad that is finger body, not rubber (0 = whole pad)
+    pad_edge: (
+        float  # m, band at each end of the pad that is finger body, not rubber (0 = whole pad)
+    )
     finger_recess: float  # m, how far the finger's inner face below the pad is set back
     finger_kp: float  # N/m, position-actuator gain per finger
     finger_force_limit: float  # N, actuator force limit per finger
@@ -45,8 +47,10 @@ class SimParams:
     closing_speed: float  # m/s, speed of each finger's ramped target
     stall_speed: float  # m/s; closing ends early once both fingers touch, push at the force
     #   limit and move slower than this (two checks in a row); 0 = always run close_time
-    # --- protocol timeline (DESIGN §9.6-9.9) ---
-    penetration_tolerance: float  # m, open-gripper penetration at t=0 beyond this => initial collision
+    # --- protocol timeline (docs/design.md §9.6-9.9) ---
+    penetration_tolerance: (
+        float  # m, open-gripper penetration at t=0 beyond this => initial collision
+    )
     depenetration_steps: int  # steps at t=0, fingers open, object velocity zeroed after each: lets
     #   the solver push the object out of a shallow hull overlap without launching it
     close_time: float  # s, longest closing phase (ends early once gripping, see stall_speed)
@@ -84,17 +88,38 @@ class SimParams:
             )
         if self.condim not in (1, 3, 4, 6):
             raise ValueError(f"condim must be 1, 3, 4 or 6, got {self.condim}")
-        if self.friction <= 0 or self.finger_friction <= 0 or self.finger_kp <= 0 or self.finger_force_limit <= 0:
-            raise ValueError("friction, finger_friction, finger_kp and finger_force_limit must be > 0")
-        if min(self.finger_damping, self.contact_margin, self.stall_speed, self.pad_edge, self.fingertip_radius, self.finger_recess) < 0:
-            raise ValueError("finger_damping, contact_margin, stall_speed, pad_edge, fingertip_radius, finger_recess must be >= 0")
+        if (
+            self.friction <= 0
+            or self.finger_friction <= 0
+            or self.finger_kp <= 0
+            or self.finger_force_limit <= 0
+        ):
+            raise ValueError(
+                "friction, finger_friction, finger_kp and finger_force_limit must be > 0"
+            )
+        if (
+            min(
+                self.finger_damping,
+                self.contact_margin,
+                self.stall_speed,
+                self.pad_edge,
+                self.fingertip_radius,
+                self.finger_recess,
+            )
+            < 0
+        ):
+            raise ValueError(
+                "finger_damping, contact_margin, stall_speed, pad_edge, fingertip_radius, finger_recess must be >= 0"
+            )
         if self.closing_speed <= 0 or self.close_time <= 0 or self.check_every < 1:
             raise ValueError("closing_speed, close_time must be > 0 and check_every >= 1")
         if min(self.shake_translation_cycles, self.shake_rotation_cycles) < 0:
             raise ValueError("shake cycle counts must be >= 0")
         bad = [d for d in self.tug_directions if d not in TUG_DIRECTIONS]
         if bad:
-            raise ValueError(f"tug_directions: unknown direction(s) {bad}; use {sorted(TUG_DIRECTIONS)}")
+            raise ValueError(
+                f"tug_directions: unknown direction(s) {bad}; use {sorted(TUG_DIRECTIONS)}"
+            )
         if self.tug_acceleration < 0 or self.tug_ramp_time < 0 or self.tug_hold_time < 0:
             raise ValueError("tug_acceleration, tug_ramp_time and tug_hold_time must be >= 0")
         if self.contact_patch_radius < 0:
@@ -107,5 +132,11 @@ class SimParams:
 
 
 # unit vectors of the tug directions in the hand frame (+z: along the approach, out of the hand)
-TUG_DIRECTIONS = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0),
-                  "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
+TUG_DIRECTIONS = {
+    "+x": (1.0, 0.0, 0.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "+y": (0.0, 1.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+    "+z": (0.0, 0.0, 1.0),
+    "-z": (0.0, 0.0, -1.0),
+}

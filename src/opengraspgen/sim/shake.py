@@ -1,4 +1,4 @@
-"""The shake test (DESIGN §9, docs/calibration.md round 4): one compiled model per object, one
+"""The shake test (docs/design.md §9, docs/calibration.md round 4): one compiled model per object, one
 trial per grasp pose.
 
 Trial: place the object at inv(grasp) in the gripper frame; if the open gripper penetrates it
@@ -79,9 +79,11 @@ class TrialBatch:
         return self.outcome == int(Outcome.HELD)
 
     @staticmethod
-    def empty(n: int) -> "TrialBatch":
-        nan = lambda: np.full(n, np.nan)  # noqa: E731
-        return TrialBatch(np.zeros(n, np.int8), nan(), nan(), nan(), nan(), np.zeros(n), np.zeros(n, np.int32))
+    def empty(n: int) -> TrialBatch:
+        nan = lambda: np.full(n, np.nan)
+        return TrialBatch(
+            np.zeros(n, np.int8), nan(), nan(), nan(), nan(), np.zeros(n), np.zeros(n, np.int32)
+        )
 
 
 def sim_params_hash(gripper: GripperDescription, params: SimParams) -> str:
@@ -91,12 +93,22 @@ def sim_params_hash(gripper: GripperDescription, params: SimParams) -> str:
     4.1.0 changes 2000 ACRONYM-mug labels from kappa 0.537 to 0.405)."""
     # fields that are None (`cup` of a parallel jaw) are left out: adding an optional field to the
     # description does not change the identity of the protocols that do not use it
-    g = {k: v for k, v in to_dict(gripper).items() if k not in ("source", "extra") and v is not None}
-    ident = {"gripper": g, "sim": to_dict(params), "version": 2, "mujoco": mujoco.__version__,
-             "code": code_digest("opengraspgen.sim")}
+    g = {
+        k: v for k, v in to_dict(gripper).items() if k not in ("source", "extra") and v is not None
+    }
+    ident = {
+        "gripper": g,
+        "sim": to_dict(params),
+        "version": 2,
+        "mujoco": mujoco.__version__,
+        "code": code_digest("opengraspgen.sim"),
+    }
     xml = model_file(gripper)
     if xml is not None:  # a user's MuJoCo hand: its mjcf block and the model file's bytes
-        ident["mjcf"] = {"block": gripper.extra["mjcf"], "file_sha256": file_sha256(xml) if xml.is_file() else ""}
+        ident["mjcf"] = {
+            "block": gripper.extra["mjcf"],
+            "file_sha256": file_sha256(xml) if xml.is_file() else "",
+        }
     return stable_hash(ident)
 
 
@@ -114,15 +126,24 @@ class _Schedule:
 
     @property
     def n_total(self) -> int:
-        return self.n_close + self.n_hold + self.n_trans + self.n_rot + self.n_tug * self.n_tugs + self.n_settle
+        return (
+            self.n_close
+            + self.n_hold
+            + self.n_trans
+            + self.n_rot
+            + self.n_tug * self.n_tugs
+            + self.n_settle
+        )
 
 
 def _schedule(p: SimParams) -> _Schedule:
-    n = lambda t: int(round(t / p.timestep))  # noqa: E731
+    n = lambda t: int(round(t / p.timestep))
     return _Schedule(
         n(p.close_time),
         n(p.hold_time),
-        n(p.shake_translation_cycles / p.shake_translation_frequency) if p.shake_translation_cycles else 0,
+        n(p.shake_translation_cycles / p.shake_translation_frequency)
+        if p.shake_translation_cycles
+        else 0,
         n(p.shake_rotation_cycles / p.shake_rotation_frequency) if p.shake_rotation_cycles else 0,
         n(2 * p.tug_ramp_time + p.tug_hold_time),
         len(p.tug_directions) if p.tug_acceleration > 0 else 0,
@@ -164,7 +185,11 @@ class _FreeClosing:
 def _pair_kinds(ngeom: int, ix: ModelIndex) -> np.ndarray:
     """(ngeom, ngeom) table of contact kinds (_FPOS, _FNEG, _PALM; 0 = not gripper-object)."""
     kind = np.zeros((ngeom, ngeom), np.uint8)
-    for flag, geoms in ((_FPOS, ix.finger_geoms[0]), (_FNEG, ix.finger_geoms[1]), (_PALM, ix.palm_geoms)):
+    for flag, geoms in (
+        (_FPOS, ix.finger_geoms[0]),
+        (_FNEG, ix.finger_geoms[1]),
+        (_PALM, ix.palm_geoms),
+    ):
         kind[np.ix_(geoms, ix.object_geoms)] = flag
         kind[np.ix_(ix.object_geoms, geoms)] = flag
     return kind
@@ -190,7 +215,13 @@ class ShakeSimulator:
     `skip_free_closing=False` simulates every closing step (the same labels, slower; tests
     compare the two)."""
 
-    def __init__(self, gripper: GripperDescription, params: SimParams, obj: SimObject, skip_free_closing: bool = True):
+    def __init__(
+        self,
+        gripper: GripperDescription,
+        params: SimParams,
+        obj: SimObject,
+        skip_free_closing: bool = True,
+    ):
         self.gripper, self.params, self.obj = gripper, params, obj
         check_envelope(gripper, params)
         self.model, self.ix = build_model(gripper, params, obj)
@@ -214,7 +245,9 @@ class ShakeSimulator:
         dt = p.timestep
         t_tr = np.arange(1, s.n_trans + 1) * dt
         pos_tr = np.zeros((s.n_trans, 3))
-        pos_tr[:, 2] = _out_and_back(p.shake_translation_amplitude, p.shake_translation_frequency, t_tr)
+        pos_tr[:, 2] = _out_and_back(
+            p.shake_translation_amplitude, p.shake_translation_frequency, t_tr
+        )
         t_rot = np.arange(1, s.n_rot + 1) * dt
         ang = _out_and_back(p.shake_rotation_amplitude, p.shake_rotation_frequency, t_rot)
         R = se3.so3_exp(ang[:, None] * np.array([1.0, 0.0, 0.0]))
@@ -248,7 +281,9 @@ class ShakeSimulator:
         rest: no gravity), recording the state after every closing step."""
         s, m, ix = self.sched, self.model, self.ix
         d = mujoco.MjData(m)
-        self._reset(se3.make_pose(np.eye(3), [-1000.0, 0.0, 0.0]), d)  # gripper base in the object frame
+        self._reset(
+            se3.make_pose(np.eye(3), [-1000.0, 0.0, 0.0]), d
+        )  # gripper base in the object frame
         self._depenetrate(d)
         rows = [(d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy(), d.time)]
         for step in range(s.n_close):
@@ -272,10 +307,16 @@ class ShakeSimulator:
         skin = self.params.contact_margin + _SKIP_MARGIN
         reach = max(f.travel[-1]) + skin
         gaps = [
-            min(mujoco.mj_geomDistance(m, d, int(a), int(b), reach, None) for a in geoms for b in ix.object_geoms)
+            min(
+                mujoco.mj_geomDistance(m, d, int(a), int(b), reach, None)
+                for a in geoms
+                for b in ix.object_geoms
+            )
             for geoms in ix.finger_geoms
         ]
-        k = min(int(np.searchsorted(f.travel[:, i], gaps[i] - skin, side="right")) - 1 for i in range(2))
+        k = min(
+            int(np.searchsorted(f.travel[:, i], gaps[i] - skin, side="right")) - 1 for i in range(2)
+        )
         k = max(k, 0)  # row 0: after the depenetration steps, before closing
         d.qpos[f.hand_qpos] = f.qpos[k, f.hand_qpos]
         d.qvel[f.hand_dof] = f.qvel[k, f.hand_dof]
@@ -349,7 +390,9 @@ class ShakeSimulator:
         nothing more (except through the slow creep the hold phase still lets happen)."""
         d, ix, p = self.data, self.ix, self.params
         v = max(abs(d.qvel[ix.finger_dof[0]]), abs(d.qvel[ix.finger_dof[1]]))
-        return v < p.stall_speed and bool(np.abs(d.actuator_force).min() >= 0.999 * p.finger_force_limit)
+        return v < p.stall_speed and bool(
+            np.abs(d.actuator_force).min() >= 0.999 * p.finger_force_limit
+        )
 
     def _close(self, step: int) -> tuple[int | None, int, bool]:
         """Closing phase, from `step`: ramp the finger targets until both fingers grip the
@@ -357,7 +400,13 @@ class ShakeSimulator:
         Returns (outcome if the trial ended here, step, object ever touched)."""
         p, s, d, m = self.params, self.sched, self.data, self.model
         ever, still = False, 0
-        ctrl, n_ramp, every, n_close, mj_step = self._ctrl, self._n_ramp, p.check_every, s.n_close, mujoco.mj_step
+        ctrl, n_ramp, every, n_close, mj_step = (
+            self._ctrl,
+            self._n_ramp,
+            p.check_every,
+            s.n_close,
+            mujoco.mj_step,
+        )
         while step < n_close:
             if step < n_ramp:
                 d.ctrl[:] = ctrl[step]
@@ -394,7 +443,11 @@ class ShakeSimulator:
             start, offset = 0, -p.depenetration_steps  # the depenetration steps were simulated
         out, step, ever_touched = self._close(start)
         if out is not None:
-            lin, ang = _motion(rel0, self._relative_pose(d)) if out != int(Outcome.UNSTABLE) else (np.nan, np.nan)
+            lin, ang = (
+                _motion(rel0, self._relative_pose(d))
+                if out != int(Outcome.UNSTABLE)
+                else (np.nan, np.nan)
+            )
             return Trial(out, lin, ang, np.nan, np.nan, pen, step - offset)
         lost_checks = max(1, int(round(p.lost_time / (p.timestep * p.check_every))))
         track_pos, track_quat, track_force = self._mocap
@@ -421,7 +474,9 @@ class ShakeSimulator:
             if (step - closed_at) % every and step != closed_at and step != n_total:
                 continue
             if self._unstable():
-                return Trial(int(Outcome.UNSTABLE), np.nan, np.nan, np.nan, np.nan, pen, step - offset)
+                return Trial(
+                    int(Outcome.UNSTABLE), np.nan, np.nan, np.nan, np.nan, pen, step - offset
+                )
             tpos, tneg = self._touch()
             ever_touched |= tpos or tneg
             if step <= closed_at:

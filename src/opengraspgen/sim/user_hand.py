@@ -33,9 +33,22 @@ PREFIX = "user_"
 
 # tendon attributes copied when a tendon is rebuilt over the renamed joints
 _TENDON_ATTRS = (
-    "actfrcrange", "armature", "damping", "frictionloss", "group", "margin", "material", "rgba",
-    "solimp_friction", "solimp_limit", "solref_friction", "solref_limit", "springyield", "stiffness",
-    "userdata", "width",
+    "actfrcrange",
+    "armature",
+    "damping",
+    "frictionloss",
+    "group",
+    "margin",
+    "material",
+    "rgba",
+    "solimp_friction",
+    "solimp_limit",
+    "solref_friction",
+    "solref_limit",
+    "springyield",
+    "stiffness",
+    "userdata",
+    "width",
 )
 
 
@@ -59,15 +72,27 @@ def _orientation(body: mujoco.MjsBody) -> np.ndarray:
         q = np.asarray(body.quat, dtype=np.float64)
     else:
         c = body.compiler
-        q = np.asarray(mujoco.MjSpec.resolve_orientation(degree=c.degree, sequence=c.eulerseq, orientation=body.alt))
+        q = np.asarray(
+            mujoco.MjSpec.resolve_orientation(
+                degree=c.degree, sequence=c.eulerseq, orientation=body.alt
+            )
+        )
     return se3.quat_to_mat(q / np.linalg.norm(q))
 
 
 def _strip(child: mujoco.MjSpec, parent: mujoco.MjSpec) -> None:
     """Drop what the shake-test world defines itself, and take the world's options (the child's
     would only be reported as attach conflicts and ignored)."""
-    for elements in (child.actuators, child.sensors, child.pairs, child.keys, child.cameras, child.lights,
-                     child.skins, child.tuples):
+    for elements in (
+        child.actuators,
+        child.sensors,
+        child.pairs,
+        child.keys,
+        child.cameras,
+        child.lights,
+        child.skins,
+        child.tuples,
+    ):
         for el in list(elements):
             child.delete(el)
     for name in dir(parent.option):
@@ -138,11 +163,15 @@ def attach_user_fingers(
         if eq.type != mujoco.mjtEq.mjEQ_JOINT or eq.name1 not in by_side:
             continue
         data = np.array(eq.data, dtype=np.float64)
-        data[0], data[1] = coupled_polycoef(data[0], data[1], by_side[eq.name1], by_side.get(eq.name2))
+        data[0], data[1] = coupled_polycoef(
+            data[0], data[1], by_side[eq.name1], by_side.get(eq.name2)
+        )
         eq.data = data
         eq.name1, eq.name2 = joints_map[eq.name1], joints_map.get(eq.name2, eq.name2)
     for t in user.tendons:
-        _rebuild_tendon(spec, spec.tendon(PREFIX + (t.name or f"tendon{t.index}")), t, by_side, joints_map)
+        _rebuild_tendon(
+            spec, spec.tendon(PREFIX + (t.name or f"tendon{t.index}")), t, by_side, joints_map
+        )
 
     palm = []
     for b in _subtree(root, stop=tuple(f.side for f in user.fingers)):
@@ -153,7 +182,9 @@ def attach_user_fingers(
     return joints, palm
 
 
-def _rebuild_tendon(spec: mujoco.MjSpec, old: mujoco.MjsTendon, t, by_side: dict, joints_map: dict) -> None:
+def _rebuild_tendon(
+    spec: mujoco.MjSpec, old: mujoco.MjsTendon, t, by_side: dict, joints_map: dict
+) -> None:
     """A fixed tendon over the renamed finger joints (wraps cannot be edited in place): its
     length L = sum c q in the asset's variables is K + sum (c s) q' in ours, K = sum c open_q."""
     name = old.name
@@ -171,8 +202,12 @@ def _rebuild_tendon(spec: mujoco.MjSpec, old: mujoco.MjsTendon, t, by_side: dict
     new.name = name
     for joint, coef in wraps:
         new.wrap_joint(joint, coef)
-    new.limited = mujoco.mjtLimited.mjLIMITED_TRUE if t.limited else mujoco.mjtLimited.mjLIMITED_FALSE
-    new.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE if t.actfrclimited else mujoco.mjtLimited.mjLIMITED_FALSE
+    new.limited = (
+        mujoco.mjtLimited.mjLIMITED_TRUE if t.limited else mujoco.mjtLimited.mjLIMITED_FALSE
+    )
+    new.actfrclimited = (
+        mujoco.mjtLimited.mjLIMITED_TRUE if t.actfrclimited else mujoco.mjtLimited.mjLIMITED_FALSE
+    )
     if t.limited:
         new.range = [t.range[0] - K, t.range[1] - K]
     new.springlength = [t.lengthspring[0] - K, t.lengthspring[1] - K]

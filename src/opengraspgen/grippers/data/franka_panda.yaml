@@ -1,4 +1,4 @@
-# Franka Emika Panda hand, collision geometry as in ACRONYM / GraspGen (DESIGN.md §6).
+# Franka Emika Panda hand, collision geometry as in ACRONYM / GraspGen (docs/design.md §6).
 # Frame: origin at the hand base, +z approach (palm -> fingertips), fingers close along +-x.
 # Boxes are axis-aligned in the base frame: [xmin, xmax], [ymin, ymax], [zmin, zmax] in metres.
 name: franka_panda
