@@ -2,11 +2,12 @@
 
 Per .h5 (read with `opengraspgen.acronym.read_acronym`): the mesh it names is found under the
 ACRONYM mesh root (`resolve_mesh`), scaled by `object/scale`, repaired like every other object
-(duplicate vertices merged, winding fixed; vertices are never moved, so the grasps' frame is
-kept) and written as `meshes/<id>.ply` in metres. The manifest record (source "acronym") takes
+(duplicate vertices merged, winding fixed), recentred on its bounding box like every object (the
+grasps are moved with it, the shift is the record's `origin`) and written as `meshes/<id>.ply` in
+metres. The manifest record (source "acronym") takes
 density, mass, centre of mass and inertia from the file; volume and extents are the written
 mesh's (the objects stage checks the mesh against the recorded volume). One shard per object
-holds the file's transforms bit for bit, outcome 0 where `object_in_gripper` else 1 ("dropped
+holds the file's transforms (shifted into the recentred frame), outcome 0 where `object_in_gripper` else 1 ("dropped
 during shake": FleX's boolean does not say how a grasp failed), the four closing/shaking motion
 metrics, NaN initial penetration and clearance, source "imported", and metadata
 `imported_from` = the .h5 file name. A missing or corrupt .h5 or a missing mesh gets a record
