@@ -15,6 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pyarrow.parquet as pq
 import pytest
 import yaml
 from typer.testing import CliRunner
@@ -63,7 +64,12 @@ def test_a_shard_overwritten_mid_file_is_refused_and_relabelled(workspace, tmp_p
     path = list_shards(out)[0]
     good = path.read_bytes()
     data = bytearray(good)
-    mid = len(data) // 3  # inside the column data; the footer (metadata) stays intact
+    # flip 8 bytes in the middle of the pose column's data pages; the footer (metadata) stays
+    # intact (a fixed share of the file can land in page statistics, which decode the same rows)
+    meta = pq.ParquetFile(path).metadata
+    col = next(meta.row_group(0).column(i) for i in range(meta.num_columns)
+               if meta.row_group(0).column(i).path_in_schema.startswith("pose"))
+    mid = col.data_page_offset + col.total_compressed_size // 2
     data[mid : mid + 8] = bytes(255 - b for b in data[mid : mid + 8])
     path.write_bytes(bytes(data))
     with pytest.raises(ShardError, match=str(path.name)):
