@@ -32,7 +32,7 @@ from opengraspgen.objects.build import load_object_mesh
 from opengraspgen.objects.manifest import ObjectRecord, read_manifest
 from opengraspgen.outcomes import OUTCOME_NAMES, Outcome
 from opengraspgen.sampler import SamplerParams, sample_grasps
-from opengraspgen.shards import list_shards, read_shard
+from opengraspgen.shards import list_shards, poses_of, read_shard
 from opengraspgen.sim import SimParams, sim_params_hash
 
 MIN_HELD = 0.20  # the bar: share of candidates held
@@ -85,7 +85,7 @@ def _simulate(job: _Job) -> dict:
 
 def _summarise(rec: ObjectRecord, mesh, gripper: GripperDescription, table) -> dict:
     outcome = np.asarray(table.column("outcome").to_numpy(), np.int8)
-    poses = np.stack(table.column("pose").to_numpy(zero_copy_only=False)).reshape(-1, 4, 4)
+    poses = poses_of(table)
     n = len(outcome)
     widths = grasp_widths(mesh, gripper, poses)
     slip = np.asarray(table.column("object_motion_during_shaking_angular").to_numpy(), float)
