@@ -58,7 +58,7 @@ decompose:
   quality_samples: 20000      # Monte-Carlo points for the excess/missed volume estimates
   workers: 0                  # meshes decomposed at once (one CoACD process each); 0 = all cores
 
-sampler:                      # ACRONYM's antipodal sampler (DESIGN §7), checked on the ACRONYM mug
+sampler:                      # ACRONYM's antipodal sampler (docs/design.md §7), checked on the ACRONYM mug
   n_grasps: 1000              # grasps per object (ACRONYM/GraspGen: 2000; 1000 keeps the default run within budget on 2 cores)
   cone_half_angle: 0.5        # rad, half-angle of the ray cone around the inward normal (uniform in solid angle)
   second_contact: farthest_hit  # first_exit | farthest_hit: which ray hit is the 2nd contact; farthest_hit matches ACRONYM's data and code
@@ -69,7 +69,7 @@ sampler:                      # ACRONYM's antipodal sampler (DESIGN §7), checke
   max_rounds: 20              # rounds before giving up and returning fewer than n_grasps
   suction_cone_half_angle: 0.3  # rad, suction grippers only: approach uniform within this angle of the inward normal
 
-sim:                          # the shake test (DESIGN §9), round 4: a motion a Franka arm can make + gravity-level tugs (docs/calibration.md)
+sim:                          # the shake test (docs/design.md §9), round 4: a motion a Franka arm can make + gravity-level tugs (docs/calibration.md)
   timestep: 0.002             # s, physics step (0.004 breaks the labels, see the doc)
   integrator: implicitfast
   solver: Newton
@@ -132,7 +132,7 @@ data:                         # inputs of kappa and the learning stages (dvc.yam
   parts: data/decompose       # convex parts of those objects (for re-simulation)
   offline_shards: data/label/shards  # labelled grasps: our label stage, or imported shards
 
-clouds:                       # point clouds given to the networks (DESIGN §11)
+clouds:                       # point clouds given to the networks (docs/design.md §11)
   num_points: 2048            # points per cloud (GraspGen: 2048-3500)
   partial_fraction: 0.5       # share of partial single-view clouds in training (GraspGen: 50/50)
   camera_distance: [0.3, 0.6] # m, camera distance from the object's bbox centre, random direction
@@ -144,7 +144,7 @@ clouds:                       # point clouds given to the networks (DESIGN §11)
   visible_radius: 0.03        # m, a partial view keeps a positive only if its TCP is this close to a seen point
   min_visible_points: 64      # fewer ray hits: draw another camera
 
-train_generator:              # DDPM generator (DESIGN §12); CPU default, see docs/learning.md
+train_generator:              # DDPM generator (docs/design.md §12); CPU default, see docs/learning.md
   seed: 0
   steps: 6000                # optimiser steps (measured: ~2.4 steps/s on 2 cores, ~42 min)
   batch_objects: 8            # objects per global batch (official: 8 per GPU)
@@ -205,7 +205,7 @@ train_generator:              # DDPM generator (DESIGN §12); CPU default, see d
         mlp_ratio: 2.0
         out_dim: 256
 
-sample_on_generator:          # the generator on the training objects (DESIGN §13)
+sample_on_generator:          # the generator on the training objects (docs/design.md §13)
   seed: 0
   grasps_per_cloud: 500       # per object and cloud kind (official: ~2000 per object)
   cloud_kinds: [complete, partial]
@@ -216,7 +216,7 @@ sample_on_generator:          # the generator on the training objects (DESIGN §
 resimulate:
   workers: 0                  # simulation processes; 0 = all cores
 
-train_discriminator:          # DESIGN §13; the generator's encoder is frozen and reused
+train_discriminator:          # docs/design.md §13; the generator's encoder is frozen and reused
   seed: 0
   steps: 2000
   batch_grasps: 1024          # grasps per global batch
@@ -248,7 +248,7 @@ train_discriminator:          # DESIGN §13; the generator's encoder is frozen a
   threads: 0
   device: cpu
 
-evaluate:                     # DESIGN §14, on the test split, simulated
+evaluate:                     # docs/design.md §14, on the test split, simulated
   seed: 0
   grasps_per_cloud: 200       # per test object and cloud kind (official inference: 200)
   cloud_kinds: [complete, partial]
