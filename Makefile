@@ -11,7 +11,7 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install lock test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer bench-filter bench-torsion infer validate-labels label-sanity clean
+.PHONY: help install lock lint test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer bench-filter bench-torsion infer validate-labels label-sanity clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
@@ -32,6 +32,10 @@ install: $(BIN)/.installed ## create .venv from the lock (requirements/lock.txt)
 
 lock: install ## regenerate requirements/lock.txt from pyproject.toml + requirements/lock.in (a change of results: re-run the DAG)
 	UV=$(BIN)/uv bash requirements/lock.sh
+
+lint: install ## ruff check + ruff format --check (what CI runs first; `ruff format .` fixes the layout)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 test: install ## run the fast test suite (what CI runs)
 	$(BIN)/python -m pytest -m "not slow"

@@ -85,8 +85,11 @@ def test_a_shard_overwritten_mid_file_is_refused_and_relabelled(workspace, tmp_p
     # flip 8 bytes in the middle of the pose column's data pages; the footer (metadata) stays
     # intact (a fixed share of the file can land in page statistics, which decode the same rows)
     meta = pq.ParquetFile(path).metadata
-    col = next(meta.row_group(0).column(i) for i in range(meta.num_columns)
-               if meta.row_group(0).column(i).path_in_schema.startswith("pose"))
+    col = next(
+        meta.row_group(0).column(i)
+        for i in range(meta.num_columns)
+        if meta.row_group(0).column(i).path_in_schema.startswith("pose")
+    )
     mid = col.data_page_offset + col.total_compressed_size // 2
     data[mid : mid + 8] = bytes(255 - b for b in data[mid : mid + 8])
     path.write_bytes(bytes(data))
