@@ -282,7 +282,7 @@ def train_discriminator(
             raise ValueError("the on_generator variant needs the re-simulated on-generator shards")
         dirs["on_generator"] = on_generator_dir
     objs = load_objects(objects_dir, dirs, ("train",))
-    val_ids = set(gcfg.get("val_objects", []))
+    val_ids = set(gcfg.val_objects or ())
     train = [o for o in objs if o.id not in val_ids]
     val = [o for o in objs if o.id in val_ids]
     pools = build_pools(train)
