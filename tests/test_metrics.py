@@ -251,14 +251,13 @@ def easy_objects(n_obj=6, g=10):
     return objs, good, bad
 
 
-def test_bootstrap_interval_generic():
-    vals = np.arange(20, dtype=float)
-    r = M.bootstrap_interval(vals, np.mean, n_boot=500, rng=1)
-    assert r["estimate"] == pytest.approx(9.5)
-    assert r["low"] < 9.5 < r["high"]
-    assert r == M.bootstrap_interval(vals, np.mean, n_boot=500, rng=1)
-    const = M.bootstrap_interval([2.0] * 7, lambda v: float(np.mean(v)), n_boot=50)
-    assert const == {"estimate": 2.0, "low": 2.0, "high": 2.0}
+def test_bootstrap_auc_interval_brackets_the_auc_and_is_seeded():
+    objs, good, bad = easy_objects()
+    a = M.bootstrap_auc_interval(objs, good, 200, 0, 0.01)
+    assert a == M.bootstrap_auc_interval(objs, good, 200, 0, 0.01)
+    assert 0.0 <= a["low"] <= a["high"] <= 1.0
+    b = M.bootstrap_auc_interval(objs, bad, 200, 0, 0.01)
+    assert b["high"] < a["low"]  # a good ranking's interval lies above a reversed one's
 
 
 def test_bootstrap_auc_difference_self_and_easy():
@@ -312,7 +311,9 @@ def test_bootstrap_auc_difference_at_evaluation_scale_12x400x1000():
         sa.append(success + 0.8 * rng.random(400))  # every success above every failure
         sb.append(rng.random(400))
     r = M.bootstrap_auc_difference(objs, sa, sb, n_boot=1000, rng=0)
-    direct = M.auc(M.precision_coverage_curve(objs, sa)) - M.auc(M.precision_coverage_curve(objs, sb))
+    direct = M.auc(M.precision_coverage_curve(objs, sa)) - M.auc(
+        M.precision_coverage_curve(objs, sb)
+    )
     assert r["estimate"] == pytest.approx(direct, rel=1e-12)
     assert r["estimate"] > 0.05 and r["low"] > 0 and r["p_a_gt_b"] == 1.0
     assert r["low"] < r["mean"] < r["high"] and r["low"] < r["estimate"] < r["high"]
@@ -332,14 +333,20 @@ def test_bootstrap_auc_difference_at_evaluation_scale_12x400x1000():
         idx = np.repeat(np.arange(len(objs)), w.astype(int))
         sub, cs = [objs[i] for i in idx], [Cs[i] for i in idx]
         aucs = [
-            M.auc(M.precision_coverage_curve(sub, [s[i] for i in idx], thresholds=grid, coverage_matrices=cs))
+            M.auc(
+                M.precision_coverage_curve(
+                    sub, [s[i] for i in idx], thresholds=grid, coverage_matrices=cs
+                )
+            )
             for s, grid in zip((sa, sb), grids)
         ]
         diffs.append(aucs[0] - aucs[1])
     diffs = np.array(diffs)
     assert small["mean"] == pytest.approx(diffs.mean(), rel=1e-9)
     lo, hi = np.percentile(diffs, [2.5, 97.5])
-    assert small["low"] == pytest.approx(lo, rel=1e-9) and small["high"] == pytest.approx(hi, rel=1e-9)
+    assert small["low"] == pytest.approx(lo, rel=1e-9) and small["high"] == pytest.approx(
+        hi, rel=1e-9
+    )
     assert small["p_a_gt_b"] == np.mean(diffs > 0)
 
 
