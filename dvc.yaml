@@ -349,6 +349,7 @@ stages:
       - src/opengraspgen/plots.py
       - src/opengraspgen/pointcloud.py
       - src/opengraspgen/provenance.py
+      - src/opengraspgen/refine.py
       - src/opengraspgen/resimulate.py
       - src/opengraspgen/sample_on_generator.py
       - src/opengraspgen/sampler.py

@@ -50,5 +50,6 @@ train_discriminator:
   warmup_steps: 5
 evaluate:
   grasps_per_cloud: 24
+  fit_objects: 2
   bootstrap: 200
   workers: 2

@@ -79,6 +79,17 @@ Nearest errors.
     every grasp when there are no ground-truth positives. Summaries pool all generated grasps of
     the objects that have ground-truth positives.
 
+Axis errors (where is a generated grasp's rotation wrong?).
+    A grasp's TCP is ``R tcp + t`` (the gripper's ``grasp_center``). For each generated grasp, the
+    ground-truth positives whose TCP lies within ``radius`` (1 cm) of its TCP are its *near*
+    positives. Its closing-axis error is the smallest angle between its closing axis (the x column
+    of R) and a near positive's, ``arccos |x_i . x_j|`` (a parallel jaw closes the same both
+    ways); its approach-axis error is the smallest ``arccos (z_i . z_j)``. Both NaN for a grasp
+    without near positives. Summaries (:func:`axis_error_summary`) pool the generated grasps of
+    all objects: the share with a near positive, the median of both errors over those, the share
+    of those within 15 degrees, and the same restricted to the grasps a mask selects (e.g. those
+    whose generator state lies near the axis-angle cut |omega| = pi).
+
 Bootstrap.
     Percentile bootstrap over objects: resample the objects with replacement ``n_boot`` times,
     recompute the statistic on each resample, and report the (1 - ci)/2 and (1 + ci)/2 percentiles
@@ -498,6 +509,48 @@ def nearest_error_summary(
     if t.size == 0 or not np.all(np.isfinite(t)):
         return {"trans_err_mean": math.nan, "rot_err_mean": math.nan}
     return {"trans_err_mean": float(t.mean()), "rot_err_mean": float(r.mean())}
+
+
+def axis_errors(
+    gen_poses: np.ndarray, gt_poses: np.ndarray, tcp: np.ndarray, radius: float = 0.01
+) -> tuple[np.ndarray, np.ndarray]:
+    """(closing, approach) axis errors (G,) in radians to the near positives (module doc)."""
+    gen = _as_poses(gen_poses, "gen_poses")
+    gt = _as_poses(gt_poses, "gt_poses")
+    closing, approach = np.full(len(gen), np.nan), np.full(len(gen), np.nan)
+    if len(gen) == 0 or len(gt) == 0:
+        return closing, approach
+    tcp = np.asarray(tcp, dtype=np.float64)
+    near = cKDTree(gt[:, :3, :3] @ tcp + gt[:, :3, 3]).query_ball_point(
+        gen[:, :3, :3] @ tcp + gen[:, :3, 3], r=radius
+    )
+    for i, js in enumerate(near):
+        if js:
+            c = np.abs(gt[js, :3, 0] @ gen[i, :3, 0]).max()
+            a = (gt[js, :3, 2] @ gen[i, :3, 2]).max()
+            closing[i], approach[i] = np.arccos(min(c, 1.0)), np.arccos(np.clip(a, -1.0, 1.0))
+    return closing, approach
+
+
+def axis_error_summary(
+    closing: np.ndarray, approach: np.ndarray, masks: Mapping[str, np.ndarray] | None = None
+) -> dict[str, float]:
+    """Pooled summary of :func:`axis_errors` (G,) (module doc), in degrees; each mask (G,) bool
+    adds the same keys under ``name/`` plus ``name/share`` (its share of the grasps)."""
+    closing, approach = np.asarray(closing, float), np.asarray(approach, float)
+    out: dict[str, float] = {}
+    for name, m in {"": np.ones(len(closing), bool), **(masks or {})}.items():
+        pre = f"{name}/" if name else ""
+        c, a = closing[m], approach[m]
+        near = np.isfinite(c)
+        if name:
+            out[pre + "share"] = float(m.mean()) if m.size else math.nan
+        out[pre + "near_share"] = float(near.mean()) if c.size else math.nan
+        for key, v in (("closing", c[near]), ("approach", a[near])):
+            deg = np.degrees(v)
+            out[f"{pre}{key}_err_median_deg"] = float(np.median(deg)) if deg.size else math.nan
+            out[f"{pre}{key}_within15_share"] = float((deg < 15).mean()) if deg.size else math.nan
+    return out
 
 
 # ---------------------------------------------------------------------------------------------

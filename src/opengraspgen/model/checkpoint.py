@@ -158,6 +158,11 @@ def read_config(folder: str | Path, kind: str) -> dict:
     return cfg
 
 
+def read_info(folder: str | Path, kind: str) -> CheckpointInfo:
+    """The CheckpointInfo of a checkpoint of `kind`, without loading its weights."""
+    return CheckpointInfo.from_config(read_config(folder, kind), Path(folder) / CONFIG)
+
+
 def _weight_bytes(folder: Path, cfg: dict) -> bytes:
     """weights.pt's bytes, checked against `cfg[weights_sha256]` (checkpoints written before the
     hash was recorded are not checked)."""
