@@ -4,7 +4,8 @@ INPUT is a point cloud (.ply, .pcd, .npy, .xyz) or a mesh (.obj, .stl, .ply, ...
 in metres (`--scale` converts); points with NaN / infinite coordinates are refused unless
 `--drop-nan` drops them. The trained checkpoints default to the DVC outputs. Grasps that the
 cloud itself shows colliding with the open gripper, or with nothing between its pads, are dropped
-(`--no-cloud-filter` keeps them). Writes, in the input frame, best first:
+(`--no-cloud-filter` keeps them); `--refine` first corrects each grasp against the cloud
+(opengraspgen.refine). Writes, in the input frame, best first:
 - grasps.json: {"poses": [4x4, ...], "scores": [...], ...} (our format; deterministic)
 - grasps.npz: poses (K, 4, 4), scores (K,)
 - grasps_graspgen.json: GraspGen's per-object grasp file layout (object, grasps.transforms,
@@ -33,6 +34,8 @@ from opengraspgen.cloud_io import load_points
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_bytes, write_json
 from opengraspgen.predictor import GraspPredictor, Prediction
+from opengraspgen.refine import DEFAULT as REFINE_DEFAULT
+from opengraspgen.refine import REFINE_BY_DEFAULT
 from opengraspgen.se3 import mat_to_quat
 
 app = typer.Typer(add_completion=False, help=__doc__)
@@ -174,6 +177,13 @@ def main(
             "(before --top-k; opengraspgen.cloud_filter)."
         ),
     ] = True,
+    refine: Annotated[
+        bool,
+        typer.Option(
+            help="Correct each grasp against the input cloud before scoring: centre it between the pads, back it off "
+            "until the open gripper clears the cloud (opengraspgen.refine; docs/learning.md measures it)."
+        ),
+    ] = REFINE_BY_DEFAULT,
     filter_margin: Annotated[
         float,
         typer.Option(
@@ -228,6 +238,7 @@ def main(
             remove_outliers=remove_outliers,
             seed=seed,
             cloud_filter=filt,
+            refine=(gripper_desc, REFINE_DEFAULT) if refine else None,
         )
         ms = (time.perf_counter() - t0) * 1000
         write_outputs(out, pred, input, gripper_desc.name, gripper_desc.max_opening)

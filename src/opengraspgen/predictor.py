@@ -7,8 +7,10 @@
 The discriminator reuses the generator's frozen encoder (docs/design.md §13), so the cloud is encoded once
 and both networks share the embedding; scoring G grasps is then an MLP over G rows (memory grows
 with G only). Steps: optional outlier removal (docs/design.md §15), resample to the model's point count,
-centre and scale by kappa, sample, score, map back to the input frame, optionally drop the grasps
-the observed cloud shows colliding or empty (`cloud_filter`, opengraspgen.cloud_filter), sort.
+centre and scale by kappa, sample, map back to the input frame, optionally correct each grasp
+against the cloud (`refine`, opengraspgen.refine: centred between the pads, backed off until the
+open gripper clears the cloud), score, optionally drop the grasps the observed cloud shows
+colliding or empty (`cloud_filter`, opengraspgen.cloud_filter), sort.
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ from opengraspgen.model.checkpoint import (
 )
 from opengraspgen.model.discriminator import GraspDiscriminator
 from opengraspgen.model.generator import GraspGenerator
-from opengraspgen.model.state import state_to_poses
+from opengraspgen.model.state import poses_to_state, state_to_poses
+from opengraspgen.refine import RefineParams, refine_grasps
 from opengraspgen.views import cloud_example, from_cloud
 
 
@@ -87,9 +90,11 @@ class GraspPredictor:
         remove_outliers: bool = True,
         seed: int = 0,
         cloud_filter: tuple[GripperDescription, CloudFilterParams] | None = None,
+        refine: tuple[GripperDescription, RefineParams] | None = None,
     ) -> Prediction:
-        """Grasps for one cloud, best first. `cloud_filter` = (the gripper, filter params) drops
-        the sampled grasps that the (outlier-free) cloud shows colliding or empty."""
+        """Grasps for one cloud, best first. `refine` = (the gripper, refine params) corrects the
+        sampled grasps against the (outlier-free) cloud before they are scored; `cloud_filter` =
+        (the gripper, filter params) then drops those the cloud shows colliding or empty."""
         pts = check_points(np.asarray(points, dtype=np.float64), "input cloud").astype(np.float32)
         if remove_outliers:
             pts, _ = pc.remove_outliers(pts)
@@ -105,9 +110,13 @@ class GraspPredictor:
         emb = self.generator.encoder(cloud)
         index = torch.zeros(n_samples, dtype=torch.long, device=self.device)
         x = self.generator.sample(self.generator.obj_proj(emb), index, g)
+        poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa))
+        if refine is not None:
+            poses = refine_grasps(pts, poses, refine[0], refine[1]).poses
+            x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ poses, self.kappa))
+            x = x.to(self.device)
         demb = emb if self.shared_encoder else self.disc.embed(cloud)
         scores = torch.sigmoid(self.disc.logits(demb, index, x)).cpu().numpy()
-        poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa))
         keep = np.ones(len(poses), dtype=bool)
         if cloud_filter is not None:
             keep = filter_grasps(pts, poses, cloud_filter[0], cloud_filter[1]).keep

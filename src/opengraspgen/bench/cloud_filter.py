@@ -2,7 +2,7 @@
 
 Reads simulated shards of generated grasps (default: the on-generator grasps of the TRAINING
 objects, `data/resimulate/shards`, where the filter's defaults were chosen; the held-out test
-grasps of `data/evaluate/simulated` give the same table for the evaluation), rebuilds the exact
+grasps of `data/evaluate/test/simulated` give the same table for the evaluation), rebuilds the exact
 cloud each grasp was generated from (the shard's seed and cloud layout), and reports:
 
 - `outcomes`: share of each simulated outcome (how many generated grasps collide, miss, ...);

@@ -3,6 +3,8 @@
 - infer_ms_median (and p90): one object, a 2048-point cloud, 200 grasps, 10 diffusion steps, plus
   discriminator scoring - `GraspPredictor.predict` end to end without outlier removal - wall
   milliseconds over `--repeats` runs after warm-up, in this process with torch's default threads.
+- infer_refined_ms_median (and p90): the same with every grasp refined against the cloud before
+  scoring (`opengraspgen.refine`, `make infer --refine`).
 - disc_peak_mb_2000: peak resident-memory growth (MiB) while scoring 2000 grasps on one cloud, in
   a fresh subprocess (ru_maxrss after warm-up vs after scoring). `disc_memory` lists the same for
   other grasp and point counts, which shows the growth is in grasps only (no grasps x points term).
@@ -29,11 +31,13 @@ import trimesh
 import typer
 
 from opengraspgen.config import load_section, to_dict
+from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.pointcloud import complete_cloud
 from opengraspgen.predictor import GraspPredictor
+from opengraspgen.refine import DEFAULT as REFINE_DEFAULT
 from opengraspgen.train_discriminator import TrainDiscriminatorParams
 from opengraspgen.train_generator import TrainGeneratorParams
 
@@ -63,14 +67,20 @@ def test_cloud(n: int) -> np.ndarray:
 
 
 def latency(
-    pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int, device: str
+    pred: GraspPredictor,
+    points: np.ndarray,
+    grasps: int,
+    repeats: int,
+    device: str,
+    refine: tuple | None = None,
 ) -> list[float]:
+    """Wall milliseconds of `repeats` predictions (after 3 warm-up runs); `refine` as predict's."""
     out = []
     for i in range(repeats + 3):
         if device == "cuda":
             torch.cuda.synchronize()
         t0 = time.perf_counter()
-        pred.predict(points, n_samples=grasps, remove_outliers=False, seed=i)
+        pred.predict(points, n_samples=grasps, remove_outliers=False, seed=i, refine=refine)
         if device == "cuda":
             torch.cuda.synchronize()
         if i >= 3:
@@ -135,9 +145,13 @@ def main(
     points = test_cloud(2048)
     pred.num_points = 2048
     ms = latency(pred, points, 200, repeats, device)
+    refine = (GripperParams(pred.gripper).load(), REFINE_DEFAULT)
+    ms_refined = latency(pred, points, 200, repeats, device, refine)
     result = {
         "infer_ms_median": round(statistics.median(ms), 2),
         "infer_ms_p90": round(float(np.percentile(ms, 90)), 2),
+        "infer_refined_ms_median": round(statistics.median(ms_refined), 2),
+        "infer_refined_ms_p90": round(float(np.percentile(ms_refined, 90)), 2),
         "points": 2048,
         "grasps": 200,
         "diffusion_steps": pred.generator.num_steps,
