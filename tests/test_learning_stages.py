@@ -69,7 +69,13 @@ OVERRIDES = {
         "warmup_steps": 2,
         "threads": 1,
     },
-    "evaluate": {"grasps_per_cloud": 6, "bootstrap": 20, "workers": 1, "threads": 1},
+    "evaluate": {
+        "grasps_per_cloud": 6,
+        "bootstrap": 20,
+        "workers": 1,
+        "threads": 1,
+        "fit_objects": 2,
+    },
 }
 
 
@@ -339,6 +345,17 @@ def test_evaluate_writes_the_metrics_and_curves(trained):
     ):
         assert k in m, k
     assert 0 <= m["filtered/kept_fraction"] <= 1
+    # the training-object sample and the refined grasps, with the same rankings
+    for pre in ("fit/", "refined/", "fit/refined/"):
+        for k in ("success_rate", "auc/on_generator", "collision_share", "filtered/kept_fraction"):
+            assert pre + k in m, pre + k
+    for pre in ("", "fit/", "refined/"):
+        assert 0 <= m[pre + "axis/near_share"] <= 1
+        assert 0 <= m[pre + "axis/near_pi/share"] <= 1
+    report = json.loads((trained / "eval" / "report.json").read_text())
+    assert len(report["objects"]["fit"]) == 2
+    assert not set(report["objects"]["fit"]) & set(report["objects"]["test"])
+    assert 0 <= report["refine"]["test"]["clear_fraction"] <= 1
     assert m["precision_top10/oracle"] >= max(
         m[f"precision_top10/{r}"] for r in ("on_generator", "offline", "random")
     )

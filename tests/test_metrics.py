@@ -435,3 +435,38 @@ def test_roc_auc_known_values_and_ties():
     a = M.ObjectEval("a", spread(4), y, spread(2))
     b = M.ObjectEval("b", spread(3), np.ones(3, bool), spread(2))  # one outcome only: left out
     assert M.mean_roc_auc([a, b], [np.array([0.9, 0.8, 0.2, 0.1]), np.zeros(3)]) == 1.0
+
+
+def _rz(a: float) -> np.ndarray:
+    return se3.so3_exp(np.array([0.0, 0.0, a]))
+
+
+def _rx(a: float) -> np.ndarray:
+    return se3.so3_exp(np.array([a, 0.0, 0.0]))
+
+
+def test_axis_errors_use_the_positives_near_the_tcp_and_the_jaw_symmetry():
+    tcp = np.array([0.0, 0.0, 0.1])
+    gt = np.stack([np.eye(4), se3.make_pose(_rz(np.pi / 2), (0.0, 0.0, 0.0))])
+    # 1: gt 0 turned 180 deg about its approach axis (the same parallel-jaw grasp): 0 error
+    # 2: closing axis 30 deg off about the approach axis: 30 deg from gt 0, 60 from gt 1
+    # 3: approach tilted 20 deg about the closing axis; TCP moved, still within 1 cm
+    # 4: 5 cm away: no near positive
+    tilt = se3.make_pose(_rx(np.radians(20)), (0.0, 0.0, 0.0))
+    gen = np.stack(
+        [
+            se3.make_pose(_rz(np.pi), (0.0, 0.0, 0.0)),
+            se3.make_pose(_rz(np.radians(30)), (0.0, 0.0, 0.0)),
+            tilt,
+            se3.make_pose(np.eye(3), (0.05, 0.0, 0.0)),
+        ]
+    )
+    closing, approach = M.axis_errors(gen, gt, tcp, radius=0.04)
+    np.testing.assert_allclose(np.degrees(closing[:3]), [0.0, 30.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(np.degrees(approach[:3]), [0.0, 0.0, 20.0], atol=1e-6)
+    assert np.isnan(closing[3]) and np.isnan(approach[3])
+    s = M.axis_error_summary(closing, approach, {"first": np.array([1, 0, 0, 0], bool)})
+    assert s["near_share"] == 0.75 and s["first/share"] == 0.25
+    assert s["closing_err_median_deg"] == pytest.approx(0.0, abs=1e-6)
+    assert s["closing_within15_share"] == pytest.approx(2 / 3)
+    assert s["first/approach_err_median_deg"] == pytest.approx(0.0, abs=1e-6)
