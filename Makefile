@@ -69,9 +69,9 @@ bench-filter: install ## the cloud filter's settings swept over the simulated on
 	source $(BIN)/activate && dvc repro resimulate && \
 	python -m opengraspgen.bench.cloud_filter --params params.yaml --out reports/bench/cloud_filter.json
 
-infer: install ## grasps for one object with the default trained models: make infer INPUT=<mesh or cloud> OUT=<dir>
-	@test -n "$(INPUT)" || (echo "usage: make infer INPUT=<mesh or cloud file> OUT=<dir>" && exit 2)
-	$(BIN)/python -m opengraspgen.infer "$(INPUT)" --out "$(or $(OUT),infer_out)"
+infer: install ## grasps for one object with the default trained models: make infer INPUT=<mesh or cloud> OUT=<dir> [ARGS="--refine ..."]
+	@test -n "$(INPUT)" || (echo "usage: make infer INPUT=<mesh or cloud file> OUT=<dir> [ARGS='--refine']" && exit 2)
+	$(BIN)/python -m opengraspgen.infer "$(INPUT)" --out "$(or $(OUT),infer_out)" $(ARGS)
 
 H5 ?= ../shared/reference/acronym/grasps/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5
 MESHES ?= ../shared/reference/acronym
