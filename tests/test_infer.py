@@ -13,6 +13,8 @@ import yaml
 from typer.testing import CliRunner
 
 from opengraspgen.cloud_filter import DEFAULT, filter_grasps
+from opengraspgen.refine import DEFAULT as REFINE
+from opengraspgen.refine import refine_grasps
 from opengraspgen.cloud_io import InputError, load_points
 from opengraspgen.config import from_dict
 from opengraspgen.grippers import load_description
@@ -204,3 +206,21 @@ def test_cloud_filter_drops_exactly_the_grasps_it_flags(ckpt):
     keep = filter_grasps(pts, a.poses, panda, DEFAULT).keep
     assert a.filtered_out == 0 and b.filtered_out == int((~keep).sum()) > 0
     assert np.array_equal(b.poses, a.poses[keep]) and np.array_equal(b.scores, a.scores[keep])
+
+
+def test_refine_moves_the_sampled_grasps_before_they_are_scored(ckpt):
+    pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
+    panda = load_description("franka_panda")
+    # an untrained generator spreads its grasps over ~0.5 m: a dense cloud there puts points
+    # between the pads of many of them, so centring moves them
+    pts = np.random.default_rng(4).uniform(-0.3, 0.3, (20000, 3)).astype(np.float32)
+    raw = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3)
+    ref = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3, refine=(panda, REFINE))
+    # the same samples, each refined against the cloud (refinement is per grasp), re-ordered by
+    # the scores of where they now are
+    want = refine_grasps(pts, raw.poses, panda, REFINE).poses
+    match = [int(np.argmin(np.abs(want[:, :3, :3] - P[:3, :3]).sum((1, 2)))) for P in ref.poses]
+    assert sorted(match) == list(range(len(want)))
+    np.testing.assert_allclose(ref.poses, want[match], atol=1e-9)
+    assert (np.linalg.norm(want[:, :3, 3] - raw.poses[:, :3, 3], axis=1) > 1e-6).any()
+    assert not np.allclose(np.sort(ref.scores), np.sort(raw.scores))
