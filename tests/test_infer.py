@@ -13,8 +13,6 @@ import yaml
 from typer.testing import CliRunner
 
 from opengraspgen.cloud_filter import DEFAULT, filter_grasps
-from opengraspgen.refine import DEFAULT as REFINE
-from opengraspgen.refine import refine_grasps
 from opengraspgen.cloud_io import InputError, load_points
 from opengraspgen.config import from_dict
 from opengraspgen.grippers import load_description
@@ -23,6 +21,8 @@ from opengraspgen.model.checkpoint import CheckpointInfo, save_checkpoint
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 from opengraspgen.predictor import GraspPredictor
+from opengraspgen.refine import DEFAULT as REFINE
+from opengraspgen.refine import refine_grasps
 from tests.test_generator import SCHED, SMALL_ENCODER
 
 
