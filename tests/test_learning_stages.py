@@ -355,7 +355,7 @@ def test_evaluate_writes_the_metrics_and_curves(trained):
     report = json.loads((trained / "eval" / "report.json").read_text())
     assert len(report["objects"]["fit"]) == 2
     assert not set(report["objects"]["fit"]) & set(report["objects"]["test"])
-    assert 0 <= report["refine"]["test"]["clear_fraction"] <= 1
+    assert 0 <= report["test"]["refine"]["clear_fraction"] <= 1
     assert m["precision_top10/oracle"] >= max(
         m[f"precision_top10/{r}"] for r in ("on_generator", "offline", "random")
     )

@@ -347,6 +347,60 @@ def _intervals(objects: list, rankings: dict, p: EvaluateParams) -> dict[str, fl
     return out
 
 
+def simulate_group(
+    base: Path,
+    objs: dict,
+    *,
+    objects_dir: Path,
+    parts_dir: Path,
+    offline_dir: Path,
+    generator_dir: Path,
+    clouds: CloudParams,
+    gripper: GripperDescription,
+    sim: SimParams,
+    spacing: float,
+    p: EvaluateParams,
+    kappa: float,
+    progress: bool,
+) -> dict:
+    """Generate grasps for the objects objs into base/generated, refine them into
+    base/refined/generated, and simulate both (.../simulated); returns their reports."""
+    sp = SampleParams(p.seed, p.grasps_per_cloud, p.cloud_kinds, p.score_draws, p.threads, p.device)
+    run_sampling(
+        records=[o.record for o in objs.values()],
+        objects_dir=objects_dir,
+        generator_dir=generator_dir,
+        out_dir=base / "generated",
+        clouds=clouds,
+        gripper=gripper,
+        sim=sim,
+        p=sp,
+        progress=progress,
+    )
+    report = {
+        "refine": write_refined(
+            base / "generated", base / "refined" / "generated", objs, clouds, kappa, gripper, p
+        ),
+        "simulation": {},
+    }
+    for variant, _ in VARIANTS:
+        vdir = base if variant == "raw" else base / "refined"
+        report["simulation"][variant], _timings = run_resimulate(
+            in_dir=vdir / "generated",
+            out_dir=vdir / "simulated",
+            objects_dir=objects_dir,
+            parts_dir=parts_dir,
+            offline_dir=offline_dir,
+            gripper=gripper,
+            sim=sim,
+            spacing=spacing,
+            workers=p.workers,
+            progress=progress,
+            desc=f"simulate {base.name} grasps ({variant})",
+        )
+    return report
+
+
 def run_evaluate(
     *,
     objects_dir: Path,
@@ -368,67 +422,46 @@ def run_evaluate(
     test = {o.id: o for o in load_objects(objects_dir, {"offline": offline_dir}, ("test",))}
     if not test:
         raise ValueError(f"{offline_dir}: no labelled test-split object to evaluate on")
-    groups = {
-        "test": test,
-        "fit": {
-            o.id: o
-            for o in fit_sample(objects_dir, offline_dir, generator_dir, p.fit_objects, p.seed)
-        },
-    }
+    fit = fit_sample(objects_dir, offline_dir, generator_dir, p.fit_objects, p.seed)
+    groups = {"test": test, "fit": {o.id: o for o in fit}}
     device = resolve_device(p.device)
     discs = {name: load_discriminator(d, device) for name, d in disc_dirs.items()}
     kappas = {info.kappa for _, info in discs.values()}
     if len(kappas) != 1:
         raise ValueError(f"the discriminators were trained with different kappa: {sorted(kappas)}")
     kappa = kappas.pop()
-    sp = SampleParams(p.seed, p.grasps_per_cloud, p.cloud_kinds, p.score_draws, p.threads, p.device)
     out: dict[str, float] = {}
-    report: dict = {"n_units": {}, "objects": {}, "simulation": {}, "refine": {}}
+    report: dict = {"objects": {}, "n_units": {}}
     for group, gprefix in GROUPS:
         objs = groups[group]
         if not objs:
             continue
-        base = work_dir / group
-        run_sampling(
-            records=[o.record for o in objs.values()],
+        report[group] = simulate_group(
+            work_dir / group,
+            objs,
             objects_dir=objects_dir,
+            parts_dir=parts_dir,
+            offline_dir=offline_dir,
             generator_dir=generator_dir,
-            out_dir=base / "generated",
             clouds=clouds,
             gripper=gripper,
             sim=sim,
-            p=sp,
+            spacing=spacing,
+            p=p,
+            kappa=kappa,
             progress=progress,
         )
-        report["refine"][group] = write_refined(
-            base / "generated", base / "refined" / "generated", objs, clouds, kappa, gripper, p
-        )
         for variant, vprefix in VARIANTS:
-            vdir = base if variant == "raw" else base / "refined"
-            report["simulation"][f"{group}/{variant}"], _ = run_resimulate(
-                in_dir=vdir / "generated",
-                out_dir=vdir / "simulated",
-                objects_dir=objects_dir,
-                parts_dir=parts_dir,
-                offline_dir=offline_dir,
-                gripper=gripper,
-                sim=sim,
-                spacing=spacing,
-                workers=p.workers,
-                progress=progress,
-                desc=f"simulate {group} grasps ({variant})",
-            )
+            vdir = work_dir / group / ("" if variant == "raw" else "refined")
             units = load_units(vdir / "simulated", objs, clouds, kappa, p.seed)
             m, objects, rankings = set_metrics(
-                units, discs, kappa, device, p, gripper, full=group == "test"
+                units, discs, kappa, device, p, gripper, group == "test"
             )
             out.update({gprefix + vprefix + k: v for k, v in m.items()})
             if group == "test" and variant == "raw":
                 curves = metrics.ranking_curves(objects, rankings, trans_radius=p.trans_radius)
-        report["n_units"][group] = len(units)
-        report["objects"][group] = sorted(objs)
+        report["objects"][group], report["n_units"][group] = sorted(objs), len(units)
     clean = {k: (round(v, 6) if math.isfinite(v) else None) for k, v in out.items()}
-    report["generator"] = read_shard_meta(list_shards(work_dir / "test" / "generated")[0]).get(
-        "generator"
-    )
+    first = list_shards(work_dir / "test" / "generated")[0]
+    report["generator"] = read_shard_meta(first).get("generator")
     return clean, metrics.curve_points(curves), report
