@@ -82,3 +82,26 @@ def test_suction_grasps_and_bad_params():
     assert RefineParams(True, 0.02, 0.005, 0.002, 0.003, 1).offsets.tolist() == pytest.approx(
         [0.0, 0.002, 0.004]
     )
+
+
+def test_offset_counts_match_a_brute_force_count():
+    from opengraspgen.refine import _counts_at_offsets
+
+    rng = np.random.default_rng(5)
+    g = rng.uniform(-0.12, 0.15, (16, 60, 3))  # 60 points in each of 16 grasp frames
+    offsets = DEFAULT.offsets
+    boxes = PANDA.open_collision_boxes()
+    between = PANDA.closing_region()
+
+    def brute(box, m):
+        lo, hi = np.asarray(box.lo) + m, np.asarray(box.hi) - m
+        z = g[..., 2:3] + offsets
+        xy = (g[..., 0] > lo[0]) & (g[..., 0] < hi[0]) & (g[..., 1] > lo[1]) & (g[..., 1] < hi[1])
+        return (xy[..., None] & (z > lo[2]) & (z < hi[2])).sum(1)
+
+    np.testing.assert_array_equal(
+        _counts_at_offsets(g, (between,), offsets, 0.0), brute(between, 0)
+    )
+    fast = _counts_at_offsets(g, boxes, offsets, 0.003)
+    np.testing.assert_array_equal(fast, sum(brute(b, 0.003) for b in boxes))
+    assert (fast == 0).any() and (fast > 0).any()

@@ -18,7 +18,8 @@ fix in the gripper's own frame (+z approach, fingers closing along +-x, docs/con
 Only the translation changes, so a grasp keeps the orientation the generator chose. The same
 geometry (boxes, margin) as `opengraspgen.cloud_filter`, so a refined grasp passes the filter's
 collision test whenever ``clear`` is True. For suction grippers the grasp is returned unchanged.
-Cost: one (grasps, points, offsets) pass in chunks: ~20 ms for 200 grasps x 2048 points.
+Cost: one pass over (grasps, points) in chunks, the retreats as index intervals (measured in
+`make bench-infer`: `infer_refined_ms_median` against `infer_ms_median`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import numpy as np
 
 from opengraspgen.grippers.description import Box, GripperDescription
 
-_CHUNK = 32  # grasps per chunk: bounds the (chunk, points, offsets) temporaries to ~10 MB
+_CHUNK = 64  # grasps per chunk: bounds the (chunk, points, 3) temporaries to ~3 MB
 
 
 @dataclass(frozen=True)
@@ -86,14 +87,25 @@ def _in_box_xy(g: np.ndarray, box: Box, margin: float) -> np.ndarray:
 def _counts_at_offsets(
     g: np.ndarray, boxes: tuple[Box, ...], offsets: np.ndarray, margin: float
 ) -> np.ndarray:
-    """(C, K) int: points (C, N, 3, gripper frame) inside the union of `boxes` when the gripper
-    retreats by each offset (K,) along its approach axis (a point's z becomes z + d)."""
-    inside = np.zeros((g.shape[0], g.shape[1], len(offsets)), dtype=bool)
-    z = g[..., 2:3] + offsets  # (C, N, K)
+    """(C, K) int: for each grasp and retreat d of `offsets` (K,), evenly spaced from 0, the
+    points (C, N, 3, gripper frame; a point's z becomes z + d) inside each of `boxes` (shrunk by
+    margin), summed over the boxes: zero exactly when no point is inside any box. A point in a
+    box's x-y footprint is inside it for the d strictly between lo_z - z and hi_z - z, an index
+    interval on the grid, added with a difference array: the cost grows with the footprint
+    points, not with points x offsets."""
+    C, K = g.shape[0], len(offsets)
+    step = offsets[1] - offsets[0] if K > 1 else 1.0
+    diff = np.zeros((C, K + 1), dtype=np.int64)
     for box in boxes:
-        xy = _in_box_xy(g, box, margin)[..., None]
-        inside |= xy & (z > box.lo[2] + margin) & (z < box.hi[2] - margin)
-    return inside.sum(1)
+        c, n = np.nonzero(_in_box_xy(g, box, margin))
+        z = g[c, n, 2]
+        k_lo = np.floor((box.lo[2] + margin - z) / step).astype(np.int64) + 1
+        k_hi = np.ceil((box.hi[2] - margin - z) / step).astype(np.int64) - 1
+        k_lo, k_hi = np.maximum(k_lo, 0), np.minimum(k_hi, K - 1)
+        ok = k_lo <= k_hi
+        np.add.at(diff, (c[ok], k_lo[ok]), 1)
+        np.add.at(diff, (c[ok], k_hi[ok] + 1), -1)
+    return np.cumsum(diff, 1)[:, :K]
 
 
 def refine_grasps(
@@ -112,7 +124,7 @@ def refine_grasps(
     for s in range(0, G, _CHUNK):
         P = out[s : s + _CHUNK]
         R, t = P[:, :3, :3], P[:, :3, 3]
-        g = np.einsum("cji,cnj->cni", R, pts[None] - t[:, None])  # R^T (x - t): gripper frame
+        g = np.matmul(pts[None] - t[:, None], R)  # rows (x - t)^T R: the gripper frame
         if p.centre:
             inb = _in_box_xy(g, between, 0.0) & (g[..., 2] > between.lo[2])
             inb &= g[..., 2] < between.hi[2]
