@@ -328,10 +328,16 @@ def _slow_label_cmd(workspace, tmp_path):
 def _wait_for_workers(proc, n=2, timeout=60):
     import psutil
 
+    def is_worker(k) -> bool:
+        try:
+            return "spawn_main" in " ".join(k.cmdline())
+        except psutil.Error:  # a short-lived helper that exited (zombie or gone) meanwhile
+            return False
+
     deadline = time.time() + timeout
     while time.time() < deadline:
         kids = psutil.Process(proc.pid).children(recursive=True)
-        if sum("spawn_main" in " ".join(k.cmdline()) for k in kids) >= n:
+        if sum(is_worker(k) for k in kids) >= n:
             return kids
         time.sleep(0.05)
     raise AssertionError("the label pool never started")
