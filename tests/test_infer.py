@@ -224,3 +224,17 @@ def test_refine_moves_the_sampled_grasps_before_they_are_scored(ckpt):
     np.testing.assert_allclose(ref.poses, want[match], atol=1e-9)
     assert (np.linalg.norm(want[:, :3, 3] - raw.poses[:, :3, 3], axis=1) > 1e-6).any()
     assert not np.allclose(np.sort(ref.scores), np.sort(raw.scores))
+
+
+def test_bench_infer_runs_without_checkpoints(tmp_path):
+    """`make bench-infer` on a fresh clone (no trained checkpoints) times randomly initialised
+    networks of the params' size: the untrained predictor must be a working GraspPredictor."""
+    from pathlib import Path
+
+    from opengraspgen.bench.infer import predictor, test_cloud
+
+    params = Path(__file__).resolve().parents[1] / "params.yaml"
+    pred, weights = predictor(params, tmp_path / "none", tmp_path / "none", "cpu")
+    assert weights == "untrained (random init)"
+    out = pred.predict(test_cloud(2048), n_samples=4, seed=0)
+    assert out.poses.shape == (4, 4, 4) and out.scores.shape == (4,)

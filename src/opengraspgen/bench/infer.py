@@ -33,6 +33,7 @@ import typer
 from opengraspgen.config import load_section, to_dict
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
+from opengraspgen.model.checkpoint import CheckpointInfo
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.pointcloud import complete_cloud
@@ -57,7 +58,7 @@ def predictor(
         DiscriminatorConfig(tg.model.encoder, td.hidden, td.n_res_blocks, td.fourier_bands),
         encoder=g.encoder,
     )
-    info = {"kappa": 4.0, "num_points": 2048, "gripper": "franka_panda"}
+    info = CheckpointInfo(kappa=4.0, num_points=2048, gripper="franka_panda")
     return GraspPredictor(g.to(device), info, d.to(device), info, device), "untrained (random init)"
 
 
