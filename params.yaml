@@ -166,6 +166,7 @@ train_generator:              # DDPM generator (docs/design.md §12); CPU defaul
     n_res_blocks: 3           # official: 3
     time_embed_dim: 64
     fourier_bands: 6          # grasp state -> sin/cos at 2^k pi, k < 6, before the grasp MLP (0 = raw state)
+    rotation: 6d              # state's rotation: 6d (closing + approach axes, no cut; Zhou et al. 2019) | axis_angle (omega / pi)
     translation_schedule:     # docs/learning.md: why log_snr_linear, not cosine, at T = 10
       kind: log_snr_linear    # cosine | linear | scaled_linear (+ 1e-4..0.02 = the official one, ends at alpha_bar 0.93) | log_snr_linear
       num_steps: 10           # T (GraspGen: 10)

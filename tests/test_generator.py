@@ -3,6 +3,7 @@ directional discriminator test (issue 3 item 10)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from opengraspgen.model.checkpoint import (
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.encoders import DEFAULT_PTV3_CONFIG, EncoderConfig
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
-from opengraspgen.model.state import poses_to_state, state_to_poses
+from opengraspgen.model.state import poses_to_state, six_d_to_rotation, state_dim, state_to_poses
 from opengraspgen.pointcloud import DEFAULT_CLOUD_PARAMS
 from opengraspgen.train_generator import TrainGeneratorParams
 from opengraspgen.views import complete_view, make_example
@@ -64,16 +65,81 @@ def small_config(hidden: int = 128) -> GeneratorConfig:
     return from_dict(GeneratorConfig, raw, "test")
 
 
-def test_state_round_trip():
+@pytest.mark.parametrize("rotation", ["axis_angle", "6d"])
+def test_state_round_trip(rotation):
     rng = np.random.default_rng(0)
     R = se3.random_rotations(50, rng)
     poses = se3.make_pose(R, rng.uniform(-0.2, 0.2, (50, 3)))
-    x = poses_to_state(poses, kappa=3.3)
-    assert x.shape == (50, 6) and x.dtype == np.float32
-    assert np.all(np.linalg.norm(x[:, 3:], axis=1) <= 1 + 1e-6)  # omega / pi in the unit ball
-    back = state_to_poses(x, 3.3)
+    x = poses_to_state(poses, kappa=3.3, rotation=rotation)
+    assert x.shape == (50, state_dim(rotation)) and x.dtype == np.float32
+    if rotation == "axis_angle":
+        assert np.all(np.linalg.norm(x[:, 3:], axis=1) <= 1 + 1e-6)  # omega / pi in the unit ball
+    else:  # closing and approach axes, unit vectors
+        assert np.allclose(np.linalg.norm(x[:, 3:].reshape(-1, 2, 3), axis=2), 1, atol=1e-6)
+    back = state_to_poses(x, 3.3, rotation)
     assert np.allclose(back[:, :3, 3], poses[:, :3, 3], atol=1e-6)
     assert np.all(se3.rotation_angle(np.swapaxes(back[:, :3, :3], 1, 2) @ poses[:, :3, :3]) < 1e-5)
+
+
+def test_six_d_states_are_continuous_across_the_axis_angle_cut():
+    """Two rotations 2 degrees apart on either side of |omega| = pi: the axis-angle states lie on
+    opposite sides of the ball, the 6-D states next to each other."""
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    R = se3.so3_exp(np.stack([(math.pi - 0.0175) * axis, (math.pi + 0.0175) * axis]))
+    poses = se3.make_pose(R, np.zeros((2, 3)))
+    assert se3.rotation_angle(R[0].T @ R[1]) < 0.04
+    aa = poses_to_state(poses, 1.0, "axis_angle")
+    six = poses_to_state(poses, 1.0, "6d")
+    assert np.linalg.norm(aa[0] - aa[1]) > 1.9
+    assert np.linalg.norm(six[0] - six[1]) < 0.06
+
+
+def test_six_d_maps_any_six_numbers_to_a_rotation_keeping_the_approach():
+    r = np.random.default_rng(0).normal(size=(200, 6))
+    r[0] = [0, 0, 1, 0, 0, 2]  # closing parallel to approach: still a rotation
+    R = six_d_to_rotation(r)
+    assert np.allclose(np.swapaxes(R, 1, 2) @ R, np.eye(3), atol=1e-9)
+    assert np.allclose(np.linalg.det(R), 1.0)
+    a = r[:, 3:] / np.linalg.norm(r[:, 3:], axis=1, keepdims=True)
+    assert np.allclose(R[:, :, 2], a)  # the approach axis is kept exactly
+    c = r[1:, :3] / np.linalg.norm(r[1:, :3], axis=1, keepdims=True)
+    assert np.all(np.sum(R[1:, :, 0] * c, axis=1) > 0)  # the closing axis keeps its side
+
+
+def test_six_d_generator_trains_and_samples_rotations():
+    cfg = dataclasses.replace(small_config(32), rotation="6d")
+    torch.manual_seed(0)
+    model = GraspGenerator(cfg)
+    g = torch.Generator().manual_seed(0)
+    x0 = torch.from_numpy(poses_to_state(_poses(8), 4.0, "6d"))
+    pts = torch.randn(1, 256, 3, generator=g)
+    loss = model(
+        pts,
+        torch.zeros(8, dtype=torch.long),
+        x0,
+        torch.randint(0, 10, (8,), generator=g),
+        torch.randn(8, 9, generator=g),
+    )
+    loss.backward()
+    assert torch.isfinite(loss) and model.head[-1].weight.grad.shape[0] == 9
+    x = model.sample(model.encode(pts), torch.zeros(5, dtype=torch.long), g)
+    assert x.shape == (5, 9)
+    R = state_to_poses(x, 4.0, "6d")[:, :3, :3]
+    assert np.allclose(np.swapaxes(R, 1, 2) @ R, np.eye(3), atol=1e-6)
+    with pytest.raises(ValueError, match="6d states have 9 numbers"):
+        state_to_poses(x[:, :6], 4.0, "6d")
+
+
+def test_a_config_without_rotation_is_the_axis_angle_generator():
+    """Checkpoints written before the 6-D option have no `rotation` key: they load as axis-angle."""
+    raw = to_dict(small_config(32))
+    del raw["rotation"]
+    assert from_dict(GeneratorConfig, raw, "old").rotation == "axis_angle"
+
+
+def _poses(n: int) -> np.ndarray:
+    rng = np.random.default_rng(1)
+    return se3.make_pose(se3.random_rotations(n, rng), rng.uniform(-0.05, 0.05, (n, 3)))
 
 
 def test_checkpoint_round_trip_weights_only(tmp_path):
@@ -177,24 +243,27 @@ def test_sample_loop_golden_with_a_fixed_noise_model():
 
 
 @pytest.mark.slow
-def test_overfit_one_box():
+@pytest.mark.parametrize("rotation", ["axis_angle", "6d"])
+def test_overfit_one_box(rotation):
     """Trained on one box, most samples land within 1 cm / 0.2 rad of a positive."""
     torch.manual_seed(0)
     mesh, pos = box_setup()
     kappa = 4.0
     params = DEFAULT_CLOUD_PARAMS
     view = complete_view(mesh, params, np.random.default_rng(0))
-    ex = make_example(view, params, kappa, np.random.default_rng(1), pos, augment=False)
+    ex = make_example(
+        view, params, kappa, np.random.default_rng(1), pos, augment=False, rotation=rotation
+    )
     pts = torch.from_numpy(ex.points)[None]
     x0 = torch.from_numpy(ex.states)
-    model = GraspGenerator(small_config(256))
+    model = GraspGenerator(dataclasses.replace(small_config(256), rotation=rotation))
     opt = torch.optim.AdamW(model.parameters(), lr=2e-3)
     g = torch.Generator().manual_seed(0)
     n = 256
     for _ in range(600):
         idx = torch.randint(0, len(pos), (n,), generator=g)
         t = torch.randint(0, 10, (n,), generator=g)
-        noise = torch.randn((n, 6), generator=g)
+        noise = torch.randn((n, state_dim(rotation)), generator=g)
         loss = model(pts, torch.zeros(n, dtype=torch.long), x0[idx], t, noise)
         opt.zero_grad()
         loss.backward()
@@ -202,7 +271,7 @@ def test_overfit_one_box():
     model.eval()
     obj = model.encode(pts)
     x = model.sample(obj, torch.zeros(200, dtype=torch.long), torch.Generator().manual_seed(1))
-    samples = np.linalg.inv(ex.to_cloud)[None] @ state_to_poses(x, kappa)
+    samples = np.linalg.inv(ex.to_cloud)[None] @ state_to_poses(x, kappa, rotation)
     near = coverage_matrix(samples, pos, trans_radius=0.01, rot_radius=0.2, symmetric=False).any(1)
     assert near.mean() > 0.7, f"only {near.mean():.2f} of samples near a positive"
     # the generator's own score prefers the training positives over random poses
@@ -212,7 +281,7 @@ def test_overfit_one_box():
     s_pos = model.denoising_score(
         obj, torch.zeros(len(pos), dtype=torch.long), x0, 4, torch.Generator().manual_seed(3)
     )
-    x_far = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ far, kappa))
+    x_far = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ far, kappa, rotation))
     s_far = model.denoising_score(
         obj, torch.zeros(len(pos), dtype=torch.long), x_far, 4, torch.Generator().manual_seed(3)
     )

@@ -110,7 +110,7 @@ class GraspPredictor:
         emb = self.generator.encoder(cloud)
         index = torch.zeros(n_samples, dtype=torch.long, device=self.device)
         x = self.generator.sample(self.generator.obj_proj(emb), index, g)
-        poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa))
+        poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa, self.generator.cfg.rotation))
         if refine is not None:
             poses = refine_grasps(pts, poses, refine[0], refine[1]).poses
             x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ poses, self.kappa))

@@ -103,7 +103,9 @@ def sample_object(
         p = generate(
             model, ex.points, n, kappa, ex.to_cloud, derive_seed(seed, "sample", kind), device
         )
-        x0 = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ p, kappa)).to(device)
+        x0 = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ p, kappa, model.cfg.rotation)).to(
+            device
+        )
         obj = model.encode(torch.from_numpy(ex.points)[None].to(device))
         g = torch.Generator(device=device).manual_seed(derive_seed(seed, "score", kind))
         s = model.denoising_score(

@@ -31,7 +31,7 @@ from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import derive_seed, finite_or_none
 from opengraspgen.model.checkpoint import CheckpointInfo
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
-from opengraspgen.model.state import state_to_poses
+from opengraspgen.model.state import Rotation, state_dim, state_to_poses
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.training import LossCurve, cosine_lr, due, finish, optimizer_step
 from opengraspgen.views import (
@@ -115,8 +115,9 @@ def draw_item(
     grasps: int,
     num_steps: int,
     rng: np.random.Generator,
+    rotation: Rotation = "axis_angle",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One batch item: (points (N,3), states (G,6), timesteps (G,), noise (G,6))."""
+    """One batch item: (points (N,3), states (G,D), timesteps (G,), noise (G,D)), D = 6 or 9."""
     o = objs[int(rng.integers(len(objs)))]
     v = 0
     partial = [i for i in range(1, len(o.views)) if o.visible[i].any()]
@@ -124,9 +125,9 @@ def draw_item(
         v = partial[int(rng.integers(len(partial)))]
     allowed = np.flatnonzero(o.visible[v])
     pick = o.positives[allowed[rng.integers(len(allowed), size=grasps)]]
-    ex = make_example(o.views[v], clouds, kappa, rng, pick, augment=True)
+    ex = make_example(o.views[v], clouds, kappa, rng, pick, augment=True, rotation=rotation)
     t = rng.integers(0, num_steps, size=grasps)
-    noise = rng.standard_normal((grasps, 6)).astype(np.float32)
+    noise = rng.standard_normal((grasps, state_dim(rotation))).astype(np.float32)
     return ex.points, ex.states, t, noise
 
 
@@ -153,7 +154,7 @@ def generate(
     g = torch.Generator(device=device).manual_seed(seed)
     obj = model.encode(torch.from_numpy(points)[None].to(device))
     x = model.sample(obj, torch.zeros(n, dtype=torch.long, device=device), g)
-    return from_cloud(to_cloud, state_to_poses(x, kappa))
+    return from_cloud(to_cloud, state_to_poses(x, kappa, model.cfg.rotation))
 
 
 def validate(
@@ -232,6 +233,7 @@ def train_generator(
                 p.grasps_per_object,
                 model.num_steps,
                 np.random.default_rng(derive_seed(p.seed, "step", step, "item", i)),
+                p.model.rotation,
             )
             for i in d.items(p.batch_objects)
         ]

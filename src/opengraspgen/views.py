@@ -17,7 +17,7 @@ import trimesh
 
 from opengraspgen import pointcloud as pc
 from opengraspgen.io import derive_seed
-from opengraspgen.model.state import poses_to_state
+from opengraspgen.model.state import Rotation, poses_to_state
 
 # A complete view keeps this many times num_points surface samples to resample from.
 COMPLETE_OVERSAMPLE = 4
@@ -73,7 +73,7 @@ def visible(view: View, poses: np.ndarray, depth: float, radius: float) -> np.nd
 class Example:
     points: np.ndarray  # (N, 3) float32: cloud frame times kappa (the network input)
     to_cloud: np.ndarray  # 4x4 mesh frame -> cloud frame (rotation augmentation, then centring)
-    states: np.ndarray | None  # (G, 6) float32 states of the given poses, or None
+    states: np.ndarray | None  # (G, 6 or 9) float32 states of the given poses, or None
 
 
 def make_example(
@@ -83,10 +83,12 @@ def make_example(
     rng: np.random.Generator,
     poses: np.ndarray | None = None,
     augment: bool = True,
+    rotation: Rotation = "axis_angle",
 ) -> Example:
     """One network input from a view: resample to num_points; with `augment`, outliers and a
     uniform random rotation about the cloud mean; then centre and scale by kappa. Poses (G,4,4)
-    in the mesh frame, if given, go through the same transform and come back as states."""
+    in the mesh frame, if given, go through the same transform and come back as states (with
+    the generator's `rotation` encoding)."""
     pts = pc.resample(view.points, params.num_points, rng)
     T = np.eye(4)
     if augment:
@@ -101,7 +103,7 @@ def make_example(
         pts, _, T = pc.random_rotation_about_mean(pts, np.zeros((0, 4, 4)), rng)
     pts, shift = pc.centre(pts)
     to_cloud = shift @ T
-    states = None if poses is None else poses_to_state(to_cloud[None] @ poses, kappa)
+    states = None if poses is None else poses_to_state(to_cloud[None] @ poses, kappa, rotation)
     return Example((pts * kappa).astype(np.float32), to_cloud, states)
 
 

@@ -1,10 +1,11 @@
-"""The grasp generator: a DDPM over grasp states x = [kappa t, omega / pi] conditioned on an object
-point cloud (docs/design.md §12).
+"""The grasp generator: a DDPM over grasp states x = [kappa t, r] conditioned on an object point
+cloud (docs/design.md §12); r is the rotation as omega / pi or in the continuous 6-D form
+(`GeneratorConfig.rotation`, model/state.py).
 
 Network (the official layout, narrower by default for CPU): the object encoder pools the cloud to
 one embedding per object, computed once and shared by all that object's grasps; a sinusoidal
 timestep embedding and an MLP grasp embedding; concatenation -> residual MLP blocks -> a head
-predicting the noise epsilon (hidden -> hidden/2 -> hidden/4 -> 6).
+predicting the noise epsilon (hidden -> hidden/2 -> hidden/4 -> state size: 6 or 9).
 
 Translation and rotation have separate noise schedules (`NoiseSchedule`) that share the timestep
 index. The reverse loop is explicit in `sample`; `denoising_score` is a cheap likelihood proxy (the
@@ -22,6 +23,7 @@ from torch import nn
 
 from opengraspgen.model.encoders import EncoderConfig, build_encoder
 from opengraspgen.model.schedule import NoiseSchedule, ScheduleConfig
+from opengraspgen.model.state import Rotation, state_dim
 
 
 @dataclass(frozen=True)
@@ -35,6 +37,11 @@ class GeneratorConfig:
     fourier_bands: int  # grasp state -> [x, sin(2^k pi x), cos(2^k pi x)], k < bands, before its MLP (0 = raw x)
     translation_schedule: ScheduleConfig
     rotation_schedule: ScheduleConfig
+    rotation: Rotation = "axis_angle"  # the state's rotation part: omega / pi, or "6d" (no cut)
+
+    @property
+    def state_dim(self) -> int:
+        return state_dim(self.rotation)
 
     def validate(self) -> None:
         if self.hidden < 8 or self.hidden % 4:
@@ -55,19 +62,19 @@ def timestep_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
 
 
 class GraspEmbedding(nn.Module):
-    """MLP embedding of grasp states (G, 6), on Fourier features of the state.
+    """MLP embedding of grasp states (G, D), on Fourier features of the state.
 
     A plain MLP on 6 raw numbers is slow to resolve centimetre differences (spectral bias: a
     discriminator separating grasps 2 cm apart sat at chance for ~1800 steps); sin/cos features at
     frequencies 2^k pi (k < bands) make such fine structure easy to fit (Tancik et al. 2020)."""
 
-    def __init__(self, bands: int, width: int):
+    def __init__(self, bands: int, width: int, dim: int = 6):
         super().__init__()
         self.register_buffer(
             "freqs", (2.0 ** torch.arange(bands, dtype=torch.float32)) * math.pi, persistent=False
         )
         self.mlp = nn.Sequential(
-            nn.Linear(6 * (1 + 2 * bands), width), nn.SiLU(), nn.Linear(width, width)
+            nn.Linear(dim * (1 + 2 * bands), width), nn.SiLU(), nn.Linear(width, width)
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -107,10 +114,10 @@ class GraspGenerator(nn.Module):
         self.encoder = build_encoder(cfg.encoder)
         self.obj_proj = nn.Linear(self.encoder.out_dim, h)
         self.time_mlp = nn.Sequential(nn.Linear(cfg.time_embed_dim, h), nn.SiLU(), nn.Linear(h, h))
-        self.grasp_mlp = GraspEmbedding(cfg.fourier_bands, h)
+        self.grasp_mlp = GraspEmbedding(cfg.fourier_bands, h, cfg.state_dim)
         self.fuse = nn.Linear(3 * h, h)
         self.blocks = nn.Sequential(*[ResBlock(h) for _ in range(cfg.n_res_blocks)])
-        self.head = mlp_head(h, 6)
+        self.head = mlp_head(h, cfg.state_dim)
         self.sched_t = NoiseSchedule(cfg.translation_schedule)
         self.sched_r = NoiseSchedule(cfg.rotation_schedule)
 
@@ -125,7 +132,7 @@ class GraspGenerator(nn.Module):
     def eps(
         self, obj: torch.Tensor, index: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor
     ) -> torch.Tensor:
-        """Predicted noise (G, 6) for grasps x_t (G, 6) of objects obj[index] at timesteps t (G,)."""
+        """Predicted noise (G, D) for grasps x_t (G, D) of objects obj[index] at timesteps t (G,)."""
         f = torch.cat(
             [
                 obj[index],
@@ -155,8 +162,8 @@ class GraspGenerator(nn.Module):
     ) -> torch.Tensor:
         """Training loss: per-grasp L2 norm of the epsilon error, translation + rotation, averaged.
 
-        points (B, N, 3); index (G,) object of each grasp; x0 (G, 6) clean states; t (G,) timesteps;
-        noise (G, 6). The caller draws t and noise, so a batch split across DDP ranks sees exactly
+        points (B, N, 3); index (G,) object of each grasp; x0 (G, D) clean states; t (G,) timesteps;
+        noise (G, D). The caller draws t and noise, so a batch split across DDP ranks sees exactly
         the draws a single process would."""
         obj = self.encode(points)
         err = self.eps(obj, index, self.noised(x0, noise, t), t) - noise
@@ -172,7 +179,10 @@ class GraspGenerator(nn.Module):
     ) -> torch.Tensor:
         """The reverse loop: x_T ~ N(0, I) -> x_0 in T steps, for grasps of objects obj[index]."""
         x = torch.randn(
-            (index.shape[0], 6), generator=generator, device=obj.device, dtype=obj.dtype
+            (index.shape[0], self.cfg.state_dim),
+            generator=generator,
+            device=obj.device,
+            dtype=obj.dtype,
         )
         for t in reversed(range(self.num_steps)):
             tt = torch.full((x.shape[0],), t, dtype=torch.long, device=x.device)
