@@ -20,9 +20,12 @@ from opengraspgen.infer import app
 from opengraspgen.model.checkpoint import CheckpointInfo, save_checkpoint
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
+from opengraspgen.model.state import poses_to_state
+from opengraspgen.pointcloud import resample
 from opengraspgen.predictor import GraspPredictor
 from opengraspgen.refine import DEFAULT as REFINE
 from opengraspgen.refine import refine_grasps
+from opengraspgen.views import cloud_example
 from tests.test_generator import SCHED, SMALL_ENCODER
 
 
@@ -238,3 +241,36 @@ def test_bench_infer_runs_without_checkpoints(tmp_path):
     assert weights == "untrained (random init)"
     out = pred.predict(test_cloud(2048), n_samples=4, seed=0)
     assert out.poses.shape == (4, 4, 4) and out.scores.shape == (4,)
+
+
+def test_a_six_d_generator_is_scored_on_the_discriminators_state(tmp_path):
+    """A 6-D generator samples 9-number states; the discriminator still reads [kappa t, omega/pi]
+    of the resulting poses."""
+    torch.manual_seed(0)
+    raw = {
+        "encoder": SMALL_ENCODER,
+        "hidden": 32,
+        "n_res_blocks": 1,
+        "time_embed_dim": 16,
+        "fourier_bands": 2,
+        "translation_schedule": SCHED,
+        "rotation_schedule": SCHED,
+        "rotation": "6d",
+    }
+    gcfg = from_dict(GeneratorConfig, raw, "t")
+    g = GraspGenerator(gcfg)
+    disc = GraspDiscriminator(DiscriminatorConfig(gcfg.encoder, 32, 1, 2), encoder=g.encoder)
+    info = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
+    save_checkpoint(tmp_path / "gen", "generator", g, gcfg, info)
+    save_checkpoint(tmp_path / "disc", "discriminator", disc, disc.cfg, info)
+    pred = GraspPredictor.load(tmp_path / "gen", tmp_path / "disc")
+    assert pred.generator.cfg.rotation == "6d"
+    pts = np.random.default_rng(0).uniform(-0.05, 0.05, (2000, 3)).astype(np.float32)
+    out = pred.predict(pts, n_samples=16, remove_outliers=False)
+    R = out.poses[:, :3, :3]
+    assert np.allclose(np.swapaxes(R, 1, 2) @ R, np.eye(3), atol=1e-6)
+    cloud = cloud_example(resample(pts, 256, np.random.default_rng(0)), 4.0)
+    x = torch.from_numpy(poses_to_state(cloud.to_cloud[None] @ out.poses, 4.0))
+    with torch.no_grad():
+        want = disc.score(torch.from_numpy(cloud.points)[None], x).numpy()
+    np.testing.assert_allclose(out.scores, want, atol=1e-5)

@@ -113,8 +113,9 @@ class GraspPredictor:
         poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa, self.generator.cfg.rotation))
         if refine is not None:
             poses = refine_grasps(pts, poses, refine[0], refine[1]).poses
-            x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ poses, self.kappa))
-            x = x.to(self.device)
+        # the discriminator reads [kappa t, omega / pi] of the final poses, whatever the
+        # generator's rotation encoding
+        x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ poses, self.kappa)).to(self.device)
         demb = emb if self.shared_encoder else self.disc.embed(cloud)
         scores = torch.sigmoid(self.disc.logits(demb, index, x)).cpu().numpy()
         keep = np.ones(len(poses), dtype=bool)

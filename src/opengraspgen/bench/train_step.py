@@ -1,0 +1,142 @@
+"""Where a generator training step's time goes (issue 13: make every CPU-minute count).
+
+Runs `--steps` real training steps of `train_generator` (the same batch draw, model, loss and
+optimiser as the stage, on the label stage's shards) and times each phase separately:
+
+- draw: the NumPy batch (object pick, resample, outliers, random rotation, states, noise);
+- forward: encoder + denoiser + loss;
+- backward, and the optimiser step (clip + AdamW).
+
+It reports the median milliseconds per phase and the steps per second they add up to, for each
+torch thread count in `--threads` (0 = all cores), and how long drawing the batch on a background
+thread while the previous step computes would save at most (the draw's share).
+
+    python -m opengraspgen.bench.train_step --steps 30 --out reports/bench/train_step.json
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import torch
+import typer
+
+from opengraspgen.config import load_section
+from opengraspgen.graspdata import load_objects, split_validation
+from opengraspgen.grippers import GripperParams
+from opengraspgen.io import derive_seed, write_json
+from opengraspgen.model.generator import GraspGenerator
+from opengraspgen.pointcloud import CloudParams
+from opengraspgen.train_generator import (
+    TrainGeneratorParams,
+    collate,
+    draw_item,
+    lr_at,
+    prepare_objects,
+)
+
+app = typer.Typer(add_completion=False, help=__doc__)
+
+
+def time_steps(
+    model: GraspGenerator, tobjs, clouds, kappa: float, p: TrainGeneratorParams, steps: int
+) -> dict[str, float]:
+    """Median ms per phase over `steps` training steps (after 3 warm-up steps)."""
+    opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
+    phases: dict[str, list[float]] = {"draw": [], "forward": [], "backward": [], "optimiser": []}
+    model.train()
+    for step in range(steps + 3):
+        t0 = time.perf_counter()
+        items = [
+            draw_item(
+                tobjs,
+                clouds,
+                kappa,
+                p.grasps_per_object,
+                model.num_steps,
+                np.random.default_rng(derive_seed(p.seed, "step", step, "item", i)),
+                p.model.rotation,
+            )
+            for i in range(p.batch_objects)
+        ]
+        batch = collate(items)
+        t1 = time.perf_counter()
+        loss = model(*batch)
+        t2 = time.perf_counter()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        t3 = time.perf_counter()
+        for g in opt.param_groups:
+            g["lr"] = lr_at(step, p)
+        if p.grad_clip:  # as training.optimizer_step, with backward timed apart
+            torch.nn.utils.clip_grad_norm_(model.parameters(), p.grad_clip)
+        opt.step()
+        t4 = time.perf_counter()
+        if step >= 3:
+            for k, a, b in (("draw", t0, t1), ("forward", t1, t2), ("backward", t2, t3)):
+                phases[k].append(b - a)
+            phases["optimiser"].append(t4 - t3)
+    ms = {k: round(1000 * statistics.median(v), 1) for k, v in phases.items()}
+    total = sum(ms.values())
+    ms["total"] = round(total, 1)
+    ms["steps_per_second"] = round(1000 / total, 3)
+    ms["draw_share"] = round(ms["draw"] / total, 3)
+    return ms
+
+
+@app.command()
+def main(
+    params: Annotated[Path, typer.Option(help="params.yaml of the run to profile.")] = Path(
+        "params.yaml"
+    ),
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
+        "data/objects"
+    ),
+    shards: Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")] = Path(
+        "data/label/shards"
+    ),
+    kappa: Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")] = Path(
+        "reports/kappa/kappa.json"
+    ),
+    steps: Annotated[int, typer.Option(help="Timed steps per thread count.")] = 30,
+    threads: Annotated[str, typer.Option(help="Comma-separated torch thread counts.")] = "0,1",
+    out: Annotated[Path, typer.Option(help="Report JSON.")] = Path("reports/bench/train_step.json"),
+) -> None:
+    """Profile generator training steps phase by phase and write the report."""
+    p = load_section(params, "train_generator", TrainGeneratorParams)
+    clouds = load_section(params, "clouds", CloudParams)
+    gripper = load_section(params, "gripper", GripperParams).load()
+    k = float(json.loads(kappa.read_text())["kappa"])
+    train, _val = split_validation(
+        load_objects(objects, {"offline": shards}, ("train",)), p.val_fraction
+    )
+    t0 = time.perf_counter()
+    tobjs = prepare_objects(train, clouds, gripper, p.partial_views, p.seed)
+    prep = time.perf_counter() - t0
+    report = {
+        "batch": f"{p.batch_objects} objects x {p.grasps_per_object} grasps, "
+        f"{clouds.num_points} points",
+        "rotation": p.model.rotation,
+        "seconds_prepare": round(prep, 2),
+        "cores": torch.get_num_threads(),
+        "by_threads": {},
+    }
+    default_threads = torch.get_num_threads()
+    for n in (int(s) or default_threads for s in threads.split(",")):
+        torch.set_num_threads(n)
+        torch.manual_seed(p.seed)
+        ms = time_steps(GraspGenerator(p.model), tobjs, clouds, k, p, steps)
+        report["by_threads"][str(n)] = ms
+        typer.echo(f"threads {n}: {ms}")
+    torch.set_num_threads(default_threads)
+    write_json(out, report)
+    typer.echo(f"-> {out}")
+
+
+if __name__ == "__main__":
+    app()
