@@ -24,10 +24,10 @@ from opengraspgen.grippers import GripperParams
 from opengraspgen.io import OWNER_FILE
 from opengraspgen.label import LabelParams, run_label
 from opengraspgen.objects.build import ObjectsParams, build_objects
+from opengraspgen.overrides import deep_merge
 from opengraspgen.sampler import SamplerParams
 from opengraspgen.shards import ShardError, list_shards, poses_of, read_shards
 from opengraspgen.sim import SimParams
-from opengraspgen.smoke import deep_merge
 
 ROOT = Path(__file__).resolve().parents[1]
 N_GRASPS = 12

@@ -15,8 +15,8 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
+from opengraspgen.overrides import deep_merge
 from opengraspgen.shards import NOT_SIMULATED, list_shards, read_shard, read_shard_meta
-from opengraspgen.smoke import deep_merge
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL_ENCODER = {

@@ -22,20 +22,9 @@ import typer
 import yaml
 
 from opengraspgen.config import load_yaml
+from opengraspgen.overrides import deep_merge
 
 app = typer.Typer(add_completion=False, help=__doc__)
-
-
-def deep_merge(base: dict, over: dict, where: str = "") -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        key = f"{where}.{k}" if where else k
-        if k not in base:
-            raise KeyError(f"override {key!r} does not exist in params.yaml")
-        out[k] = (
-            deep_merge(base[k], v, key) if isinstance(v, dict) and isinstance(base[k], dict) else v
-        )
-    return out
 
 
 def make_workspace(

@@ -8,14 +8,17 @@ optimiser as the stage, on the label stage's shards) and times each phase separa
 - backward, and the optimiser step (clip + AdamW).
 
 It reports the median milliseconds per phase and the steps per second they add up to, for each
-torch thread count in `--threads` (0 = all cores), and how long drawing the batch on a background
-thread while the previous step computes would save at most (the draw's share).
+torch thread count in `--threads` (0 = all cores), each `--grasps` per object and, with
+`--bf16`, also under CPU bf16 autocast (forward and loss in bfloat16, weights and optimiser in
+float32): what each would buy before it is built into the stage. `draw_share` is the most a
+background thread drawing the next batch could save.
 
     python -m opengraspgen.bench.train_step --steps 30 --out reports/bench/train_step.json
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import statistics
 import time
@@ -44,13 +47,20 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 
 def time_steps(
-    model: GraspGenerator, tobjs, clouds, kappa: float, p: TrainGeneratorParams, steps: int
+    model: GraspGenerator,
+    tobjs,
+    clouds,
+    kappa: float,
+    p: TrainGeneratorParams,
+    steps: int,
+    bf16: bool = False,
+    warmup: int = 3,
 ) -> dict[str, float]:
-    """Median ms per phase over `steps` training steps (after 3 warm-up steps)."""
+    """Median ms per phase over `steps` training steps (after `warmup` untimed ones)."""
     opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
     phases: dict[str, list[float]] = {"draw": [], "forward": [], "backward": [], "optimiser": []}
     model.train()
-    for step in range(steps + 3):
+    for step in range(steps + warmup):
         t0 = time.perf_counter()
         items = [
             draw_item(
@@ -66,7 +76,8 @@ def time_steps(
         ]
         batch = collate(items)
         t1 = time.perf_counter()
-        loss = model(*batch)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            loss = model(*batch)
         t2 = time.perf_counter()
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -77,7 +88,7 @@ def time_steps(
             torch.nn.utils.clip_grad_norm_(model.parameters(), p.grad_clip)
         opt.step()
         t4 = time.perf_counter()
-        if step >= 3:
+        if step >= warmup:
             for k, a, b in (("draw", t0, t1), ("forward", t1, t2), ("backward", t2, t3)):
                 phases[k].append(b - a)
             phases["optimiser"].append(t4 - t3)
@@ -87,6 +98,17 @@ def time_steps(
     ms["steps_per_second"] = round(1000 / total, 3)
     ms["draw_share"] = round(ms["draw"] / total, 3)
     return ms
+
+
+def top_operators(model, tobjs, clouds, kappa: float, p: TrainGeneratorParams) -> list[str]:
+    """torch.profiler's table of the 20 operators with the most self CPU time over 3 steps."""
+    from torch.profiler import ProfilerActivity, profile
+
+    time_steps(model, tobjs, clouds, kappa, p, 1, warmup=2)
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        time_steps(model, tobjs, clouds, kappa, p, 3, warmup=0)
+    table = prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=20)
+    return table.splitlines()
 
 
 @app.command()
@@ -105,6 +127,13 @@ def main(
     ),
     steps: Annotated[int, typer.Option(help="Timed steps per thread count.")] = 30,
     threads: Annotated[str, typer.Option(help="Comma-separated torch thread counts.")] = "0,1",
+    grasps: Annotated[
+        str, typer.Option(help="Comma-separated grasps per object (default: the params').")
+    ] = "",
+    bf16: Annotated[bool, typer.Option(help="Also time each setting under bf16 autocast.")] = False,
+    profile: Annotated[
+        bool, typer.Option(help="Also record the top operators of 3 steps (torch.profiler).")
+    ] = False,
     out: Annotated[Path, typer.Option(help="Report JSON.")] = Path("reports/bench/train_step.json"),
 ) -> None:
     """Profile generator training steps phase by phase and write the report."""
@@ -124,16 +153,24 @@ def main(
         "rotation": p.model.rotation,
         "seconds_prepare": round(prep, 2),
         "cores": torch.get_num_threads(),
-        "by_threads": {},
+        "runs": {},
     }
     default_threads = torch.get_num_threads()
+    sizes = [int(g) for g in grasps.split(",")] if grasps else [p.grasps_per_object]
     for n in (int(s) or default_threads for s in threads.split(",")):
         torch.set_num_threads(n)
-        torch.manual_seed(p.seed)
-        ms = time_steps(GraspGenerator(p.model), tobjs, clouds, k, p, steps)
-        report["by_threads"][str(n)] = ms
-        typer.echo(f"threads {n}: {ms}")
+        for g in sizes:
+            for half in (False, True) if bf16 else (False,):
+                torch.manual_seed(p.seed)
+                q = dataclasses.replace(p, grasps_per_object=g)
+                ms = time_steps(GraspGenerator(p.model), tobjs, clouds, k, q, steps, half)
+                key = f"threads {n}, {g} grasps" + (", bf16" if half else "")
+                report["runs"][key] = ms
+                typer.echo(f"{key}: {ms}")
     torch.set_num_threads(default_threads)
+    if profile:
+        report["top_operators"] = top_operators(GraspGenerator(p.model), tobjs, clouds, k, p)
+        typer.echo("\n".join(report["top_operators"]))
     write_json(out, report)
     typer.echo(f"-> {out}")
 
