@@ -11,7 +11,7 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install lock lint test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer bench-filter bench-torsion infer validate-labels label-sanity clean
+.PHONY: help install lock lint test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer bench-train bench-filter bench-torsion infer validate-labels label-sanity clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
@@ -64,6 +64,10 @@ bench-label: install ## labelling throughput + CoACD timing on all default YCB o
 
 bench-infer: install ## inference latency (2048 points, 200 grasps, 10 steps + scoring) and scoring memory -> reports/bench/infer.json
 	$(BIN)/python -m opengraspgen.bench.infer run --params params.yaml --out reports/bench/infer.json
+
+bench-train: install ## a generator training step timed by phase, 2 vs 1 threads, 64/128 grasps, bf16 (needs dvc repro kappa) -> reports/bench/train_step.json
+	$(BIN)/python -m opengraspgen.bench.train_step --params params.yaml --steps 20 --threads 0,1 --grasps 64,128 --bf16 --profile \
+	  --out reports/bench/train_step.json
 
 bench-filter: install ## the cloud filter's settings swept over the simulated on-generator grasps (train objects; ~10 s) -> reports/bench/cloud_filter.json
 	source $(BIN)/activate && dvc repro resimulate && \
