@@ -349,6 +349,10 @@ def test_evaluate_writes_the_metrics_and_curves(trained):
     for pre in ("fit/", "refined/", "fit/refined/"):
         for k in ("success_rate", "auc/on_generator", "collision_share", "filtered/kept_fraction"):
             assert pre + k in m, pre + k
+    # the other order: the filter on the raw grasps, then refinement (the same keep mask)
+    for pre in ("", "fit/"):
+        assert pre + "filter_then_refine/success_rate" in m
+        assert m[pre + "filter_then_refine/kept_fraction"] == m[pre + "filtered/kept_fraction"]
     for pre in ("", "fit/", "refined/"):
         assert 0 <= m[pre + "axis/near_share"] <= 1
         assert 0 <= m[pre + "axis/near_pi/share"] <= 1

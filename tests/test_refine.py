@@ -105,3 +105,36 @@ def test_offset_counts_match_a_brute_force_count():
     fast = _counts_at_offsets(g, boxes, offsets, 0.003)
     np.testing.assert_array_equal(fast, sum(brute(b, 0.003) for b in boxes))
     assert (fast == 0).any() and (fast > 0).any()
+
+
+def test_filter_then_refine_keeps_the_refined_grasps_the_filter_kept_before_refinement():
+    """evaluate's `filter_then_refine/` set: grasp i of a refined unit is grasp i of the raw one;
+    the filter decides on the raw poses, the outcomes are those of the refined poses."""
+    from opengraspgen.evaluate import Unit, filter_then_refine
+    from opengraspgen.views import Example
+
+    pts = cube_cloud()
+    ex = Example(pts.astype(np.float32), np.eye(4), None)  # kappa 1, cloud frame = mesh frame
+    raw_poses = np.stack([np.eye(4), make_pose(np.eye(3), (0.0, 0.0, 0.03))])  # good; too deep
+    refined_poses = refine_grasps(pts, raw_poses, PANDA, DEFAULT).poses
+    gt = raw_poses[:1]
+    raw = Unit(
+        "cube",
+        "complete",
+        "procedural",
+        raw_poses,
+        np.array([1, 2], np.int8),
+        np.array([0.5, 0.1]),
+        gt,
+        ex,
+    )
+    refined = dataclasses.replace(raw, poses=refined_poses, outcome=np.array([1, 1], np.int8))
+    f = CloudFilterParams(margin=DEFAULT.margin, max_points_inside=0, min_points_between=1)
+    (unit,), kept = filter_then_refine([raw], [refined], 1.0, PANDA, f)
+    assert kept == 0.5  # the deep grasp is dropped although its refined pose would pass
+    np.testing.assert_array_equal(unit.poses, refined_poses[:1])
+    np.testing.assert_array_equal(unit.outcome, [1])
+    np.testing.assert_array_equal(unit.gen_score, [0.5])
+    other = dataclasses.replace(refined, kind="partial")
+    with pytest.raises(ValueError, match="does not match"):
+        filter_then_refine([raw], [other], 1.0, PANDA, f)

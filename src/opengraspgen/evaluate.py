@@ -28,8 +28,10 @@ again after each grasp is corrected against its cloud.
    (`opengraspgen.refine`: centred between the pads, backed off until the open gripper clears the
    cloud), simulated again and ranked again (the discriminators score the refined poses; the
    generator's score is that of the grasp before refinement). `refined/filtered/...` is what a
-   robot would see with refinement and the filter.
-7. `fit/...` and `fit/refined/...`: steps 1-6 on `fit_objects` training objects the generator
+   robot would see with refinement and then the filter; `filter_then_refine/...` the other
+   order: the grasps the filter keeps on the raw cloud, each refined (their simulated refined
+   outcome; no extra simulation), with `filter_then_refine/kept_fraction`.
+7. `fit/...`, `fit/refined/...` and `fit/filter_then_refine/...`: steps 1-6 on `fit_objects` training objects the generator
    was trained on (a seeded sample, its validation objects excluded), so that fitting can be told
    apart from generalising. Fewer keys there: no per-kind or ycb subsets, no intervals.
 
@@ -37,6 +39,7 @@ The curves (reports/evaluate/curves) are those of the test objects, unrefined.""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -314,16 +317,39 @@ def set_metrics(
         )
         out.update({prefix + k: v for k, v in summary.items()})
         if prefix.startswith("filtered/"):
-            kept = [k for k, m in zip(keeps, mask) if m]
-            out[prefix + "kept_fraction"] = float(np.concatenate(kept).mean())
-            out[prefix + "units_without_grasps"] = float(sum(not k.any() for k in kept))
+            kept = np.concatenate([k for k, m in zip(keeps, mask) if m])
+            out[prefix + "kept_fraction"] = float(kept.mean()) if len(kept) else math.nan
+            out[prefix + "units_without_grasps"] = float(
+                sum(not k.any() for k, m in zip(keeps, mask) if m)
+            )
     outcome = np.concatenate([u.outcome for u in units])
-    out["collision_share"] = float((outcome == int(Outcome.INITIAL_COLLISION)).mean())
-    out["no_contact_share"] = float((outcome == int(Outcome.NO_CONTACT)).mean())
+    for key, code in (
+        ("collision_share", Outcome.INITIAL_COLLISION),
+        ("no_contact_share", Outcome.NO_CONTACT),
+    ):
+        out[key] = float((outcome == int(code)).mean()) if len(outcome) else math.nan
     out.update(axis_metrics(units, kappa, gripper, p))
     if full:
         out.update(_intervals(objects, rankings, p))
     return out, objects, rankings
+
+
+def filter_then_refine(
+    raw: list[Unit], refined: list[Unit], kappa: float, gripper, cloud_filter: CloudFilterParams
+) -> tuple[list[Unit], float]:
+    """The refined units restricted to the grasps the cloud filter keeps *before* refinement
+    (refinement is per grasp, so grasp i of a refined unit is grasp i of the raw one), and the
+    share of grasps kept."""
+    out, kept = [], []
+    for u, r in zip(raw, refined, strict=True):
+        if (u.object_id, u.kind, len(u.poses)) != (r.object_id, r.kind, len(r.poses)):
+            raise ValueError(f"refined unit {r.object_id}:{r.kind} does not match the raw one")
+        k = filter_grasps(cloud_points(u.ex, kappa), u.poses, gripper, cloud_filter).keep
+        kept.append(k)
+        out.append(
+            dataclasses.replace(r, poses=r.poses[k], outcome=r.outcome[k], gen_score=r.gen_score[k])
+        )
+    return out, float(np.concatenate(kept).mean()) if kept else float("nan")
 
 
 def _intervals(objects: list, rankings: dict, p: EvaluateParams) -> dict[str, float]:
@@ -451,15 +477,23 @@ def run_evaluate(
             kappa=kappa,
             progress=progress,
         )
+        loaded = {}
         for variant, vprefix in VARIANTS:
             vdir = work_dir / group / ("" if variant == "raw" else "refined")
-            units = load_units(vdir / "simulated", objs, clouds, kappa, p.seed)
+            units = loaded[variant] = load_units(vdir / "simulated", objs, clouds, kappa, p.seed)
             m, objects, rankings = set_metrics(
                 units, discs, kappa, device, p, gripper, group == "test"
             )
             out.update({gprefix + vprefix + k: v for k, v in m.items()})
             if group == "test" and variant == "raw":
                 curves = metrics.ranking_curves(objects, rankings, trans_radius=p.trans_radius)
+        both, kept = filter_then_refine(
+            loaded["raw"], loaded["refined"], kappa, gripper, p.cloud_filter
+        )
+        m, _, _ = set_metrics(both, discs, kappa, device, p, gripper, group == "test")
+        prefix = gprefix + "filter_then_refine/"
+        out.update({prefix + k: v for k, v in m.items() if not k.startswith("filtered/")})
+        out[prefix + "kept_fraction"] = kept
         report["objects"][group], report["n_units"][group] = sorted(objs), len(units)
     clean = {k: (round(v, 6) if math.isfinite(v) else None) for k, v in out.items()}
     first = list_shards(work_dir / "test" / "generated")[0]
