@@ -1,6 +1,6 @@
 """Named configurations (override files): they merge over params.yaml, every section of the
-result passes the strict loaders, and `exp-run`'s `-S` arguments, applied the way `dvc exp run`
-applies them, give exactly the merged params."""
+result passes the strict loaders, and `exp-run` writes exactly the merged params into params.yaml
+(comments and quotes kept)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ import pytest
 import yaml
 from dvc.utils.hydra import apply_overrides
 
-from opengraspgen.config import ParamsError, load_yaml
-from opengraspgen.overrides import check_file, merged, set_params
+from opengraspgen.config import ParamsError, load_section, load_yaml
+from opengraspgen.decompose import DecomposeParams
+from opengraspgen.overrides import apply_text, check_file, merged
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMED = [["params-large.yaml"], ["smoke-params.yaml"], ["smoke-params.yaml", "smoke-suction.yaml"]]
@@ -33,22 +34,33 @@ def test_large_is_bigger_where_it_says():
     assert all(big[s]["device"] == "auto" for s in ("train_generator", "train_discriminator"))
 
 
+@pytest.mark.parametrize("files", NAMED, ids="+".join)
+def test_exp_run_writes_exactly_the_merge_and_keeps_comments_and_quotes(files):
+    text = (ROOT / "params.yaml").read_text()
+    out = apply_text(text, [yaml.safe_load((ROOT / f).read_text()) for f in files])
+    assert load_yaml(out) == merged(ROOT / "params.yaml", [ROOT / f for f in files])
+    assert 'preprocess_mode: "off"' in out  # the quotes DVC's own -S rewrite drops (below)
+    kept = [ln for ln in text.splitlines() if "#" in ln and ln.split("#")[0].strip().endswith(":")]
+    assert all(ln in out.splitlines() for ln in kept)  # section comments untouched
+
+
+def test_exp_run_refuses_a_missing_key():
+    with pytest.raises(KeyError, match="train_generator.stpes"):
+        apply_text((ROOT / "params.yaml").read_text(), [{"train_generator": {"stpes": 1}}])
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason='dvc exp run -S rewrites params.yaml without the quotes of preprocess_mode: "off", '
-    "which config.load_yaml (PyYAML, YAML 1.1 booleans) then reads as False. The fix, YAML 1.2 "
-    "booleans in load_yaml, changes config.py, a dependency of every stage: it lands with the "
-    "next full dvc repro",
+    reason='dvc exp run -S (DVC\'s own rewrite) drops the quotes of preprocess_mode: "off", which '
+    "config.load_yaml (PyYAML, YAML 1.1 booleans) then reads as False; `overrides exp-run` "
+    "avoids it. The fix, YAML 1.2 booleans in load_yaml, changes config.py, a dependency of "
+    "every stage: it lands with the next full dvc repro",
 )
-@pytest.mark.parametrize("files", NAMED, ids="+".join)
-def test_exp_run_arguments_reproduce_the_merge(tmp_path, files):
+def test_a_dvc_set_param_keeps_decompose_params_loadable(tmp_path):
     params = tmp_path / "params.yaml"
     shutil.copy(ROOT / "params.yaml", params)
-    args = []
-    for f in files:
-        args += set_params(yaml.safe_load((ROOT / f).read_text()))
-    apply_overrides(params, args[1::2])  # what `dvc exp run -S ...` does to the workspace's params
-    assert load_yaml(params.read_text()) == merged(ROOT / "params.yaml", [ROOT / f for f in files])
+    apply_overrides(params, ["sampler.n_grasps=2000"])  # what `dvc exp run -S ...` does
+    load_section(params, "decompose", DecomposeParams)
 
 
 def test_an_override_of_a_missing_key_names_the_file_and_key(tmp_path):

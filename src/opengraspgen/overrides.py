@@ -6,21 +6,28 @@ does not have is an error (an override cannot drift silently when params.yaml ch
 to use one:
 
 - `make smoke-test` builds a throw-away workspace with the merged params (opengraspgen.smoke);
-- `python -m opengraspgen.overrides exp-run params-large.yaml` runs a DVC experiment in this
-  workspace with every override as a `dvc exp run -S key=value`, so `dvc exp show` lists it next
-  to the default run and params.yaml itself is left as it is (`check` only validates).
+- `python -m opengraspgen.overrides exp-run params-large.yaml` writes the overrides into
+  params.yaml (round-trip: comments and quotes stay) and runs `dvc exp run -n params-large`, so
+  `dvc exp show` lists it next to the default run; `check` only validates.
+
+Why not `dvc exp run -S key=value`: DVC rewrites the whole file and drops the quotes of
+`preprocess_mode: "off"`, which PyYAML (YAML 1.1) then reads as the boolean False.
 """
 
 from __future__ import annotations
 
+import io
 import subprocess
 import sys
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from ruamel.yaml import YAML
+from ruamel.yaml.comments import CommentedMap, CommentedSeq
 
 from opengraspgen.config import ParamsError, load_yaml
+from opengraspgen.io import write_text
 
 app = typer.Typer(add_completion=False, help=__doc__, no_args_is_help=True)
 
@@ -49,36 +56,33 @@ def merged(params: Path, overrides: list[Path]) -> dict:
     return raw
 
 
-def leaves(over: dict, where: str = "") -> list[tuple[str, Any]]:
-    """The dotted keys and values an override file sets (a mapping value is descended into)."""
-    out = []
+def apply_text(params_text: str, overrides: list[dict]) -> str:
+    """params.yaml's text with the override mappings written into it, round-trip: comments,
+    quotes and flow-style lists stay as they are, only the overridden values change."""
+    y = YAML()
+    y.preserve_quotes = True
+    y.width = 4096  # never re-wrap a long comment line
+    doc = y.load(params_text)
+    for over in overrides:
+        _assign(doc, over, "")
+    buf = io.StringIO()
+    y.dump(doc, buf)
+    return buf.getvalue()
+
+
+def _assign(node: CommentedMap, over: dict, where: str) -> None:
     for k, v in over.items():
         key = f"{where}.{k}" if where else str(k)
-        out.extend(leaves(v, key) if isinstance(v, dict) else [(key, v)])
-    return out
-
-
-def hydra_value(v: Any) -> str:
-    """A value in the override grammar of `dvc exp run -S` (Hydra's): strings quoted."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if v is None:
-        return "null"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ",".join(hydra_value(x) for x in v) + "]"
-    if isinstance(v, str):
-        return "'" + v.replace("\\", "\\\\").replace("'", "\\'") + "'"
-    raise TypeError(f"cannot pass {v!r} to dvc exp run -S")
-
-
-def set_params(over: dict) -> list[str]:
-    """`-S key=value` arguments of `dvc exp run` for every leaf of an override mapping."""
-    args = []
-    for key, v in leaves(over):
-        args += ["-S", f"{key}={hydra_value(v)}"]
-    return args
+        if k not in node:
+            raise KeyError(f"override {key!r} does not exist in params.yaml")
+        old = node[k]
+        if isinstance(v, dict) and isinstance(old, dict):
+            _assign(old, v, key)
+            continue
+        if isinstance(v, list) and isinstance(old, CommentedSeq) and old.fa.flow_style():
+            v = CommentedSeq(v)
+            v.fa.set_flow_style()
+        node[k] = v
 
 
 def check_file(params: Path, overrides: list[Path]) -> dict:
@@ -122,22 +126,26 @@ def exp_run(
         str, typer.Option(help="Experiment name (default: the last file's stem).")
     ] = "",
     queue: Annotated[bool, typer.Option(help="Queue it (`dvc queue start` runs it).")] = False,
-    dry: Annotated[bool, typer.Option(help="Print the dvc command and stop.")] = False,
 ) -> None:
-    """Validate, then `dvc exp run -n NAME -S key=value ...` with every override."""
+    """Validate, write the overrides into params.yaml (comments and quotes kept) and run
+    `dvc exp run -n NAME`. As with `dvc exp run -S`, the workspace keeps the experiment's
+    params.yaml afterwards (`git checkout params.yaml` restores the default); with --queue it is
+    restored at once, the queued experiment holds the overrides."""
     try:
         check_file(params, overrides)
     except (ParamsError, FileNotFoundError) as e:
         typer.secho(f"error: {e}", fg="red", err=True)
         raise typer.Exit(1) from None
-    args = []
-    for o in overrides:
-        args += set_params(load_yaml(o.read_text()) or {})
+    original = params.read_text()
+    write_text(params, apply_text(original, [load_yaml(o.read_text()) or {} for o in overrides]))
     cmd = [sys.executable, "-m", "dvc", "exp", "run", "-n", name or overrides[-1].stem]
-    cmd += (["--queue"] if queue else []) + args
-    typer.echo(" ".join(cmd[1:]))
-    if not dry:
-        raise typer.Exit(subprocess.run(cmd, check=False).returncode)
+    typer.echo(" ".join(["dvc", *cmd[3:], *(["--queue"] if queue else [])]))
+    try:
+        rc = subprocess.run(cmd + (["--queue"] if queue else []), check=False).returncode
+    finally:
+        if queue:
+            write_text(params, original)
+    raise typer.Exit(rc)
 
 
 if __name__ == "__main__":
