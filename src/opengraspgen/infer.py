@@ -35,8 +35,11 @@ from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_bytes, write_json
 from opengraspgen.predictor import GraspPredictor, Prediction
 from opengraspgen.refine import DEFAULT as REFINE_DEFAULT
-from opengraspgen.refine import REFINE_BY_DEFAULT
 from opengraspgen.se3 import mat_to_quat
+
+# Whether `make infer` refines unless told otherwise: on only where the evaluation measured that
+# it helps (docs/learning.md, "Fitting or generalising? ...").
+REFINE_BY_DEFAULT = False
 
 app = typer.Typer(add_completion=False, help=__doc__)
 

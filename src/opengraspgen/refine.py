@@ -58,10 +58,6 @@ class RefineParams:
         return np.arange(int(np.floor(self.max_backoff / self.step + 1e-9)) + 1) * self.step
 
 
-# Whether `make infer` refines unless told otherwise: on only where the evaluation measured that
-# it helps (docs/learning.md, "Refine before ranking").
-REFINE_BY_DEFAULT = False
-
 # The defaults of params.yaml (evaluate.refine), used by the inference CLI.
 DEFAULT = RefineParams(
     centre=True, max_shift=0.02, max_backoff=0.03, step=0.002, margin=0.003, min_points_between=1
