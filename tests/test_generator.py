@@ -220,9 +220,11 @@ GOLDEN_SAMPLE = [
 
 def test_sample_loop_golden_with_a_fixed_noise_model():
     """The real reverse loop (GraspGenerator.sample) end to end, diffusers-style: a fixed dummy
-    noise model in place of the network, pinned final sample."""
+    noise model in place of the network, pinned final sample (of the axis-angle state; the
+    schedules are params.yaml's)."""
     params = Path(__file__).resolve().parents[1] / "params.yaml"
     cfg = load_section(params, "train_generator", TrainGeneratorParams).model
+    cfg = dataclasses.replace(cfg, rotation="axis_angle")
     model = GraspGenerator(cfg)
     seen = []
 
