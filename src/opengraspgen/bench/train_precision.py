@@ -1,0 +1,104 @@
+"""bf16 autocast against float32 for the generator, at the same wall time (issue 13's levers).
+
+Trains the default generator twice on the label stage's shards with `train_generator` itself:
+in float32 for `--steps` steps, and under CPU bf16 autocast (forward and loss in bfloat16,
+weights, gradients and AdamW in float32) for as many steps as fit in the float32 run's wall
+time. Each run has its own full cosine schedule. Reports both runs' validation curves (the
+stage's val.csv: translation / rotation error to the nearest positive, coverage) and timings.
+
+    python -m opengraspgen.bench.train_precision --steps 1500 --out reports/bench/train_precision.json
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import tempfile
+from pathlib import Path
+from typing import Annotated
+
+import torch
+import typer
+
+from opengraspgen import train_generator as tg
+from opengraspgen.config import load_section
+from opengraspgen.grippers import GripperParams
+from opengraspgen.io import write_json
+from opengraspgen.model.generator import GraspGenerator
+from opengraspgen.pointcloud import CloudParams
+
+app = typer.Typer(add_completion=False, help=__doc__)
+
+
+class Bf16Generator(GraspGenerator):
+    """The generator whose training loss runs under CPU bf16 autocast (sampling stays float32)."""
+
+    def forward(self, points, index, x0, t, noise) -> torch.Tensor:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            return super().forward(points, index, x0, t, noise).float()
+
+
+def train(params: Path, objects: Path, shards: Path, kappa: float, steps: int, bf16: bool) -> dict:
+    p = load_section(params, "train_generator", tg.TrainGeneratorParams)
+    p = dataclasses.replace(p, steps=steps, val_every=max(1, steps // 3))
+    clouds = load_section(params, "clouds", CloudParams)
+    gripper = load_section(params, "gripper", GripperParams).load()
+    original = tg.GraspGenerator
+    tg.GraspGenerator = Bf16Generator if bf16 else GraspGenerator
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            result, timings = tg.train_generator(
+                objects_dir=objects,
+                shards_dir=shards,
+                kappa=kappa,
+                gripper=gripper,
+                clouds=clouds,
+                p=p,
+                out_dir=Path(tmp) / "ckpt",
+                plots_dir=Path(tmp) / "plots",
+            )
+            with open(Path(tmp) / "plots" / "val.csv") as f:
+                val = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+    finally:
+        tg.GraspGenerator = original
+    return {"steps": steps, "bf16": bf16, "result": result, "timings": timings, "val": val}
+
+
+@app.command()
+def main(
+    params: Annotated[Path, typer.Option(help="params.yaml (its train_generator section).")] = Path(
+        "params.yaml"
+    ),
+    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
+        "data/objects"
+    ),
+    shards: Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")] = Path(
+        "data/label/shards"
+    ),
+    kappa: Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")] = Path(
+        "reports/kappa/kappa.json"
+    ),
+    steps: Annotated[int, typer.Option(help="float32 steps; bf16 gets the same wall time.")] = 1500,
+    out: Annotated[Path, typer.Option(help="Report JSON.")] = Path(
+        "reports/bench/train_precision.json"
+    ),
+) -> None:
+    """Train float32 for --steps, then bf16 for the same wall time; write both curves."""
+    k = float(json.loads(kappa.read_text())["kappa"])
+    fp32 = train(params, objects, shards, k, steps, False)
+    seconds = fp32["timings"]["seconds_train"]
+    probe = train(params, objects, shards, k, 60, True)  # the bf16 step rate on this machine
+    rate = probe["timings"]["steps_per_second"]
+    bf16 = train(params, objects, shards, k, int(seconds * rate), True)
+    report = {"float32": fp32, "bf16": bf16, "bf16_probe_steps_per_second": rate}
+    write_json(out, report)
+    for name, r in (("float32", fp32), ("bf16", bf16)):
+        typer.echo(
+            f"{name}: {r['steps']} steps in {r['timings']['seconds_train']:.0f} s -> {r['result']}"
+        )
+    typer.echo(f"-> {out}")
+
+
+if __name__ == "__main__":
+    app()
