@@ -29,29 +29,34 @@ from opengraspgen.views import cloud_example
 from tests.test_generator import SCHED, SMALL_ENCODER
 
 
-@pytest.fixture(scope="module")
-def ckpt(tmp_path_factory):
-    """Small untrained networks saved as real checkpoints (I/O and frames do not need training)."""
-    d = tmp_path_factory.mktemp("ckpt")
+def save_small_networks(d, **generator) -> GraspDiscriminator:
+    """Small untrained networks saved as real checkpoints d/gen and d/disc (seeded); `generator`
+    overrides entries of the generator config. Returns the discriminator."""
     torch.manual_seed(0)
-    gcfg = from_dict(
-        GeneratorConfig,
-        {
-            "encoder": SMALL_ENCODER,
-            "hidden": 32,
-            "n_res_blocks": 1,
-            "time_embed_dim": 16,
-            "fourier_bands": 2,
-            "translation_schedule": SCHED,
-            "rotation_schedule": SCHED,
-        },
-        "t",
-    )
+    raw = {
+        "encoder": SMALL_ENCODER,
+        "hidden": 32,
+        "n_res_blocks": 1,
+        "time_embed_dim": 16,
+        "fourier_bands": 2,
+        "translation_schedule": SCHED,
+        "rotation_schedule": SCHED,
+        **generator,
+    }
+    gcfg = from_dict(GeneratorConfig, raw, "t")
     g = GraspGenerator(gcfg)
     disc = GraspDiscriminator(DiscriminatorConfig(gcfg.encoder, 32, 1, 2), encoder=g.encoder)
     info = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
     save_checkpoint(d / "gen", "generator", g, gcfg, info)
     save_checkpoint(d / "disc", "discriminator", disc, disc.cfg, info)
+    return disc
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    """Small untrained networks saved as real checkpoints (I/O and frames do not need training)."""
+    d = tmp_path_factory.mktemp("ckpt")
+    save_small_networks(d)
     return d
 
 
@@ -246,23 +251,7 @@ def test_bench_infer_runs_without_checkpoints(tmp_path):
 def test_a_six_d_generator_is_scored_on_the_discriminators_state(tmp_path):
     """A 6-D generator samples 9-number states; the discriminator still reads [kappa t, omega/pi]
     of the resulting poses."""
-    torch.manual_seed(0)
-    raw = {
-        "encoder": SMALL_ENCODER,
-        "hidden": 32,
-        "n_res_blocks": 1,
-        "time_embed_dim": 16,
-        "fourier_bands": 2,
-        "translation_schedule": SCHED,
-        "rotation_schedule": SCHED,
-        "rotation": "6d",
-    }
-    gcfg = from_dict(GeneratorConfig, raw, "t")
-    g = GraspGenerator(gcfg)
-    disc = GraspDiscriminator(DiscriminatorConfig(gcfg.encoder, 32, 1, 2), encoder=g.encoder)
-    info = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
-    save_checkpoint(tmp_path / "gen", "generator", g, gcfg, info)
-    save_checkpoint(tmp_path / "disc", "discriminator", disc, disc.cfg, info)
+    disc = save_small_networks(tmp_path, rotation="6d")
     pred = GraspPredictor.load(tmp_path / "gen", tmp_path / "disc")
     assert pred.generator.cfg.rotation == "6d"
     pts = np.random.default_rng(0).uniform(-0.05, 0.05, (2000, 3)).astype(np.float32)

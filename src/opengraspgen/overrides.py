@@ -101,6 +101,14 @@ def check_file(params: Path, overrides: list[Path]) -> dict:
     return raw
 
 
+def _check_or_exit(params: Path, overrides: list[Path]) -> None:
+    try:
+        check_file(params, overrides)
+    except (ParamsError, FileNotFoundError) as e:
+        typer.secho(f"error: {e}", fg="red", err=True)
+        raise typer.Exit(1) from None
+
+
 ParamsFile = Annotated[Path, typer.Option(help="The base params file.")]
 
 
@@ -110,11 +118,7 @@ def check(
     params: ParamsFile = Path("params.yaml"),
 ) -> None:
     """Merge the override files over params.yaml and validate every section (exit 1 on error)."""
-    try:
-        check_file(params, overrides)
-    except (ParamsError, FileNotFoundError) as e:
-        typer.secho(f"error: {e}", fg="red", err=True)
-        raise typer.Exit(1) from None
+    _check_or_exit(params, overrides)
     typer.echo(f"{', '.join(map(str, overrides))} over {params}: every section valid")
 
 
@@ -131,11 +135,7 @@ def exp_run(
     `dvc exp run -n NAME`. As with `dvc exp run -S`, the workspace keeps the experiment's
     params.yaml afterwards (`git checkout params.yaml` restores the default); with --queue it is
     restored at once, the queued experiment holds the overrides."""
-    try:
-        check_file(params, overrides)
-    except (ParamsError, FileNotFoundError) as e:
-        typer.secho(f"error: {e}", fg="red", err=True)
-        raise typer.Exit(1) from None
+    _check_or_exit(params, overrides)
     original = params.read_text()
     write_text(params, apply_text(original, [load_yaml(o.read_text()) or {} for o in overrides]))
     cmd = [sys.executable, "-m", "dvc", "exp", "run", "-n", name or overrides[-1].stem]

@@ -2,8 +2,9 @@
 
 Trains the default generator twice on the label stage's shards with `train_generator` itself:
 in float32 for `--steps` steps, and under CPU bf16 autocast (forward and loss in bfloat16,
-weights, gradients and AdamW in float32) for as many steps as fit in the float32 run's wall
-time. Each run has its own full cosine schedule. Reports both runs' validation curves (the
+weights, gradients and AdamW in float32) for the float32 run's training seconds times the bf16
+step rate of a 60-step probe run. The probe's rate includes its validation passes, so bf16 gets
+somewhat less wall time than float32, not more. Each run has its own full cosine schedule. Reports both runs' validation curves (the
 stage's val.csv: translation / rotation error to the nearest positive, coverage) and timings.
 
     python -m opengraspgen.bench.train_precision --steps 1500 --out reports/bench/train_precision.json
@@ -13,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 import tempfile
 from pathlib import Path
 from typing import Annotated
@@ -22,6 +22,7 @@ import torch
 import typer
 
 from opengraspgen import train_generator as tg
+from opengraspgen.bench.train_step import KappaOpt, ObjectsOpt, ShardsOpt, read_kappa
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
@@ -70,22 +71,16 @@ def main(
     params: Annotated[Path, typer.Option(help="params.yaml (its train_generator section).")] = Path(
         "params.yaml"
     ),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
-        "data/objects"
-    ),
-    shards: Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")] = Path(
-        "data/label/shards"
-    ),
-    kappa: Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")] = Path(
-        "reports/kappa/kappa.json"
-    ),
+    objects: ObjectsOpt = Path("data/objects"),
+    shards: ShardsOpt = Path("data/label/shards"),
+    kappa: KappaOpt = Path("reports/kappa/kappa.json"),
     steps: Annotated[int, typer.Option(help="float32 steps; bf16 gets the same wall time.")] = 1500,
     out: Annotated[Path, typer.Option(help="Report JSON.")] = Path(
         "reports/bench/train_precision.json"
     ),
 ) -> None:
     """Train float32 for --steps, then bf16 for the same wall time; write both curves."""
-    k = float(json.loads(kappa.read_text())["kappa"])
+    k = read_kappa(kappa)
     fp32 = train(params, objects, shards, k, steps, False)
     seconds = fp32["timings"]["seconds_train"]
     probe = train(params, objects, shards, k, 60, True)  # the bf16 step rate on this machine

@@ -45,6 +45,15 @@ from opengraspgen.train_generator import (
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
+# The inputs of the generator benches (bench.train_step, bench.train_precision): the stage's.
+ObjectsOpt = Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")]
+ShardsOpt = Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")]
+KappaOpt = Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")]
+
+
+def read_kappa(path: Path) -> float:
+    return float(json.loads(path.read_text())["kappa"])
+
 
 def time_steps(
     model: GraspGenerator,
@@ -116,15 +125,9 @@ def main(
     params: Annotated[Path, typer.Option(help="params.yaml of the run to profile.")] = Path(
         "params.yaml"
     ),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
-        "data/objects"
-    ),
-    shards: Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")] = Path(
-        "data/label/shards"
-    ),
-    kappa: Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")] = Path(
-        "reports/kappa/kappa.json"
-    ),
+    objects: ObjectsOpt = Path("data/objects"),
+    shards: ShardsOpt = Path("data/label/shards"),
+    kappa: KappaOpt = Path("reports/kappa/kappa.json"),
     steps: Annotated[int, typer.Option(help="Timed steps per thread count.")] = 30,
     threads: Annotated[str, typer.Option(help="Comma-separated torch thread counts.")] = "0,1",
     grasps: Annotated[
@@ -140,7 +143,7 @@ def main(
     p = load_section(params, "train_generator", TrainGeneratorParams)
     clouds = load_section(params, "clouds", CloudParams)
     gripper = load_section(params, "gripper", GripperParams).load()
-    k = float(json.loads(kappa.read_text())["kappa"])
+    k = read_kappa(kappa)
     train, _val = split_validation(
         load_objects(objects, {"offline": shards}, ("train",)), p.val_fraction
     )
