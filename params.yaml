@@ -146,7 +146,7 @@ clouds:                       # point clouds given to the networks (docs/design.
 
 train_generator:              # DDPM generator (docs/design.md §12); CPU default, see docs/learning.md
   seed: 0
-  steps: 6000                # optimiser steps (measured: ~2.4 steps/s on 2 cores, ~42 min)
+  steps: 6000                # optimiser steps (measured 2026-12-21: 1.5 steps/s on 2 cores, ~65 min)
   batch_objects: 8            # objects per global batch (official: 8 per GPU)
   grasps_per_object: 128      # positives per object per step (official: 500)
   lr: 0.001                   # AdamW peak lr per global batch (official 1e-5 per GPU over thousands of epochs)
@@ -161,6 +161,8 @@ train_generator:              # DDPM generator (docs/design.md §12); CPU defaul
   partial_views: 4            # partial renders per object drawn from during training
   threads: 0                  # torch CPU threads; 0 = all cores
   device: cpu                 # cpu | cuda | auto
+  ema_decay: 0.999            # sample from an EMA of the weights, ~1000-step horizon (0 = the last weights)
+  precision: float32          # float32 | bf16 autocast of the loss: 1.4x faster with AVX512-BF16/AMX or a GPU, 10x SLOWER without
   model:
     hidden: 512               # official: 1536
     n_res_blocks: 3           # official: 3

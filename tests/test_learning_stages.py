@@ -255,6 +255,9 @@ def test_train_generator_writes_checkpoint_and_curves(trained):
     assert val[0].startswith("step,val_trans_err_m,val_rot_err_rad,val_coverage") and len(val) == 3
     m = json.loads((trained / "gen_metrics.json").read_text())
     assert m["final_loss"] > 0 and 0 <= m["val_coverage"] <= 1
+    # params.yaml samples from an EMA of the weights: validation reports it and the raw weights
+    assert cfg["train"]["ema_decay"] > 0 and 0 <= m["raw_val_coverage"] <= 1
+    assert m["raw_val_trans_err_m"] != m["val_trans_err_m"]
 
 
 def test_sampled_shards_are_unsimulated_with_scores(trained):

@@ -130,11 +130,14 @@ def test_filter_then_refine_keeps_the_refined_grasps_the_filter_kept_before_refi
     )
     refined = dataclasses.replace(raw, poses=refined_poses, outcome=np.array([1, 1], np.int8))
     f = CloudFilterParams(margin=DEFAULT.margin, max_points_inside=0, min_points_between=1)
-    (unit,), kept = filter_then_refine([raw], [refined], 1.0, PANDA, f)
-    assert kept == 0.5  # the deep grasp is dropped although its refined pose would pass
+    keep = filter_grasps(pts, raw_poses, PANDA, f).keep
+    assert keep.tolist() == [True, False]  # the deep grasp fails the filter on its raw pose ...
+    assert filter_grasps(pts, refined_poses, PANDA, f).keep.all()  # ... not on its refined one
+    (unit,), kept = filter_then_refine([raw], [refined], [keep])
+    assert kept == 0.5  # the filter decided before refinement
     np.testing.assert_array_equal(unit.poses, refined_poses[:1])
     np.testing.assert_array_equal(unit.outcome, [1])
     np.testing.assert_array_equal(unit.gen_score, [0.5])
     other = dataclasses.replace(refined, kind="partial")
     with pytest.raises(ValueError, match="does not match"):
-        filter_then_refine([raw], [other], 1.0, PANDA, f)
+        filter_then_refine([raw], [other], [keep])

@@ -240,8 +240,11 @@ def load_units(
     return units
 
 
-def rank_units(units: list[Unit], discs: dict, kappa: float, device, p: EvaluateParams, gripper):
-    """(ObjectEvals, rankings {name: [scores per unit]}, cloud-filter keep masks) of the units."""
+def rank_units(
+    units: list[Unit], discs: dict, kappa: float, device, p: EvaluateParams, gripper, filtered: bool
+):
+    """(ObjectEvals, rankings {name: [scores per unit]}, cloud-filter keep masks of the units;
+    no masks unless `filtered`)."""
     objects, rankings, keeps = [], {r: [] for r in RANKINGS}, []
     for u in units:
         objects.append(metrics.ObjectEval(f"{u.object_id}:{u.kind}", u.poses, u.success, u.gt))
@@ -255,9 +258,10 @@ def rank_units(units: list[Unit], discs: dict, kappa: float, device, p: Evaluate
             )
         )
         rankings["oracle"].append(u.success.astype(np.float64))
-        keeps.append(
-            filter_grasps(cloud_points(u.ex, kappa), u.poses, gripper, p.cloud_filter).keep
-        )
+        if filtered:
+            keeps.append(
+                filter_grasps(cloud_points(u.ex, kappa), u.poses, gripper, p.cloud_filter).keep
+            )
     return objects, rankings, keeps
 
 
@@ -282,16 +286,23 @@ def axis_metrics(units: list[Unit], kappa: float, gripper, p: EvaluateParams) ->
 
 
 def set_metrics(
-    units: list[Unit], discs: dict, kappa: float, device, p: EvaluateParams, gripper, full: bool
+    units: list[Unit],
+    discs: dict,
+    kappa: float,
+    device,
+    p: EvaluateParams,
+    gripper,
+    full: bool,
+    filtered: bool = True,
 ):
     """The metrics of one set of units, unprefixed: the rankings' summaries on every subset
-    (`full`: also per cloud kind, ycb/, filtered/ycb/ and the bootstrap intervals), the outcome
-    shares and the axis errors."""
-    objects, rankings, keeps = rank_units(units, discs, kappa, device, p, gripper)
+    (`full`: also per cloud kind, ycb/ and the bootstrap intervals; `filtered`: also filtered/
+    and, if `full`, filtered/ycb/), the outcome shares and the axis errors. Returns (metrics,
+    ObjectEvals, rankings, cloud-filter keep masks per unit (empty unless `filtered`))."""
+    objects, rankings, keeps = rank_units(units, discs, kappa, device, p, gripper, filtered)
     every = np.ones(len(units), bool)
     is_ycb = np.array([u.source == "ycb" for u in units])
-    f_objects, f_rankings = _subset(objects, rankings, keeps)
-    subsets = {"": (every, objects, rankings), "filtered/": (every, f_objects, f_rankings)}
+    subsets = {"": (every, objects, rankings)}
     if full:
         subsets.update(
             {
@@ -300,7 +311,11 @@ def set_metrics(
             }
         )
         subsets["ycb/"] = (is_ycb, objects, rankings)
-        subsets["filtered/ycb/"] = (is_ycb, f_objects, f_rankings)
+    if filtered:
+        f_objects, f_rankings = _subset(objects, rankings, keeps)
+        subsets["filtered/"] = (every, f_objects, f_rankings)
+        if full:
+            subsets["filtered/ycb/"] = (is_ycb, f_objects, f_rankings)
     out: dict[str, float] = {}
     for prefix, (mask, objs_all, rk_all) in subsets.items():
         if not mask.any():
@@ -331,25 +346,23 @@ def set_metrics(
     out.update(axis_metrics(units, kappa, gripper, p))
     if full:
         out.update(_intervals(objects, rankings, p))
-    return out, objects, rankings
+    return out, objects, rankings, keeps
 
 
 def filter_then_refine(
-    raw: list[Unit], refined: list[Unit], kappa: float, gripper, cloud_filter: CloudFilterParams
+    raw: list[Unit], refined: list[Unit], raw_keeps: list[np.ndarray]
 ) -> tuple[list[Unit], float]:
-    """The refined units restricted to the grasps the cloud filter keeps *before* refinement
-    (refinement is per grasp, so grasp i of a refined unit is grasp i of the raw one), and the
-    share of grasps kept."""
-    out, kept = [], []
-    for u, r in zip(raw, refined, strict=True):
+    """The refined units restricted to the grasps the cloud filter kept on the raw units
+    (`raw_keeps`, from set_metrics: the filter decides *before* refinement; refinement is per
+    grasp, so grasp i of a refined unit is grasp i of the raw one), and the share of grasps kept."""
+    out = []
+    for u, r, k in zip(raw, refined, raw_keeps, strict=True):
         if (u.object_id, u.kind, len(u.poses)) != (r.object_id, r.kind, len(r.poses)):
             raise ValueError(f"refined unit {r.object_id}:{r.kind} does not match the raw one")
-        k = filter_grasps(cloud_points(u.ex, kappa), u.poses, gripper, cloud_filter).keep
-        kept.append(k)
         out.append(
             dataclasses.replace(r, poses=r.poses[k], outcome=r.outcome[k], gen_score=r.gen_score[k])
         )
-    return out, float(np.concatenate(kept).mean()) if kept else float("nan")
+    return out, float(np.concatenate(raw_keeps).mean()) if raw_keeps else float("nan")
 
 
 def _intervals(objects: list, rankings: dict, p: EvaluateParams) -> dict[str, float]:
@@ -477,22 +490,22 @@ def run_evaluate(
             kappa=kappa,
             progress=progress,
         )
-        loaded = {}
+        loaded, keeps = {}, {}
         for variant, vprefix in VARIANTS:
             vdir = work_dir / group / ("" if variant == "raw" else "refined")
             units = loaded[variant] = load_units(vdir / "simulated", objs, clouds, kappa, p.seed)
-            m, objects, rankings = set_metrics(
+            m, objects, rankings, keeps[variant] = set_metrics(
                 units, discs, kappa, device, p, gripper, group == "test"
             )
             out.update({gprefix + vprefix + k: v for k, v in m.items()})
             if group == "test" and variant == "raw":
                 curves = metrics.ranking_curves(objects, rankings, trans_radius=p.trans_radius)
-        both, kept = filter_then_refine(
-            loaded["raw"], loaded["refined"], kappa, gripper, p.cloud_filter
+        both, kept = filter_then_refine(loaded["raw"], loaded["refined"], keeps["raw"])
+        m, _, _, _ = set_metrics(
+            both, discs, kappa, device, p, gripper, group == "test", filtered=False
         )
-        m, _, _ = set_metrics(both, discs, kappa, device, p, gripper, group == "test")
         prefix = gprefix + "filter_then_refine/"
-        out.update({prefix + k: v for k, v in m.items() if not k.startswith("filtered/")})
+        out.update({prefix + k: v for k, v in m.items()})
         out[prefix + "kept_fraction"] = kept
         report["objects"][group], report["n_units"][group] = sorted(objs), len(units)
     clean = {k: (round(v, 6) if math.isfinite(v) else None) for k, v in out.items()}

@@ -11,11 +11,17 @@ Validation objects (carved from the train split, graspdata.split_validation) are
 `val_every` steps from a fixed complete cloud: mean translation / rotation error of each generated
 grasp to its nearest ground-truth positive, and coverage (share of positives with a generated
 grasp within 1 cm).
+
+With `ema_decay` > 0 the checkpoint holds the exponential moving average of the weights
+(training.EMA), which is what sampling uses; validation then reports both the EMA's `val_*` and
+the optimiser's own `raw_val_*`. `precision: bf16` computes the loss under bf16 autocast
+(training.autocast).
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,7 +39,17 @@ from opengraspgen.model.checkpoint import CheckpointInfo
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 from opengraspgen.model.state import Rotation, state_dim, state_to_poses
 from opengraspgen.pointcloud import CloudParams
-from opengraspgen.training import LossCurve, cosine_lr, due, finish, optimizer_step
+from opengraspgen.training import (
+    EMA,
+    LossCurve,
+    Precision,
+    autocast,
+    cosine_lr,
+    due,
+    finish,
+    native_bf16,
+    optimizer_step,
+)
 from opengraspgen.views import (
     View,
     build_views,
@@ -64,6 +80,8 @@ class TrainGeneratorParams:
     partial_views: int  # partial renders per object, drawn from during training
     threads: int  # torch CPU threads; 0 = all cores
     device: ddp.Device  # cpu | cuda | auto (a GPU when there is one)
+    ema_decay: float  # the sampled weights are an EMA of the trained ones (0 = off: the last ones)
+    precision: Precision  # float32 | bf16 (autocast of the loss; weights and AdamW stay float32)
     model: GeneratorConfig
 
     def validate(self) -> None:
@@ -71,6 +89,8 @@ class TrainGeneratorParams:
             raise ValueError("steps, batch_objects and grasps_per_object must be >= 1")
         if not 0 <= self.val_fraction < 1:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if not 0 <= self.ema_decay < 1:
+            raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
 
 
 @dataclass
@@ -140,6 +160,34 @@ def collate(items: list[tuple]) -> tuple[torch.Tensor, ...]:
     return pts, index, x0, t, noise
 
 
+def draw_batch(
+    objs: list[TrainObject],
+    clouds: CloudParams,
+    kappa: float,
+    p: TrainGeneratorParams,
+    num_steps: int,
+    step: int,
+    items,
+) -> tuple[torch.Tensor, ...]:
+    """Step `step`'s batch items `items` (indices into the global batch), collated: (points,
+    index, x0, t, noise). Item i is drawn from its own seed (p.seed, step, i), so the global batch
+    is the same however it is split across processes."""
+    return collate(
+        [
+            draw_item(
+                objs,
+                clouds,
+                kappa,
+                p.grasps_per_object,
+                num_steps,
+                np.random.default_rng(derive_seed(p.seed, "step", step, "item", i)),
+                p.model.rotation,
+            )
+            for i in items
+        ]
+    )
+
+
 @torch.no_grad()
 def generate(
     model: GraspGenerator,
@@ -191,6 +239,30 @@ def validate(
     )
 
 
+def validation_row(
+    step: int,
+    sampled: GraspGenerator,
+    trained: GraspGenerator | None,
+    val: list[ObjectGrasps],
+    clouds: CloudParams,
+    kappa: float,
+    p: TrainGeneratorParams,
+    device: torch.device,
+    symmetry: metrics.Symmetry,
+) -> dict:
+    """{step, val_* of the sampled (checkpoint) weights, and raw_val_* of the optimiser's own
+    weights when they differ (`trained`, under EMA)}."""
+    row = {
+        "step": step,
+        **validate(sampled, val, clouds, kappa, p.val_grasps, p.seed, device, symmetry),
+    }
+    if trained is not None:
+        trained.eval()
+        raw = validate(trained, val, clouds, kappa, p.val_grasps, p.seed, device, symmetry)
+        row.update({f"raw_{k}": v for k, v in raw.items()})
+    return row
+
+
 def train_generator(
     *,
     objects_dir: Path,
@@ -207,6 +279,12 @@ def train_generator(
     Under torchrun only rank 0 writes."""
     t0 = time.perf_counter()
     d = ddp.setup(p.device)
+    if p.precision == "bf16" and not native_bf16(d.device):
+        warnings.warn(
+            f"train_generator.precision: bf16 on {d.device}, which has no native bf16: "
+            "emulated bf16 was measured 10x slower than float32 (docs/learning.md)",
+            stacklevel=2,
+        )
     if p.threads:
         torch.set_num_threads(p.threads)
     objs = load_objects(objects_dir, {"offline": shards_dir}, ("train",))
@@ -215,6 +293,8 @@ def train_generator(
     torch.manual_seed(p.seed)
     model = GraspGenerator(p.model).to(d.device)
     net = ddp.wrap(model, d)
+    ema = EMA(model, p.ema_decay) if p.ema_decay else None
+    sampled = ema.model if ema else model  # the weights the checkpoint keeps
     opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
     curve, val_rows = LossCurve(p.log_every, p.steps), []
     t_prep = time.perf_counter() - t0
@@ -225,36 +305,30 @@ def train_generator(
         lr = lr_at(step, p)
         for gparam in opt.param_groups:
             gparam["lr"] = lr
-        items = [
-            draw_item(
-                tobjs,
-                clouds,
-                kappa,
-                p.grasps_per_object,
-                model.num_steps,
-                np.random.default_rng(derive_seed(p.seed, "step", step, "item", i)),
-                p.model.rotation,
-            )
-            for i in d.items(p.batch_objects)
-        ]
-        pts, index, x0, t, noise = (a.to(d.device) for a in collate(items))
+        batch = draw_batch(tobjs, clouds, kappa, p, model.num_steps, step, d.items(p.batch_objects))
         model.train()
-        loss = net(
-            pts, index, x0, t, noise
-        )  # forward() is the loss; under DDP it all-reduces grads
-        optimizer_step(opt, loss, model.parameters(), p.grad_clip)
+        with autocast(d.device, p.precision):
+            loss = net(*(a.to(d.device) for a in batch)).float()  # forward() is the loss
+        optimizer_step(opt, loss, model.parameters(), p.grad_clip)  # DDP all-reduces the grads
+        if ema:
+            ema.update(model, step)
         row = curve.add(step, ddp.mean_across(float(loss.item()), d), lr)
         if row:
             bar.set_postfix(loss=f"{row['loss']:.4f}")
         if d.main and val and due(step, p.val_every, p.steps):
-            model.eval()
+            sampled.eval()
             val_rows.append(
-                {
-                    "step": step + 1,
-                    **validate(
-                        model, val, clouds, kappa, p.val_grasps, p.seed, d.device, gripper.symmetry
-                    ),
-                }
+                validation_row(
+                    step + 1,
+                    sampled,
+                    model if ema else None,
+                    val,
+                    clouds,
+                    kappa,
+                    p,
+                    d.device,
+                    gripper.symmetry,
+                )
             )
     t_train = time.perf_counter() - t0 - t_prep
     result = {
@@ -271,7 +345,7 @@ def train_generator(
         {k: v for k, v in to_dict(p).items() if k != "model"},
         val_objects=tuple(o.id for o in val),
     )
-    if not finish(d, out_dir, "generator", model, p.model, info, plots_dir, curve.rows, val_rows):
+    if not finish(d, out_dir, "generator", sampled, p.model, info, plots_dir, curve.rows, val_rows):
         return {}, {}  # only rank 0 reports
     timings = {
         "seconds_prepare": round(t_prep, 2),

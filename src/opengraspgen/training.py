@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
+from typing import Literal
 
 import numpy as np
 import torch
@@ -26,6 +28,50 @@ def cosine_lr(step: int, lr: float, steps: int, warmup_steps: int, final_fractio
 def due(step: int, every: int, steps: int) -> bool:
     """True after every `every`-th step (0-based `step`) and after the last one."""
     return (step + 1) % every == 0 or step + 1 == steps
+
+
+Precision = Literal["float32", "bf16"]
+
+
+def autocast(device: torch.device, precision: Precision):
+    """The training loss's precision: "bf16" runs the forward pass and the loss under bfloat16
+    autocast (matrix products and convolutions in bf16); the weights, their gradients and the
+    optimiser stay float32 (mixed precision, Micikevicius et al. 2018). "float32" is a no-op."""
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
+
+
+def native_bf16(device: torch.device) -> bool:
+    """Whether `device` computes bf16 natively (a CUDA GPU that supports it; a CPU with
+    AVX512-BF16 or AMX). Elsewhere bf16 is emulated: measured 10x SLOWER than float32 for a
+    generator step (docs/learning.md)."""
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+class EMA:
+    """An exponential moving average of a model's weights: the weights sampling uses (the DDPM
+    practice since Ho et al. 2020). After optimiser step n (0-based) every weight moves towards the
+    trained one by 1 - min(decay, (1 + n) / (10 + n)): the warm-up keeps the random initial
+    weights from dominating the first ~10 / (1 - decay) steps. decay 0.999 averages over ~1000
+    steps."""
+
+    def __init__(self, model: torch.nn.Module, decay: float):
+        if not 0 < decay < 1:
+            raise ValueError(f"EMA decay must be in (0, 1), got {decay}")
+        self.decay = decay
+        self.model = copy.deepcopy(model).eval().requires_grad_(False)
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module, step: int) -> None:
+        w = 1.0 - min(self.decay, (1 + step) / (10 + step))
+        for e, p in zip(self.model.parameters(), model.parameters(), strict=True):
+            e.lerp_(p.detach(), w)
+        for e, b in zip(self.model.buffers(), model.buffers(), strict=True):
+            e.copy_(b)
 
 
 def optimizer_step(opt, loss, parameters, grad_clip: float) -> None:

@@ -1,11 +1,12 @@
 """bf16 autocast against float32 for the generator, at the same wall time (issue 13's levers).
 
-Trains the default generator twice on the label stage's shards with `train_generator` itself:
-in float32 for `--steps` steps, and under CPU bf16 autocast (forward and loss in bfloat16,
-weights, gradients and AdamW in float32) for the float32 run's training seconds times the bf16
-step rate of a 60-step probe run. The probe's rate includes its validation passes, so bf16 gets
-somewhat less wall time than float32, not more. Each run has its own full cosine schedule. Reports both runs' validation curves (the
-stage's val.csv: translation / rotation error to the nearest positive, coverage) and timings.
+Trains the params' generator twice on the label stage's shards with `train_generator` itself:
+with `precision: float32` for `--steps` steps, and with `precision: bf16` (forward and loss under
+bf16 autocast; weights, gradients and AdamW in float32) for the float32 run's training seconds
+times the bf16 step rate of a 60-step probe run. The probe's rate includes its validation passes,
+so bf16 gets somewhat less wall time than float32, not more. Each run has its own full cosine
+schedule. Reports both runs' validation curves (the stage's val.csv: translation / rotation error
+to the nearest positive, coverage; with EMA also the raw weights') and timings.
 
     python -m opengraspgen.bench.train_precision --steps 1500 --out reports/bench/train_precision.json
 """
@@ -18,7 +19,6 @@ import tempfile
 from pathlib import Path
 from typing import Annotated
 
-import torch
 import typer
 
 from opengraspgen import train_generator as tg
@@ -26,43 +26,31 @@ from opengraspgen.bench.train_step import KappaOpt, ObjectsOpt, ShardsOpt, read_
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
-from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.pointcloud import CloudParams
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
 
-class Bf16Generator(GraspGenerator):
-    """The generator whose training loss runs under CPU bf16 autocast (sampling stays float32)."""
-
-    def forward(self, points, index, x0, t, noise) -> torch.Tensor:
-        with torch.autocast("cpu", dtype=torch.bfloat16):
-            return super().forward(points, index, x0, t, noise).float()
-
-
 def train(params: Path, objects: Path, shards: Path, kappa: float, steps: int, bf16: bool) -> dict:
     p = load_section(params, "train_generator", tg.TrainGeneratorParams)
-    p = dataclasses.replace(p, steps=steps, val_every=max(1, steps // 3))
+    p = dataclasses.replace(
+        p, steps=steps, val_every=max(1, steps // 3), precision="bf16" if bf16 else "float32"
+    )
     clouds = load_section(params, "clouds", CloudParams)
     gripper = load_section(params, "gripper", GripperParams).load()
-    original = tg.GraspGenerator
-    tg.GraspGenerator = Bf16Generator if bf16 else GraspGenerator
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            result, timings = tg.train_generator(
-                objects_dir=objects,
-                shards_dir=shards,
-                kappa=kappa,
-                gripper=gripper,
-                clouds=clouds,
-                p=p,
-                out_dir=Path(tmp) / "ckpt",
-                plots_dir=Path(tmp) / "plots",
-            )
-            with open(Path(tmp) / "plots" / "val.csv") as f:
-                val = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
-    finally:
-        tg.GraspGenerator = original
+    with tempfile.TemporaryDirectory() as tmp:
+        result, timings = tg.train_generator(
+            objects_dir=objects,
+            shards_dir=shards,
+            kappa=kappa,
+            gripper=gripper,
+            clouds=clouds,
+            p=p,
+            out_dir=Path(tmp) / "ckpt",
+            plots_dir=Path(tmp) / "plots",
+        )
+        with open(Path(tmp) / "plots" / "val.csv") as f:
+            val = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
     return {"steps": steps, "bf16": bf16, "result": result, "timings": timings, "val": val}
 
 

@@ -25,23 +25,17 @@ import time
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import torch
 import typer
 
 from opengraspgen.config import load_section
 from opengraspgen.graspdata import load_objects, split_validation
 from opengraspgen.grippers import GripperParams
-from opengraspgen.io import derive_seed, write_json
+from opengraspgen.io import write_json
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.pointcloud import CloudParams
-from opengraspgen.train_generator import (
-    TrainGeneratorParams,
-    collate,
-    draw_item,
-    lr_at,
-    prepare_objects,
-)
+from opengraspgen.train_generator import TrainGeneratorParams, draw_batch, lr_at, prepare_objects
+from opengraspgen.training import autocast
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
@@ -71,22 +65,10 @@ def time_steps(
     model.train()
     for step in range(steps + warmup):
         t0 = time.perf_counter()
-        items = [
-            draw_item(
-                tobjs,
-                clouds,
-                kappa,
-                p.grasps_per_object,
-                model.num_steps,
-                np.random.default_rng(derive_seed(p.seed, "step", step, "item", i)),
-                p.model.rotation,
-            )
-            for i in range(p.batch_objects)
-        ]
-        batch = collate(items)
+        batch = draw_batch(tobjs, clouds, kappa, p, model.num_steps, step, range(p.batch_objects))
         t1 = time.perf_counter()
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            loss = model(*batch)
+        with autocast(torch.device("cpu"), "bf16" if bf16 else "float32"):
+            loss = model(*batch).float()
         t2 = time.perf_counter()
         opt.zero_grad(set_to_none=True)
         loss.backward()
