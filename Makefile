@@ -11,7 +11,7 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install lock lint test test-all smoke-test smoke-test-suction repro dag bench bench-label bench-infer bench-train bench-filter bench-torsion infer validate-labels label-sanity clean
+.PHONY: help install lock lint test test-all smoke-test smoke-test-suction smoke-test-distributed repro dag bench bench-label bench-infer bench-train bench-filter bench-torsion infer validate-labels label-sanity clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
@@ -48,6 +48,9 @@ smoke-test: install ## run the whole DAG on tiny params in a temporary workspace
 
 smoke-test-suction: install ## the same tiny DAG with the suction cup (gripper switch + analytic seal labels)
 	$(BIN)/python -m opengraspgen.smoke --repo . --overrides smoke-params.yaml --overrides smoke-suction.yaml
+
+smoke-test-distributed: install ## the tiny DAG on the scale paths: Ray labelling, torchrun (DDP) training
+	$(BIN)/python -m opengraspgen.smoke --repo . --overrides smoke-params.yaml --overrides smoke-distributed.yaml --launch "torchrun --standalone --nproc_per_node=2"
 
 repro: install ## run the default pipeline (dvc repro) on the embedded data
 	source $(BIN)/activate && dvc repro

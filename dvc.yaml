@@ -3,6 +3,9 @@
 # artefacts. They are neither outputs nor metrics, so dvc.lock depends only on inputs and code
 # and a fresh clone reproduces it exactly (git-ignored; the README says which command measures what).
 # Hyperparameters live in params.yaml, one section per stage (+ shared: gripper, sampler, sim).
+# The training stages start with ${launch.train} (launch.yaml: python, or torchrun for DDP).
+vars:
+  - launch.yaml
 stages:
   objects:
     cmd: python -m stages.objects --params params.yaml --out data/objects
@@ -111,7 +114,7 @@ stages:
 
   train_generator:
     cmd: >-
-      python -m stages.train_generator --params params.yaml --objects ${data.objects} --shards ${data.offline_shards}
+      ${launch.train} -m stages.train_generator --params params.yaml --objects ${data.objects} --shards ${data.offline_shards}
       --kappa reports/kappa/kappa.json --out data/train_generator --plots reports/train_generator/plots
       --metrics reports/train_generator/metrics.json --timings reports/train_generator/timings.json
     deps:
@@ -236,7 +239,7 @@ stages:
 
   train_discriminator_on_generator:
     cmd: >-
-      python -m stages.train_discriminator --variant on_generator --params params.yaml --objects ${data.objects}
+      ${launch.train} -m stages.train_discriminator --variant on_generator --params params.yaml --objects ${data.objects}
       --offline ${data.offline_shards} --on-generator data/resimulate/shards --generator data/train_generator
       --out data/train_discriminator/on_generator --plots reports/train_discriminator/on_generator/plots
       --metrics reports/train_discriminator/on_generator/metrics.json --timings reports/train_discriminator/on_generator/timings.json
@@ -280,7 +283,7 @@ stages:
 
   train_discriminator_offline:
     cmd: >-
-      python -m stages.train_discriminator --variant offline --params params.yaml --objects ${data.objects}
+      ${launch.train} -m stages.train_discriminator --variant offline --params params.yaml --objects ${data.objects}
       --offline ${data.offline_shards} --generator data/train_generator
       --out data/train_discriminator/offline --plots reports/train_discriminator/offline/plots
       --metrics reports/train_discriminator/offline/metrics.json --timings reports/train_discriminator/offline/timings.json

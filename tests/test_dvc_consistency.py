@@ -14,13 +14,14 @@ from opengraspgen.provenance import closure_files, import_closure, module_file
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
+VARS = {**PARAMS, **yaml.safe_load((ROOT / "launch.yaml").read_text())}  # dvc.yaml's `vars:`
 
 
 def _resolve(text: str) -> str:
-    """DVC's ${a.b} interpolation from params.yaml (the only templating dvc.yaml uses)."""
+    """DVC's ${a.b} interpolation from params.yaml and launch.yaml (dvc.yaml's templating)."""
 
     def value(m):
-        v = PARAMS
+        v = VARS
         for k in m.group(1).split("."):
             v = v[k]
         return str(v)
@@ -66,6 +67,21 @@ def test_stage_module_is_a_dep_and_its_paths_are_declared(name):
     app = importlib.import_module(module).app
     res = CliRunner().invoke(app, ["--help"])
     assert res.exit_code == 0 and "--params" in res.output
+
+
+def test_the_training_stages_start_with_the_launcher_and_the_others_with_python():
+    """launch.yaml's `train` starts exactly the stages that train (under torchrun they run DDP);
+    its default resolves to `python`, so dvc.lock's commands are the plain ones."""
+    raw = yaml.safe_load((ROOT / "dvc.yaml").read_text())
+    assert raw["vars"] == ["launch.yaml"] and VARS["launch"]["train"] == "python"
+    launched = {n for n, st in raw["stages"].items() if st["cmd"].startswith("${launch.train} -m ")}
+    assert launched == {
+        "train_generator",
+        "train_discriminator_on_generator",
+        "train_discriminator_offline",
+    }
+    for name, st in raw["stages"].items():
+        assert name in launched or st["cmd"].startswith("python -m stages."), name
 
 
 def test_every_params_section_parses_and_is_used():

@@ -1,8 +1,9 @@
 """`make smoke-test`: run the real DVC pipeline on tiny params in a throw-away workspace.
 
-The workspace gets a copy of `dvc.yaml`, `stages/` and `src/` (so DVC can hash the code deps) and
-a `params.yaml` made of the repo's params with the overrides file merged on top (an override key
-that does not exist in params.yaml is an error, so the smoke params cannot drift silently).
+The workspace gets a copy of `dvc.yaml`, `launch.yaml` (or `--launch`'s launcher), `stages/` and
+`src/` (so DVC can hash the code deps) and a `params.yaml` made of the repo's params with the
+overrides file merged on top (an override key that does not exist in params.yaml is an error, so
+the smoke params cannot drift silently).
 It runs `dvc repro`, checks that every declared metric exists, and prints the wall time.
 """
 
@@ -28,12 +29,19 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 
 def make_workspace(
-    repo: Path, overrides: Path | list[Path], workdir: Path, scm: bool = False
+    repo: Path,
+    overrides: Path | list[Path],
+    workdir: Path,
+    scm: bool = False,
+    launch: str | None = None,
 ) -> Path:
     """Copy the pipeline into workdir with merged params and initialise DVC there; with `scm`,
-    as a git repository with one commit (what `dvc exp` needs), else with `dvc init --no-scm`."""
-    for name in ("dvc.yaml",):
+    as a git repository with one commit (what `dvc exp` needs), else with `dvc init --no-scm`.
+    `launch` replaces launch.yaml's `train` (how the training stages start, e.g. torchrun)."""
+    for name in ("dvc.yaml", "launch.yaml"):
         shutil.copy2(repo / name, workdir / name)
+    if launch is not None:
+        (workdir / "launch.yaml").write_text(yaml.safe_dump({"launch": {"train": launch}}))
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
     for d in ("stages", "src"):
         shutil.copytree(repo / d, workdir / d, ignore=ignore)
@@ -92,6 +100,13 @@ def main(
         ),
     ] = [Path("smoke-params.yaml")],  # noqa: B006 - typer reads the default, never mutates it
     keep: Annotated[bool, typer.Option(help="Keep the workspace and print its path.")] = False,
+    launch: Annotated[
+        str | None,
+        typer.Option(
+            help="How the training stages start, instead of launch.yaml's (e.g. 'torchrun "
+            "--standalone --nproc_per_node=2' for DDP)."
+        ),
+    ] = None,
 ) -> None:
     """Run `dvc repro` of the whole DAG on tiny params in a temporary workspace.
 
@@ -100,7 +115,9 @@ def main(
     repo = repo.resolve()
     workdir = Path(tempfile.mkdtemp(prefix="opengraspgen-smoke-"))
     try:
-        make_workspace(repo, [o if o.is_absolute() else repo / o for o in overrides], workdir)
+        make_workspace(
+            repo, [o if o.is_absolute() else repo / o for o in overrides], workdir, launch=launch
+        )
         env = _env(workdir)
         t0 = time.perf_counter()
         proc = subprocess.run([*DVC, "repro"], cwd=workdir, env=env, check=False)
@@ -155,6 +172,10 @@ def main(
                 "smoke-test (tiny models, numbers not meaningful): "
                 + ", ".join(f"{k} {m.get(k)}" for k in heads)
             )
+        timings = workdir / "reports/train_generator/timings.json"
+        if timings.is_file():  # git-ignored, not declared: written by every run of the stage
+            n = json.loads(timings.read_text()).get("processes")
+            typer.echo(f"smoke-test: the generator trained in {n} process(es)")
         typer.echo(
             f"smoke-test: whole DAG OK in {wall:.1f} s (dvc metrics show + dvc plots show OK)"
         )
