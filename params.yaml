@@ -161,7 +161,7 @@ train_generator:              # DDPM generator (docs/design.md §12); CPU defaul
   partial_views: 4            # partial renders per object drawn from during training
   threads: 0                  # torch CPU threads; 0 = all cores
   device: cpu                 # cpu | cuda | auto
-  ema_decay: 0.999            # sample from an EMA of the weights, ~1000-step horizon (0 = the last weights)
+  ema_decay: 0.999            # sample from an EMA of the weights (0 = the last weights); warm-up caps it at (1+n)/(10+n): 0.9985, ~670 steps, at step 6000
   precision: float32          # float32 | bf16 autocast of the loss: 1.4x faster with AVX512-BF16/AMX or a GPU, 10x SLOWER without
   model:
     hidden: 512               # official: 1536
