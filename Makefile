@@ -11,7 +11,7 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install lock lint test test-all smoke-test smoke-test-suction smoke-test-distributed repro dag bench bench-label bench-infer bench-train bench-filter bench-torsion infer validate-labels label-sanity clean
+.PHONY: help install lock lint test test-all smoke-test smoke-test-suction smoke-test-distributed repro dag bench bench-label bench-infer bench-train bench-curve bench-floors bench-filter bench-torsion infer validate-labels label-sanity clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
@@ -71,6 +71,13 @@ bench-infer: install ## inference latency (2048 points, 200 grasps, 10 steps + s
 bench-train: install ## a generator training step timed by phase, 2 vs 1 threads, 64/128 grasps, bf16 (needs dvc repro kappa) -> reports/bench/train_step.json
 	$(BIN)/python -m opengraspgen.bench.train_step --params params.yaml --steps 20 --threads 0,1 --grasps 64,128 --bf16 --profile \
 	  --out reports/bench/train_step.json
+
+bench-curve: install ## the generator's learning curve: 6/12/24/37 training objects x 2000 steps each, held-out and fit errors (~65 min; needs dvc repro kappa) -> reports/bench/learning_curve.json
+	$(BIN)/python -m opengraspgen.bench.learning_curve --params params.yaml --counts 6,12,24,37 --steps 2000 \
+	  --out reports/bench/learning_curve.json
+
+bench-floors: install ## what a perfect generator would score against the labels: closing-axis floor, coverage ceiling (~1 min; needs dvc repro label) -> reports/bench/metric_floors.json
+	$(BIN)/python -m opengraspgen.bench.metric_floors --params params.yaml --out reports/bench/metric_floors.json
 
 bench-filter: install ## the cloud filter's settings swept over the simulated on-generator grasps (train objects; ~10 s) -> reports/bench/cloud_filter.json
 	source $(BIN)/activate && dvc repro resimulate && \

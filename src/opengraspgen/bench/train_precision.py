@@ -13,16 +13,20 @@ to the nearest positive, coverage; with EMA also the raw weights') and timings.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import tempfile
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from opengraspgen import train_generator as tg
-from opengraspgen.bench.train_step import KappaOpt, ObjectsOpt, ShardsOpt, read_kappa
+from opengraspgen.bench.train_step import (
+    KappaOpt,
+    ObjectsOpt,
+    ShardsOpt,
+    read_kappa,
+    train_in_scratch,
+)
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
@@ -38,19 +42,7 @@ def train(params: Path, objects: Path, shards: Path, kappa: float, steps: int, b
     )
     clouds = load_section(params, "clouds", CloudParams)
     gripper = load_section(params, "gripper", GripperParams).load()
-    with tempfile.TemporaryDirectory() as tmp:
-        result, timings = tg.train_generator(
-            objects_dir=objects,
-            shards_dir=shards,
-            kappa=kappa,
-            gripper=gripper,
-            clouds=clouds,
-            p=p,
-            out_dir=Path(tmp) / "ckpt",
-            plots_dir=Path(tmp) / "plots",
-        )
-        with open(Path(tmp) / "plots" / "val.csv") as f:
-            val = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+    result, timings, val, _ = train_in_scratch(p, objects, shards, kappa, gripper, clouds)
     return {"steps": steps, "bf16": bf16, "result": result, "timings": timings, "val": val}
 
 

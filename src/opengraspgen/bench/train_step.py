@@ -18,9 +18,11 @@ background thread drawing the next batch could save.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 import statistics
+import tempfile
 import time
 from pathlib import Path
 from typing import Annotated
@@ -31,10 +33,18 @@ import typer
 from opengraspgen.config import load_section
 from opengraspgen.graspdata import load_objects, split_validation
 from opengraspgen.grippers import GripperParams
+from opengraspgen.grippers.description import GripperDescription
 from opengraspgen.io import write_json
+from opengraspgen.model.checkpoint import load_generator
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.pointcloud import CloudParams
-from opengraspgen.train_generator import TrainGeneratorParams, draw_batch, lr_at, prepare_objects
+from opengraspgen.train_generator import (
+    TrainGeneratorParams,
+    draw_batch,
+    lr_at,
+    prepare_objects,
+    train_generator,
+)
 from opengraspgen.training import autocast
 
 app = typer.Typer(add_completion=False, help=__doc__)
@@ -47,6 +57,36 @@ KappaOpt = Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")
 
 def read_kappa(path: Path) -> float:
     return float(json.loads(path.read_text())["kappa"])
+
+
+def train_in_scratch(
+    p: TrainGeneratorParams,
+    objects: Path,
+    shards: Path,
+    kappa: float,
+    gripper: GripperDescription,
+    clouds: CloudParams,
+) -> tuple[dict, dict, list[dict], GraspGenerator]:
+    """Train with the stage's own loop into a temporary folder (the generator benches' runs):
+    (metrics, timings, validation rows of val.csv, the checkpoint's model)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        result, timings = train_generator(
+            objects_dir=objects,
+            shards_dir=shards,
+            kappa=kappa,
+            gripper=gripper,
+            clouds=clouds,
+            p=p,
+            out_dir=Path(tmp) / "ckpt",
+            plots_dir=Path(tmp) / "plots",
+        )
+        val_csv = Path(tmp) / "plots" / "val.csv"
+        val = []
+        if val_csv.is_file():
+            with open(val_csv) as f:
+                val = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        model, _ = load_generator(Path(tmp) / "ckpt")
+    return result, timings, val, model
 
 
 def time_steps(
