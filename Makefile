@@ -72,7 +72,7 @@ bench-train: install ## a generator training step timed by phase, 2 vs 1 threads
 	$(BIN)/python -m opengraspgen.bench.train_step --params params.yaml --steps 20 --threads 0,1 --grasps 64,128 --bf16 --profile \
 	  --out reports/bench/train_step.json
 
-bench-curve: install ## the generator's learning curve: 6/12/24/37 training objects x 2000 steps each, held-out and fit errors (~65 min; needs dvc repro kappa) -> reports/bench/learning_curve.json
+bench-curve: install ## the generator's learning curve: 6/12/24/37 training objects x 2000 steps each, held-out and fit errors (~80 min; needs dvc repro kappa) -> reports/bench/learning_curve.json
 	$(BIN)/python -m opengraspgen.bench.learning_curve --params params.yaml --counts 6,12,24,37 --steps 2000 \
 	  --out reports/bench/learning_curve.json
 
