@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Annotated
 
 import numpy as np
-import torch
 import typer
 
 from opengraspgen import metrics
@@ -145,8 +144,15 @@ def main(
         )
     by_id = {o.id: o for o in objs}
     fit = [by_id[i] for i in pool[:fit_objects]]
-    torch.set_num_threads(p.threads or os.cpu_count() or 1)
-    runs = []
+    runs: list[dict] = []
+    report = {
+        "steps": steps,
+        "grasps_per_object": p.grasps_per_object,
+        "batch_objects": p.batch_objects,
+        "held_out_ids": [o.id for o in held],
+        "fit_ids": [o.id for o in fit],
+        "runs": runs,
+    }
     for n in wanted:
         with tempfile.TemporaryDirectory() as tmp:
             linked = link_shards(shards, pool[:n] + [o.id for o in held], Path(tmp) / "shards")
@@ -159,14 +165,6 @@ def main(
         }
         runs.append(run)
         typer.echo(f"{n} objects: held-out {run['held_out']} | fit {run['fit']}")
-        report = {
-            "steps": steps,
-            "grasps_per_object": p.grasps_per_object,
-            "batch_objects": p.batch_objects,
-            "held_out_ids": [o.id for o in held],
-            "fit_ids": [o.id for o in fit],
-            "runs": runs,
-        }
         write_json(out, report)  # after every run: an interrupted curve keeps what it measured
     typer.echo(f"-> {out}")
 
