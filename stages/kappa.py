@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.io import write_json
 from opengraspgen.kappa import KappaParams, compute_kappa
@@ -18,9 +18,7 @@ app = typer.Typer(add_completion=False, help=__doc__)
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
-        "data/objects"
-    ),
+    objects: ObjectsOpt = Path("data/objects"),
     shards: Annotated[Path, typer.Option(help="Shard folder of the `label` stage.")] = Path(
         "data/label/shards"
     ),

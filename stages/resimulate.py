@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, check_out_dir, exit_if_all_failed, user_errors
+from opengraspgen.cli import ObjectsOpt, ParamsOpt, check_out_dir, exit_if_all_failed, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
@@ -22,9 +22,7 @@ app = typer.Typer(add_completion=False, help=__doc__)
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
-        "data/objects"
-    ),
+    objects: ObjectsOpt = Path("data/objects"),
     parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path(
         "data/decompose"
     ),

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, check_out_dir, user_errors
+from opengraspgen.cli import ObjectsOpt, ParamsOpt, check_out_dir, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.graspdata import records_of
 from opengraspgen.grippers import GripperParams
@@ -23,9 +23,7 @@ app = typer.Typer(add_completion=False, help=__doc__)
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
-        "data/objects"
-    ),
+    objects: ObjectsOpt = Path("data/objects"),
     generator: Annotated[Path, typer.Option(help="Generator checkpoint folder.")] = Path(
         "data/train_generator"
     ),

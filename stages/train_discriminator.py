@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, check_out_dir, user_errors
+from opengraspgen.cli import ObjectsOpt, ParamsOpt, check_out_dir, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.io import reset_dir, write_json
 from opengraspgen.model.checkpoint import CHECKPOINT_FILES
@@ -25,9 +25,7 @@ app = typer.Typer(add_completion=False, help=__doc__)
 def main(
     variant: Annotated[str, typer.Option(help="on_generator | offline")] = "on_generator",
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
-        "data/objects"
-    ),
+    objects: ObjectsOpt = Path("data/objects"),
     offline: Annotated[Path, typer.Option(help="Offline label shards.")] = Path(
         "data/label/shards"
     ),

@@ -6,13 +6,20 @@ Runs on CPU by default; under torchrun it trains data-parallel (DDP), e.g.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, check_out_dir, user_errors
+from opengraspgen.cli import (
+    KappaOpt,
+    ObjectsOpt,
+    ParamsOpt,
+    ShardsOpt,
+    check_out_dir,
+    read_kappa,
+    user_errors,
+)
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import reset_dir, write_json
@@ -26,15 +33,9 @@ app = typer.Typer(add_completion=False, help=__doc__)
 @app.command()
 def main(
     params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
-        "data/objects"
-    ),
-    shards: Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")] = Path(
-        "data/label/shards"
-    ),
-    kappa: Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")] = Path(
-        "reports/kappa/kappa.json"
-    ),
+    objects: ObjectsOpt = Path("data/objects"),
+    shards: ShardsOpt = Path("data/label/shards"),
+    kappa: KappaOpt = Path("reports/kappa/kappa.json"),
     out: Annotated[Path, typer.Option(help="Checkpoint folder this stage owns.")] = Path(
         "data/train_generator"
     ),
@@ -58,9 +59,7 @@ def main(
         tp = load_section(params, "train_generator", TrainGeneratorParams)
         clouds = load_section(params, "clouds", CloudParams)
         gripper = load_section(params, "gripper", GripperParams).load()
-        if not kappa.is_file():
-            raise FileNotFoundError(f"{kappa}: kappa JSON not found (run the kappa stage)")
-        k = float(json.loads(kappa.read_text())["kappa"])
+        k = read_kappa(kappa)
         reset_dir(out, "train_generator", CHECKPOINT_FILES)
         result, tim = train_generator(
             objects_dir=objects,

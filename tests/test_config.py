@@ -91,6 +91,24 @@ def test_exponent_without_a_dot_is_a_number(tmp_path):
     assert load_yaml("a: '1e-7'\nb: 12e\nc: 1_000\n") == {"a": "1e-7", "b": "12e", "c": 1000}
 
 
+def test_booleans_are_yaml_1_2_so_an_unquoted_off_stays_a_string():
+    # DVC (ruamel, YAML 1.2) writes `mode: "off"` back without quotes on `dvc exp run -S`;
+    # YAML 1.1 (PyYAML's default) would then read it as False
+    assert load_yaml("a: off\nb: on\nc: yes\nd: No\n") == {
+        "a": "off",
+        "b": "on",
+        "c": "yes",
+        "d": "No",
+    }
+    assert load_yaml("a: true\nb: False\nc: TRUE\nd: 'true'\n") == {
+        "a": True,
+        "b": False,
+        "c": True,
+        "d": "true",
+    }
+    assert load_yaml("a: ~\nb: null\nc: 0x1f\n") == {"a": None, "b": None, "c": 31}
+
+
 def test_unknown_top_level_section_is_refused_by_every_loader(tmp_path):
     p = tmp_path / "params.yaml"
     p.write_text(

@@ -49,13 +49,6 @@ def test_exp_run_refuses_a_missing_key():
         apply_text((ROOT / "params.yaml").read_text(), [{"train_generator": {"stpes": 1}}])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='dvc exp run -S (DVC\'s own rewrite) drops the quotes of preprocess_mode: "off", which '
-    "config.load_yaml (PyYAML, YAML 1.1 booleans) then reads as False; `overrides exp-run` "
-    "avoids it. The fix, YAML 1.2 booleans in load_yaml, changes config.py, a dependency of "
-    "every stage: it lands with the next full dvc repro",
-)
 def test_a_dvc_set_param_keeps_decompose_params_loadable(tmp_path):
     params = tmp_path / "params.yaml"
     shutil.copy(ROOT / "params.yaml", params)

@@ -4,6 +4,7 @@ errors."""
 from __future__ import annotations
 
 import contextlib
+import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
@@ -16,6 +17,19 @@ ParamsOpt = Annotated[
         "--params", "-p", help="params.yaml to read (one section per stage).", dir_okay=False
     ),
 ]
+
+
+# The inputs most stages and benches read, with the paths dvc.yaml gives them as defaults.
+ObjectsOpt = Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")]
+ShardsOpt = Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")]
+KappaOpt = Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")]
+
+
+def read_kappa(path: Path) -> float:
+    """The kappa of the `kappa` stage's JSON; a clear error when it has not run."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: kappa JSON not found (run the kappa stage)")
+    return float(json.loads(path.read_text())["kappa"])
 
 
 class OptionError(ValueError):

@@ -27,10 +27,23 @@ class ParamsError(ValueError):
 
 
 class _Loader(yaml.SafeLoader):
-    """YAML 1.1's safe loader, but reading `1e-7` as a float, as YAML 1.2 (and so DVC) does:
-    PyYAML's own resolver wants a dot (`1.0e-7`) and would hand the number over as a string."""
+    """PyYAML's safe loader, reading scalars as YAML 1.2 (and so DVC, which writes params.yaml
+    back on `dvc exp run -S`) does where YAML 1.1 differs:
+
+    - booleans are only true / false (any case as in the 1.2 core schema); `off`, `no`, `on`,
+      `yes` stay strings, so DVC dropping the quotes of `preprocess_mode: "off"` changes nothing;
+    - `1e-7` is a float (PyYAML's 1.1 resolver wants a dot, `1.0e-7`, and would hand the number
+      over as a string)."""
 
 
+_BOOL = "tag:yaml.org,2002:bool"
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag != _BOOL]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_Loader.add_implicit_resolver(
+    _BOOL, re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF")
+)
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
@@ -39,7 +52,7 @@ _Loader.add_implicit_resolver(
 
 
 def load_yaml(text: str) -> Any:
-    """Parse YAML text (safe; `1e-7` is a float). Raises yaml.YAMLError."""
+    """Parse YAML text (safe; YAML 1.2 booleans and floats, `_Loader`). Raises yaml.YAMLError."""
     return yaml.load(text, Loader=_Loader)
 
 

@@ -251,7 +251,8 @@ def validation_row(
     symmetry: metrics.Symmetry,
 ) -> dict:
     """{step, val_* of the sampled (checkpoint) weights, and raw_val_* of the optimiser's own
-    weights when they differ (`trained`, under EMA)}."""
+    weights when they differ (`trained`, under EMA)}. Leaves both models in eval mode."""
+    sampled.eval()
     row = {
         "step": step,
         **validate(sampled, val, clouds, kappa, p.val_grasps, p.seed, device, symmetry),
@@ -292,8 +293,8 @@ def train_generator(
     tobjs = prepare_objects(train, clouds, gripper, p.partial_views, p.seed, progress and d.main)
     torch.manual_seed(p.seed)
     model = GraspGenerator(p.model).to(d.device)
+    ema = EMA(model, p.ema_decay) if p.ema_decay else None  # a copy of the bare model
     net = ddp.wrap(model, d)
-    ema = EMA(model, p.ema_decay) if p.ema_decay else None
     sampled = ema.model if ema else model  # the weights the checkpoint keeps
     opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
     curve, val_rows = LossCurve(p.log_every, p.steps), []
@@ -316,7 +317,6 @@ def train_generator(
         if row:
             bar.set_postfix(loss=f"{row['loss']:.4f}")
         if d.main and val and due(step, p.val_every, p.steps):
-            sampled.eval()
             val_rows.append(
                 validation_row(
                     step + 1,

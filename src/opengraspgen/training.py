@@ -56,8 +56,9 @@ class EMA:
     """An exponential moving average of a model's weights: the weights sampling uses (the DDPM
     practice since Ho et al. 2020). After optimiser step n (0-based) every weight moves towards the
     trained one by 1 - min(decay, (1 + n) / (10 + n)): the warm-up keeps the random initial
-    weights from dominating the first ~10 / (1 - decay) steps. decay 0.999 averages over ~1000
-    steps."""
+    weights from dominating the early average. It caps the decay until n ~ 9 / (1 - decay), so
+    decay 0.999 (an average over ~1000 steps) takes effect only at step ~9000; at step 6000 the
+    decay is 0.9985 (~670 steps). Build it from the bare model, before any DDP wrapping."""
 
     def __init__(self, model: torch.nn.Module, decay: float):
         if not 0 < decay < 1:

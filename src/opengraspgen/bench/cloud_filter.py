@@ -24,7 +24,7 @@ import numpy as np
 import typer
 from tqdm import tqdm
 
-from opengraspgen.cli import ParamsOpt, user_errors
+from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
 from opengraspgen.cloud_filter import CloudFilterParams, keep_mask, points_in_boxes
 from opengraspgen.config import load_section, to_dict
 from opengraspgen.evaluate import EvaluateParams, cloud_points
@@ -61,9 +61,7 @@ def main(
     split: Annotated[
         str, typer.Option(help="Object split those shards are of: train | test.")
     ] = "train",
-    objects: Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")] = Path(
-        "data/objects"
-    ),
+    objects: ObjectsOpt = Path("data/objects"),
     offline: Annotated[
         Path, typer.Option(help="Offline label shards (to load the objects).")
     ] = Path("data/label/shards"),

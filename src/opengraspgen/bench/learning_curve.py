@@ -34,13 +34,8 @@ import typer
 
 from opengraspgen import metrics
 from opengraspgen import train_generator as tg
-from opengraspgen.bench.train_step import (
-    KappaOpt,
-    ObjectsOpt,
-    ShardsOpt,
-    read_kappa,
-    train_in_scratch,
-)
+from opengraspgen.bench.train_step import train_in_scratch
+from opengraspgen.cli import KappaOpt, ObjectsOpt, ShardsOpt, read_kappa
 from opengraspgen.config import load_section
 from opengraspgen.graspdata import ObjectGrasps, is_validation, load_objects
 from opengraspgen.grippers import GripperParams

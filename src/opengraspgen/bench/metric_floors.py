@@ -32,7 +32,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from opengraspgen import metrics
-from opengraspgen.bench.train_step import ObjectsOpt, ShardsOpt
+from opengraspgen.cli import ObjectsOpt, ShardsOpt
 from opengraspgen.config import load_section
 from opengraspgen.graspdata import load_objects
 from opengraspgen.grippers import GripperParams

@@ -20,13 +20,8 @@ from typing import Annotated
 import typer
 
 from opengraspgen import train_generator as tg
-from opengraspgen.bench.train_step import (
-    KappaOpt,
-    ObjectsOpt,
-    ShardsOpt,
-    read_kappa,
-    train_in_scratch,
-)
+from opengraspgen.bench.train_step import train_in_scratch
+from opengraspgen.cli import KappaOpt, ObjectsOpt, ShardsOpt, read_kappa
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 import statistics
 import tempfile
 import time
@@ -30,6 +29,7 @@ from typing import Annotated
 import torch
 import typer
 
+from opengraspgen.cli import KappaOpt, ObjectsOpt, ShardsOpt, read_kappa
 from opengraspgen.config import load_section
 from opengraspgen.graspdata import load_objects, split_validation
 from opengraspgen.grippers import GripperParams
@@ -48,15 +48,6 @@ from opengraspgen.train_generator import (
 from opengraspgen.training import autocast
 
 app = typer.Typer(add_completion=False, help=__doc__)
-
-# The inputs of the generator benches (bench.train_step, bench.train_precision): the stage's.
-ObjectsOpt = Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")]
-ShardsOpt = Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")]
-KappaOpt = Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")]
-
-
-def read_kappa(path: Path) -> float:
-    return float(json.loads(path.read_text())["kappa"])
 
 
 def train_in_scratch(
