@@ -511,6 +511,11 @@ def nearest_error_summary(
     return {"trans_err_mean": float(t.mean()), "rot_err_mean": float(r.mean())}
 
 
+def tcp_points(poses: np.ndarray, tcp: np.ndarray) -> np.ndarray:
+    """(G, 3) TCPs of (G, 4, 4) grasp poses; tcp (3,) is the gripper's grasp centre in its frame."""
+    return poses[:, :3, :3] @ np.asarray(tcp, dtype=np.float64) + poses[:, :3, 3]
+
+
 def axis_errors(
     gen_poses: np.ndarray, gt_poses: np.ndarray, tcp: np.ndarray, radius: float = 0.01
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -520,10 +525,7 @@ def axis_errors(
     closing, approach = np.full(len(gen), np.nan), np.full(len(gen), np.nan)
     if len(gen) == 0 or len(gt) == 0:
         return closing, approach
-    tcp = np.asarray(tcp, dtype=np.float64)
-    near = cKDTree(gt[:, :3, :3] @ tcp + gt[:, :3, 3]).query_ball_point(
-        gen[:, :3, :3] @ tcp + gen[:, :3, 3], r=radius
-    )
+    near = cKDTree(tcp_points(gt, tcp)).query_ball_point(tcp_points(gen, tcp), r=radius)
     for i, js in enumerate(near):
         if js:
             c = np.abs(gt[js, :3, 0] @ gen[i, :3, 0]).max()

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -205,6 +206,28 @@ def generate(
     return from_cloud(to_cloud, state_to_poses(x, kappa, model.cfg.rotation))
 
 
+def validation_poses(
+    model: GraspGenerator,
+    val: list[ObjectGrasps],
+    clouds: CloudParams,
+    kappa: float,
+    n: int,
+    seed: int,
+    device: torch.device | str = "cpu",
+) -> Iterator[tuple[ObjectGrasps, np.ndarray, np.ndarray]]:
+    """(object, positives (P,4,4), n generated poses (n,4,4)) per validation object with a
+    positive, each generated from the object's fixed complete cloud (`validation_example`)."""
+    for o in val:
+        gt = o.positives()
+        if len(gt) == 0:
+            continue
+        ex = validation_example(o.mesh, o.id, clouds, kappa, seed)
+        poses = generate(
+            model, ex.points, n, kappa, ex.to_cloud, derive_seed(seed, "val-sample", o.id), device
+        )
+        yield o, gt, poses
+
+
 def validate(
     model: GraspGenerator,
     val: list[ObjectGrasps],
@@ -216,14 +239,7 @@ def validate(
     symmetry: metrics.Symmetry = True,
 ) -> dict:
     trans, rot, cov = [], [], []
-    for o in val:
-        gt = o.positives()
-        if len(gt) == 0:
-            continue
-        ex = validation_example(o.mesh, o.id, clouds, kappa, seed)
-        poses = generate(
-            model, ex.points, n, kappa, ex.to_cloud, derive_seed(seed, "val-sample", o.id), device
-        )
+    for _, gt, poses in validation_poses(model, val, clouds, kappa, n, seed, device):
         te, re = metrics.nearest_errors(poses, gt, symmetry)
         trans.append(float(np.mean(te)))
         rot.append(float(np.mean(re)))

@@ -40,11 +40,10 @@ from opengraspgen.config import load_section
 from opengraspgen.graspdata import ObjectGrasps, is_validation, load_objects
 from opengraspgen.grippers import GripperParams
 from opengraspgen.grippers.description import GripperDescription
-from opengraspgen.io import derive_seed, write_json
+from opengraspgen.io import write_json
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.shards import shard_name
-from opengraspgen.views import validation_example
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
@@ -75,12 +74,7 @@ def measure(
     closing-axis median pools the grasps of all objects."""
     tcp = np.asarray(gripper.grasp_center, dtype=np.float64)
     trans, rot, cov, closing = [], [], [], []
-    for o in objs:
-        gt = o.positives()
-        ex = validation_example(o.mesh, o.id, clouds, kappa, seed)
-        poses = tg.generate(
-            model, ex.points, n, kappa, ex.to_cloud, derive_seed(seed, "curve", o.id)
-        )
+    for _, gt, poses in tg.validation_poses(model, objs, clouds, kappa, n, seed):
         te, re = metrics.nearest_errors(poses, gt, gripper.symmetry)
         trans.append(float(np.mean(te)))
         rot.append(float(np.mean(re)))

@@ -44,16 +44,13 @@ SAME_TCP = 1e-3  # m: the rolls of one contact pair share the TCP (to float prec
 SAME_AXIS = np.radians(0.5)  # ... and the closing axis (up to sign)
 
 
-def tcp_points(poses: np.ndarray, tcp: np.ndarray) -> np.ndarray:
-    """(G, 3) TCPs of (G, 4, 4) grasp poses; tcp is the gripper's grasp centre in its frame."""
-    return poses[:, :3, :3] @ tcp + poses[:, :3, 3]
-
-
 def contact_pairs(poses: np.ndarray, tcp: np.ndarray) -> np.ndarray:
     """(G,) contact-pair label of every grasp: grasps with the same TCP (within 1 mm) and closing
     axis (within 0.5°, either sign) are rolls of one pair (connected components)."""
     n = len(poses)
-    pairs = np.array(sorted(cKDTree(tcp_points(poses, tcp)).query_pairs(SAME_TCP)), dtype=int)
+    pairs = np.array(
+        sorted(cKDTree(metrics.tcp_points(poses, tcp)).query_pairs(SAME_TCP)), dtype=int
+    )
     if len(pairs):
         dots = np.einsum("ij,ij->i", poses[pairs[:, 0], :3, 0], poses[pairs[:, 1], :3, 0])
         pairs = pairs[np.abs(dots) > np.cos(SAME_AXIS)]
