@@ -70,8 +70,8 @@ def measure(
     n: int,
     seed: int,
 ) -> dict:
-    """Errors of n generated grasps per object against its positives, averaged over objects; the
-    closing-axis median pools the grasps of all objects."""
+    """Errors of n generated grasps per object against its positives, averaged over the objects
+    that have one (`validation_poses`); the closing-axis median pools the grasps of all of them."""
     tcp = np.asarray(gripper.grasp_center, dtype=np.float64)
     trans, rot, cov, closing = [], [], [], []
     for _, gt, poses in tg.validation_poses(model, objs, clouds, kappa, n, seed):
@@ -80,10 +80,12 @@ def measure(
         rot.append(float(np.mean(re)))
         cov.append(float(metrics.coverage_matrix(poses, gt).any(0).mean()))
         closing.append(metrics.axis_errors(poses, gt, tcp)[0])
+    if not trans:
+        raise ValueError("none of the measured objects has a positive grasp")
     c = np.degrees(np.concatenate(closing))
     near = np.isfinite(c)
     return {
-        "objects": len(objs),
+        "objects": len(trans),
         "trans_err_cm": round(100 * float(np.mean(trans)), 3),
         "rot_err_rad": round(float(np.mean(rot)), 4),
         "coverage": round(float(np.mean(cov)), 4),
