@@ -344,6 +344,7 @@ stages:
       - src/opengraspgen/grippers
       - src/opengraspgen/io.py
       - src/opengraspgen/label.py
+      - src/opengraspgen/label_floors.py
       - src/opengraspgen/metrics.py
       - src/opengraspgen/model
       - src/opengraspgen/objects

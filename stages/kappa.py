@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
+from opengraspgen.cli import ObjectsOpt, ParamsOpt, ShardsOpt, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.io import write_json
 from opengraspgen.kappa import KappaParams, compute_kappa
@@ -19,9 +19,7 @@ app = typer.Typer(add_completion=False, help=__doc__)
 def main(
     params: ParamsOpt = Path("params.yaml"),
     objects: ObjectsOpt = Path("data/objects"),
-    shards: Annotated[Path, typer.Option(help="Shard folder of the `label` stage.")] = Path(
-        "data/label/shards"
-    ),
+    shards: ShardsOpt = Path("data/label/shards"),
     out: Annotated[Path, typer.Option(help="kappa metrics JSON this stage writes.")] = Path(
         "reports/kappa/kappa.json"
     ),

@@ -359,6 +359,12 @@ def test_evaluate_writes_the_metrics_and_curves(trained):
     for pre in ("", "fit/", "refined/"):
         assert 0 <= m[pre + "axis/near_share"] <= 1
         assert 0 <= m[pre + "axis/near_pi/share"] <= 1
+    # what a perfect generator would score against the same objects' labels
+    for pre in ("", "fit/"):
+        assert 0 <= m[pre + "floors/oracle/coverage"] <= 1
+        assert m[pre + "floors/oracle/trans_err_cm"] > 0
+        for k in ("floors/closing_err_median_deg", "floors/oracle/closing_err_median_deg"):
+            assert m[pre + k] is None or 0 <= m[pre + k] <= 90  # None: no other pair within 1 cm
     report = json.loads((trained / "eval" / "report.json").read_text())
     assert len(report["objects"]["fit"]) == 2
     assert not set(report["objects"]["fit"]) & set(report["objects"]["test"])

@@ -34,6 +34,12 @@ again after each grasp is corrected against its cloud.
 7. `fit/...`, `fit/refined/...` and `fit/filter_then_refine/...`: steps 1-6 on `fit_objects` training objects the generator
    was trained on (a seeded sample, its validation objects excluded), so that fitting can be told
    apart from generalising. Fewer keys there: no per-kind or ycb subsets, no intervals.
+8. `floors/...` and `fit/floors/...`: what a perfect generator would score against the same
+   objects' labels (`opengraspgen.label_floors`: grasps drawn from the labels themselves, scored
+   against the other contact pairs): the closing-axis floor (`floors/closing_err_median_deg`,
+   the median below which only memorising the labelled pairs gets), and the coverage ceiling and
+   error floors of `grasps_per_cloud` such grasps (`floors/oracle/...`). They depend on the
+   labels only: where a bar lies beyond them, the labels, not the generator, set the limit.
 
 The curves (reports/evaluate/curves) are those of the test objects, unrefined."""
 
@@ -53,6 +59,7 @@ from opengraspgen.distributed import Device, resolve_device
 from opengraspgen.graspdata import load_objects
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import derive_seed, reset_dir
+from opengraspgen.label_floors import floors
 from opengraspgen.model.checkpoint import load_discriminator, read_info
 from opengraspgen.model.state import apply_transform, poses_to_state
 from opengraspgen.objects.manifest import read_manifest
@@ -440,6 +447,24 @@ def simulate_group(
     return report
 
 
+def floor_metrics(objs, gripper: GripperDescription, p: EvaluateParams) -> dict[str, float]:
+    """`floors/...`: what a perfect generator of `grasps_per_cloud` grasps would score against
+    these objects' labels (`label_floors.floors`), beside the generator's own numbers."""
+    tcp = np.asarray(gripper.grasp_center, dtype=np.float64)
+    f = floors(list(objs), tcp, gripper.symmetry, p.grasps_per_cloud, p.seed, p.trans_radius)
+    if not f["objects"]:
+        return {}
+    oracle = f["oracle_sampler"]
+    out = {
+        "floors/closing_err_median_deg": f["leave_pair_out"]["closing_err_median_deg"],
+        "floors/oracle/coverage": oracle["coverage"],
+        "floors/oracle/trans_err_cm": oracle["trans_err_cm"],
+        "floors/oracle/rot_err_rad": oracle["rot_err_rad"],
+        "floors/oracle/closing_err_median_deg": oracle["closing_err_median_deg"],
+    }
+    return {k: math.nan if v is None else float(v) for k, v in out.items()}
+
+
 def run_evaluate(
     *,
     objects_dir: Path,
@@ -507,6 +532,7 @@ def run_evaluate(
         prefix = gprefix + "filter_then_refine/"
         out.update({prefix + k: v for k, v in m.items()})
         out[prefix + "kept_fraction"] = kept
+        out.update({gprefix + k: v for k, v in floor_metrics(objs.values(), gripper, p).items()})
         report["objects"][group], report["n_units"][group] = sorted(objs), len(units)
     clean = {k: (round(v, 6) if math.isfinite(v) else None) for k, v in out.items()}
     first = list_shards(work_dir / "test" / "generated")[0]

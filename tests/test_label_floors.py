@@ -1,12 +1,13 @@
-"""The metric-floor bench: contact pairs found from the rolls, and a pair never scored against
+"""The labels' floors (`label_floors`, reported by evaluate and `bench.metric_floors`): contact pairs found from the rolls, and a pair never scored against
 its own rolls."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
-from opengraspgen.bench.metric_floors import contact_pairs, leave_pair_out_closing, oracle_draw
+from opengraspgen.label_floors import contact_pairs, leave_pair_out_closing, oracle_draw
 
 TCP = np.array([0.0, 0.0, 0.1])  # grasp centre 10 cm along the approach axis (z)
 
@@ -37,3 +38,12 @@ def test_a_lone_pair_has_no_floor_and_the_oracle_needs_two_halves():
     labels = contact_pairs(poses, TCP)
     assert np.isnan(leave_pair_out_closing(poses, labels, TCP)).all()
     assert oracle_draw(poses, labels, 5, np.random.default_rng(0), TCP, True) is None
+
+
+def test_summarise_without_near_grasps_is_none_not_a_warning():
+    from opengraspgen.label_floors import summarise
+
+    assert set(summarise(np.zeros(0)).values()) == {None}
+    assert summarise(np.array([5.0, 12.0, 20.0]))["closing_within10_share"] == pytest.approx(
+        1 / 3, abs=1e-3
+    )
