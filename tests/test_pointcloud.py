@@ -363,9 +363,10 @@ def test_training_examples_are_view_points_plus_the_outlier_share():
     reason="views.make_example calls add_offset_outliers without normals, so complete-cloud offset "
     "outliers go in a random direction, about half of them into the solid (the module docstring "
     "says outward along the normal's hemisphere). Making them outward (branch next-repro-2) "
-    "trained a much worse generator (test success 0.211 vs 0.376, docs/learning.md 'Lever 5'), so "
-    "the code stays; the docstring, or what complete training clouds carry, changes with the "
-    "next training run",
+    "trained a worse generator in one run (test success 0.211 vs 0.376), but another seed of the "
+    "unchanged code gave 0.259 (docs/learning.md 'The replicate'), so the effect is not shown; "
+    "the code stays until several seeds measure it, and the docstring changes with the next "
+    "training run",
 )
 def test_training_complete_cloud_offset_outliers_are_outside_the_object():
     mesh, _, _, exs = training_examples()
