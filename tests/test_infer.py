@@ -12,6 +12,8 @@ import trimesh
 import yaml
 from typer.testing import CliRunner
 
+from opengraspgen.align import DEFAULT as ALIGN
+from opengraspgen.align import align_grasps
 from opengraspgen.cloud_filter import DEFAULT, filter_grasps
 from opengraspgen.cloud_io import InputError, load_points
 from opengraspgen.config import from_dict
@@ -232,6 +234,19 @@ def test_refine_moves_the_sampled_grasps_before_they_are_scored(ckpt):
     np.testing.assert_allclose(ref.poses, want[match], atol=1e-9)
     assert (np.linalg.norm(want[:, :3, 3] - raw.poses[:, :3, 3], axis=1) > 1e-6).any()
     assert not np.allclose(np.sort(ref.scores), np.sort(raw.scores))
+
+
+def test_align_turns_the_sampled_grasps_before_they_are_scored(ckpt):
+    pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
+    panda = load_description("franka_panda")
+    pts = np.random.default_rng(4).uniform(-0.3, 0.3, (20000, 3)).astype(np.float32)
+    raw = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3)
+    al = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3, align=(panda, ALIGN))
+    r = align_grasps(pts, raw.poses, panda, ALIGN)
+    assert (r.yaw != 0).any()  # the random cloud's normals turn some grasps
+    match = [int(np.argmin(np.abs(r.poses - P).sum((1, 2)))) for P in al.poses]
+    assert sorted(match) == list(range(len(r.poses)))
+    np.testing.assert_allclose(al.poses, r.poses[match], atol=1e-9)
 
 
 def test_bench_infer_runs_without_checkpoints(tmp_path):

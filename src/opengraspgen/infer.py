@@ -5,7 +5,8 @@ in metres (`--scale` converts); points with NaN / infinite coordinates are refus
 `--drop-nan` drops them. The trained checkpoints default to the DVC outputs. Grasps that the
 cloud itself shows colliding with the open gripper, or with nothing between its pads, are dropped
 (`--no-cloud-filter` keeps them); `--refine` first corrects each grasp against the cloud
-(opengraspgen.refine). Writes, in the input frame, best first:
+(opengraspgen.refine), and `--align` before that turns it onto the cloud's normals
+(opengraspgen.align). Writes, in the input frame, best first:
 - grasps.json: {"poses": [4x4, ...], "scores": [...], ...} (our format; deterministic)
 - grasps.npz: poses (K, 4, 4), scores (K,)
 - grasps_graspgen.json: GraspGen's per-object grasp file layout (object, grasps.transforms,
@@ -28,6 +29,7 @@ import numpy as np
 import typer
 import yaml
 
+from opengraspgen.align import DEFAULT as ALIGN_DEFAULT
 from opengraspgen.cli import OptionError, check_out_dir, user_errors
 from opengraspgen.cloud_filter import DEFAULT
 from opengraspgen.cloud_io import load_points
@@ -40,6 +42,9 @@ from opengraspgen.se3 import mat_to_quat
 # Whether `make infer` refines unless told otherwise: on only where the evaluation measured that
 # it helps (docs/learning.md, "Fitting or generalising? ...").
 REFINE_BY_DEFAULT = False
+# Whether `make infer` turns grasps onto the cloud's normals unless told otherwise (`make
+# bench-align` measures it; docs/learning.md, "Turning the jaws onto the normals").
+ALIGN_BY_DEFAULT = False
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
@@ -187,6 +192,13 @@ def main(
             "until the open gripper clears the cloud (opengraspgen.refine; docs/learning.md measures it)."
         ),
     ] = REFINE_BY_DEFAULT,
+    align: Annotated[
+        bool,
+        typer.Option(
+            help="Before --refine, turn each grasp about its approach axis (at most 45 deg) until both jaws close "
+            "along the input cloud's surface normals (opengraspgen.align; `make bench-align` measures it)."
+        ),
+    ] = ALIGN_BY_DEFAULT,
     filter_margin: Annotated[
         float,
         typer.Option(
@@ -242,6 +254,7 @@ def main(
             seed=seed,
             cloud_filter=filt,
             refine=(gripper_desc, REFINE_DEFAULT) if refine else None,
+            align=(gripper_desc, ALIGN_DEFAULT) if align else None,
         )
         ms = (time.perf_counter() - t0) * 1000
         write_outputs(out, pred, input, gripper_desc.name, gripper_desc.max_opening)

@@ -7,9 +7,10 @@
 The discriminator reuses the generator's frozen encoder (docs/design.md §13), so the cloud is encoded once
 and both networks share the embedding; scoring G grasps is then an MLP over G rows (memory grows
 with G only). Steps: optional outlier removal (docs/design.md §15), resample to the model's point count,
-centre and scale by kappa, sample, map back to the input frame, optionally correct each grasp
-against the cloud (`refine`, opengraspgen.refine: centred between the pads, backed off until the
-open gripper clears the cloud), score, optionally drop the grasps the observed cloud shows
+centre and scale by kappa, sample, map back to the input frame, optionally turn each grasp about
+its approach until its jaws close along the cloud's normals (`align`, opengraspgen.align),
+optionally correct each grasp against the cloud (`refine`, opengraspgen.refine: centred between
+the pads, backed off until the open gripper clears the cloud), score, optionally drop the grasps the observed cloud shows
 colliding or empty (`cloud_filter`, opengraspgen.cloud_filter), sort.
 """
 
@@ -22,6 +23,7 @@ import numpy as np
 import torch
 
 from opengraspgen import pointcloud as pc
+from opengraspgen.align import AlignParams, align_grasps
 from opengraspgen.cloud_filter import CloudFilterParams, filter_grasps
 from opengraspgen.cloud_io import MIN_POINTS, InputError, check_points
 from opengraspgen.grippers.description import GripperDescription
@@ -91,9 +93,11 @@ class GraspPredictor:
         seed: int = 0,
         cloud_filter: tuple[GripperDescription, CloudFilterParams] | None = None,
         refine: tuple[GripperDescription, RefineParams] | None = None,
+        align: tuple[GripperDescription, AlignParams] | None = None,
     ) -> Prediction:
-        """Grasps for one cloud, best first. `refine` = (the gripper, refine params) corrects the
-        sampled grasps against the (outlier-free) cloud before they are scored; `cloud_filter` =
+        """Grasps for one cloud, best first. `align` = (the gripper, align params) turns the
+        sampled grasps onto the (outlier-free) cloud's normals, then `refine` = (the gripper,
+        refine params) corrects them against it, before they are scored; `cloud_filter` =
         (the gripper, filter params) then drops those the cloud shows colliding or empty."""
         pts = check_points(np.asarray(points, dtype=np.float64), "input cloud").astype(np.float32)
         if remove_outliers:
@@ -111,6 +115,8 @@ class GraspPredictor:
         index = torch.zeros(n_samples, dtype=torch.long, device=self.device)
         x = self.generator.sample(self.generator.obj_proj(emb), index, g)
         poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa, self.generator.cfg.rotation))
+        if align is not None:
+            poses = align_grasps(pts, poses, align[0], align[1]).poses
         if refine is not None:
             poses = refine_grasps(pts, poses, refine[0], refine[1]).poses
         # the discriminator reads [kappa t, omega / pi] of the final poses, whatever the
