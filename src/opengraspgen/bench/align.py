@@ -16,7 +16,8 @@ For each group (the test objects, the fit sample of training objects) and varian
 the evaluation's own metrics (`evaluate.set_metrics`: success, top-10 of the on-generator
 ranking, coverage, axis errors, and all of them again after the cloud filter), the test YCB
 objects apart, and the paired success differences with 95 % bootstrap intervals over the
-object x cloud units (the same grasps before and after). Simulation is the cost: about 2 x 6800
+object x cloud units (the same grasps before and after; `PAIRS`, each filtered variant against
+the filter alone among them). Simulation is the cost: about 2 x 6800
 grasps, ~4 min on 2 cores.
 """
 
@@ -66,6 +67,15 @@ from opengraspgen.sim import SimParams
 app = typer.Typer(add_completion=False, help=__doc__)
 
 NEW_VARIANTS = ("aligned", "aligned_refined")
+# paired success differences (a - b) on the same grasps; filter_then_raw is the filter alone
+PAIRS = (
+    ("aligned", "raw"),
+    ("aligned_refined", "refined"),
+    ("aligned_refined", "raw"),
+    ("filter_then_aligned", "filter_then_raw"),
+    ("filter_then_aligned_refined", "filter_then_raw"),
+    ("filter_then_refined", "filter_then_raw"),
+)
 KEYS = (
     "success_rate",
     "collision_share",
@@ -247,15 +257,17 @@ def main(
                         set_metrics(ycb, discs, kappa, device, ep, gripper, False)[0]
                     )
             # the filter's decision on the raw grasps, then each kept grasp corrected
-            for v in ("refined", *NEW_VARIANTS):
-                kept, frac = filter_then_refine(units["raw"], units[v], keeps["raw"])
+            # ("filter_then_raw": the kept grasps as generated, the evaluation's filtered/...)
+            for v in ("raw", "refined", *NEW_VARIANTS):
+                units[f"filter_then_{v}"], frac = filter_then_refine(
+                    units["raw"], units[v], keeps["raw"]
+                )
+                if v == "raw":
+                    continue
+                kept = units[f"filter_then_{v}"]
                 m = set_metrics(kept, discs, kappa, device, ep, gripper, False, filtered=False)[0]
                 g["metrics"][f"filter_then_{v}"] = {**_pick(m), "kept_fraction": round(frac, 4)}
-            for a, b in (
-                ("aligned", "raw"),
-                ("aligned_refined", "refined"),
-                ("aligned_refined", "raw"),
-            ):
+            for a, b in PAIRS:
                 g["paired_success"][f"{a}-{b}"] = paired_difference(
                     units[a], units[b], bootstrap, derive_seed(ep.seed, "bench.align", a, b)
                 )
