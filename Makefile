@@ -83,7 +83,7 @@ bench-filter: install ## the cloud filter's settings swept over the simulated on
 	source $(BIN)/activate && dvc repro resimulate && \
 	python -m opengraspgen.bench.cloud_filter --params params.yaml --out reports/bench/cloud_filter.json
 
-bench-align: install ## the evaluation's generated grasps turned onto the cloud's normals (opengraspgen.align), simulated (~5 min; needs dvc repro evaluate) -> reports/bench/align.json
+bench-align: install ## the evaluation's generated grasps turned onto the cloud's normals (opengraspgen.align), simulated (~3-5 min; needs dvc repro evaluate) -> reports/bench/align.json
 	source $(BIN)/activate && dvc repro evaluate && \
 	python -m opengraspgen.bench.align --params params.yaml --out reports/bench/align.json
 
