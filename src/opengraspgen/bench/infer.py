@@ -5,6 +5,8 @@
   milliseconds over `--repeats` runs after warm-up, in this process with torch's default threads.
 - infer_refined_ms_median (and p90): the same with every grasp refined against the cloud before
   scoring (`opengraspgen.refine`, `make infer --refine`).
+- infer_aligned_ms_median, infer_aligned_refined_ms_median (and p90): with every grasp first
+  turned onto the cloud's normals (`opengraspgen.align`, `make infer --align`), then refined.
 - disc_peak_mb_2000: peak resident-memory growth (MiB) while scoring 2000 grasps on one cloud, in
   a fresh subprocess (ru_maxrss after warm-up vs after scoring). `disc_memory` lists the same for
   other grasp and point counts, which shows the growth is in grasps only (no grasps x points term).
@@ -30,6 +32,7 @@ import torch
 import trimesh
 import typer
 
+from opengraspgen.align import DEFAULT as ALIGN_DEFAULT
 from opengraspgen.config import load_section, to_dict
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
@@ -74,14 +77,18 @@ def latency(
     repeats: int,
     device: str,
     refine: tuple | None = None,
+    align: tuple | None = None,
 ) -> list[float]:
-    """Wall milliseconds of `repeats` predictions (after 3 warm-up runs); `refine` as predict's."""
+    """Wall milliseconds of `repeats` predictions (after 3 warm-up runs); `refine`, `align` as
+    predict's."""
     out = []
     for i in range(repeats + 3):
         if device == "cuda":
             torch.cuda.synchronize()
         t0 = time.perf_counter()
-        pred.predict(points, n_samples=grasps, remove_outliers=False, seed=i, refine=refine)
+        pred.predict(
+            points, n_samples=grasps, remove_outliers=False, seed=i, refine=refine, align=align
+        )
         if device == "cuda":
             torch.cuda.synchronize()
         if i >= 3:
@@ -146,13 +153,20 @@ def main(
     points = test_cloud(2048)
     pred.num_points = 2048
     ms = latency(pred, points, 200, repeats, device)
-    refine = (GripperParams(pred.gripper).load(), REFINE_DEFAULT)
+    gripper = GripperParams(pred.gripper).load()
+    refine, align = (gripper, REFINE_DEFAULT), (gripper, ALIGN_DEFAULT)
     ms_refined = latency(pred, points, 200, repeats, device, refine)
+    ms_aligned = latency(pred, points, 200, repeats, device, None, align)
+    ms_both = latency(pred, points, 200, repeats, device, refine, align)
     result = {
         "infer_ms_median": round(statistics.median(ms), 2),
         "infer_ms_p90": round(float(np.percentile(ms, 90)), 2),
         "infer_refined_ms_median": round(statistics.median(ms_refined), 2),
         "infer_refined_ms_p90": round(float(np.percentile(ms_refined, 90)), 2),
+        "infer_aligned_ms_median": round(statistics.median(ms_aligned), 2),
+        "infer_aligned_ms_p90": round(float(np.percentile(ms_aligned, 90)), 2),
+        "infer_aligned_refined_ms_median": round(statistics.median(ms_both), 2),
+        "infer_aligned_refined_ms_p90": round(float(np.percentile(ms_both, 90)), 2),
         "points": 2048,
         "grasps": 200,
         "diffusion_steps": pred.generator.num_steps,
