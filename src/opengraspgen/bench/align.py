@@ -256,15 +256,15 @@ def main(
                     g["ycb"][v] = _pick(
                         set_metrics(ycb, discs, kappa, device, ep, gripper, False)[0]
                     )
-            # the filter's decision on the raw grasps, then each kept grasp corrected
-            # ("filter_then_raw": the kept grasps as generated, the evaluation's filtered/...)
-            for v in ("raw", "refined", *NEW_VARIANTS):
-                units[f"filter_then_{v}"], frac = filter_then_refine(
-                    units["raw"], units[v], keeps["raw"]
-                )
-                if v == "raw":
-                    continue
-                kept = units[f"filter_then_{v}"]
+            # the filter's decision on the raw grasps, then each kept grasp corrected; the kept
+            # grasps as generated ("filter_then_raw", the evaluation's filtered/...) are the baseline
+            # of the paired differences
+            units["filter_then_raw"] = filter_then_refine(units["raw"], units["raw"], keeps["raw"])[
+                0
+            ]
+            for v in ("refined", *NEW_VARIANTS):
+                kept, frac = filter_then_refine(units["raw"], units[v], keeps["raw"])
+                units[f"filter_then_{v}"] = kept
                 m = set_metrics(kept, discs, kappa, device, ep, gripper, False, filtered=False)[0]
                 g["metrics"][f"filter_then_{v}"] = {**_pick(m), "kept_fraction": round(frac, 4)}
             for a, b in PAIRS:

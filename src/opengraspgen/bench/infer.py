@@ -152,21 +152,20 @@ def main(
     pred, weights = predictor(params, generator, discriminator, device)
     points = test_cloud(2048)
     pred.num_points = 2048
-    ms = latency(pred, points, 200, repeats, device)
     gripper = GripperParams(pred.gripper).load()
     refine, align = (gripper, REFINE_DEFAULT), (gripper, ALIGN_DEFAULT)
-    ms_refined = latency(pred, points, 200, repeats, device, refine)
-    ms_aligned = latency(pred, points, 200, repeats, device, None, align)
-    ms_both = latency(pred, points, 200, repeats, device, refine, align)
-    result = {
-        "infer_ms_median": round(statistics.median(ms), 2),
-        "infer_ms_p90": round(float(np.percentile(ms, 90)), 2),
-        "infer_refined_ms_median": round(statistics.median(ms_refined), 2),
-        "infer_refined_ms_p90": round(float(np.percentile(ms_refined, 90)), 2),
-        "infer_aligned_ms_median": round(statistics.median(ms_aligned), 2),
-        "infer_aligned_ms_p90": round(float(np.percentile(ms_aligned, 90)), 2),
-        "infer_aligned_refined_ms_median": round(statistics.median(ms_both), 2),
-        "infer_aligned_refined_ms_p90": round(float(np.percentile(ms_both, 90)), 2),
+    corrections = {  # name -> (refine, align) as predict's
+        "infer": (None, None),
+        "infer_refined": (refine, None),
+        "infer_aligned": (None, align),
+        "infer_aligned_refined": (refine, align),
+    }
+    result = {}
+    for name, (r, a) in corrections.items():
+        ms = latency(pred, points, 200, repeats, device, r, a)
+        result[f"{name}_ms_median"] = round(statistics.median(ms), 2)
+        result[f"{name}_ms_p90"] = round(float(np.percentile(ms, 90)), 2)
+    result |= {
         "points": 2048,
         "grasps": 200,
         "diffusion_steps": pred.generator.num_steps,
