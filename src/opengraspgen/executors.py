@@ -12,10 +12,8 @@ import multiprocessing as mp
 import os
 import signal
 import sys
-import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
 from typing import Any, Literal
 
 from tqdm import tqdm
@@ -60,29 +58,6 @@ def _stop(pool: ProcessPoolExecutor) -> None:
         proc.join(timeout=5)
 
 
-@contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Hold Ctrl-C while the pool starts its processes, and raise it once they are all known.
-
-    A spawn-context pool starts each worker inside `pool.submit`. A KeyboardInterrupt raised
-    there after the worker's process exists but before the pool has registered it would leave
-    that worker unknown to `_stop`: it would label its object to the end while the interpreter's
-    exit waits for it (the symptom: Ctrl-C taking one object's time, seen once in a loaded test
-    run). Only where Ctrl-C would raise KeyboardInterrupt, in the main thread."""
-    main = threading.current_thread() is threading.main_thread()
-    if not main or signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        yield
-        return
-    caught: list[int] = []
-    signal.signal(signal.SIGINT, lambda signum, _frame: caught.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    if caught:
-        raise KeyboardInterrupt
-
-
 def _local(fn: Callable, tasks: list, workers: int) -> Iterator[tuple[Any, Any]]:
     if workers == 1:  # in-process: easiest to debug, and what 'per core' benchmarks measure
         for t in tasks:
@@ -96,8 +71,7 @@ def _local(fn: Callable, tasks: list, workers: int) -> Iterator[tuple[Any, Any]]
         initargs=(os.getpid(),),
     )
     try:
-        with _sigint_deferred():  # every worker is registered before Ctrl-C can stop the pool
-            futures = {pool.submit(fn, t): t for t in tasks}
+        futures = {pool.submit(fn, t): t for t in tasks}
         for f in as_completed(futures):
             yield futures[f], f.result()
     except BaseException:  # Ctrl-C, an error, or the caller stopped iterating: stop at once
