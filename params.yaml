@@ -215,6 +215,7 @@ sample_on_generator:          # the generator on the training objects (docs/desi
   score_draws: 2              # noise draws per timestep of the generator's denoising score
   threads: 0
   device: cpu
+  noise_scale: 1.0            # the trained DDPM sampler: the discriminator learns from its wider spread
 
 resimulate:
   workers: 0                  # simulation processes; 0 = all cores
@@ -256,6 +257,7 @@ evaluate:                     # docs/design.md §14, on the test split, simulate
   grasps_per_cloud: 200       # per test object and cloud kind (official inference: 200)
   cloud_kinds: [complete, partial]
   score_draws: 2
+  noise_scale: 0.5            # reverse steps' noise x 0.5, "colder" (make bench-sampling-noise; docs/learning.md Lever 7), as make infer
   trans_radius: 0.01          # m, coverage radius
   rot_radius: 0.5             # rad, extra bound of the rotation-aware coverage
   bootstrap: 1000             # resamples over evaluation units

@@ -244,6 +244,28 @@ def test_sample_loop_golden_with_a_fixed_noise_model():
     torch.testing.assert_close(x, torch.tensor(GOLDEN_SAMPLE), rtol=0, atol=1e-5)
 
 
+def test_sample_noise_scale_one_is_the_trained_sampler_and_lower_is_colder():
+    """noise_scale=1 reproduces the default sampler bit for bit; a lower scale spreads the
+    samples less (same x_T and draws); a scale outside [0, 1] is refused."""
+    params = Path(__file__).resolve().parents[1] / "params.yaml"
+    cfg = load_section(params, "train_generator", TrainGeneratorParams).model
+    model = GraspGenerator(cfg).eval()
+    model.eps = lambda obj, index, x, t: 0.5 * x  # a noise model pulling every sample to 0
+    obj, index = torch.zeros(1, cfg.hidden), torch.zeros(2000, dtype=torch.long)
+    draw = lambda **kw: model.sample(obj, index, torch.Generator().manual_seed(0), **kw)
+    default, one, half, zero = (
+        draw(),
+        draw(noise_scale=1.0),
+        draw(noise_scale=0.5),
+        draw(noise_scale=0.0),
+    )
+    torch.testing.assert_close(one, default, rtol=0, atol=0)
+    spread = [x.std(0).mean().item() for x in (one, half, zero)]
+    assert spread[0] > spread[1] > spread[2]
+    with pytest.raises(ValueError, match="noise_scale"):
+        draw(noise_scale=1.5)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("rotation", ["axis_angle", "6d"])
 def test_overfit_one_box(rotation):

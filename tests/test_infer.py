@@ -249,6 +249,28 @@ def test_align_turns_the_sampled_grasps_before_they_are_scored(ckpt):
     np.testing.assert_allclose(al.poses, r.poses[match], atol=1e-9)
 
 
+def test_inference_samples_as_the_evaluation_does(ckpt):
+    """make infer's default noise scale is the evaluate stage's (params.yaml), so the measured
+    numbers are those of the default inference; the scale reaches the sampler."""
+    from pathlib import Path
+
+    from opengraspgen.config import load_section
+    from opengraspgen.evaluate import EvaluateParams
+    from opengraspgen.predictor import NOISE_SCALE
+
+    params = Path(__file__).resolve().parents[1] / "params.yaml"
+    assert load_section(params, "evaluate", EvaluateParams).noise_scale == NOISE_SCALE < 1
+    pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
+    pts = trimesh.sample.sample_surface(trimesh.creation.box((0.04, 0.04, 0.04)), 600, seed=0)[
+        0
+    ].astype(np.float32)
+    kw = {"n_samples": 64, "remove_outliers": False, "seed": 3}
+    default, cold = pred.predict(pts, **kw), pred.predict(pts, noise_scale=NOISE_SCALE, **kw)
+    trained = pred.predict(pts, noise_scale=1.0, **kw)
+    assert np.array_equal(default.poses, cold.poses)
+    assert not np.allclose(np.sort(trained.scores), np.sort(cold.scores))
+
+
 def test_bench_infer_runs_without_checkpoints(tmp_path):
     """`make bench-infer` on a fresh clone (no trained checkpoints) times randomly initialised
     networks of the params' size: the untrained predictor must be a working GraspPredictor."""

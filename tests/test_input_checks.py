@@ -76,6 +76,8 @@ def test_label_stage_refuses_negative_workers_override(tmp_path):
         (["--threshold", "1.5"], "--threshold must be a score in [0, 1], got 1.5"),
         (["--seed", "-1"], "--seed must be >= 0, got -1"),
         (["--filter-margin", "-0.01"], "--filter-margin must be >= 0 m, got -0.01"),
+        (["--noise-scale", "1.5"], "--noise-scale must be in [0, 1] (1 = the DDPM sampler"),
+        (["--noise-scale", "-0.1"], "--noise-scale must be in [0, 1]"),
     ],
 )
 def test_infer_refuses_bad_option_values(tmp_path, args, needle):

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import yaml
@@ -375,6 +376,33 @@ def test_evaluate_writes_the_metrics_and_curves(trained):
     for name in ("on_generator", "offline", "no_discriminator", "random", "oracle"):
         pts = json.loads((trained / "curves" / f"{name}.json").read_text())
         assert pts and {"coverage", "precision", "threshold", "ranking"} <= set(pts[0])
+
+
+def test_bench_sampling_noise_samples_as_the_evaluation_does(trained, tmp_path):
+    """`make bench-sampling-noise` on the tiny pipeline: at the evaluation's noise scale it draws
+    exactly the evaluation's grasps; at 1 (always added, the baseline) other ones."""
+    from opengraspgen.bench.sampling_noise import app
+    from opengraspgen.shards import poses_of
+
+    ws = trained
+    scale = yaml.safe_load((ws / "params.yaml").read_text())["evaluate"]["noise_scale"]
+    work, out = tmp_path / "work", tmp_path / "noise.json"
+    args = ["--params", str(ws / "params.yaml"), "--objects", str(ws / "objects")]
+    args += ["--parts", str(ws / "parts"), "--offline", str(ws / "label")]
+    args += ["--generator", str(ws / "gen"), "--disc-on-generator", str(ws / "disc_on_generator")]
+    args += ["--work", str(work), "--out", str(out), "--scales", str(scale), "--bootstrap", "20"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    report = json.loads(out.read_text())
+    assert report["scales"] == [1.0, scale] and set(report["groups"]) == {"test", "fit"}
+    assert set(report["groups"]["test"]["success_minus_trained"]) == {f"{scale:g}"}
+    evaluated = list_shards(ws / "eval" / "test" / "generated")
+    assert evaluated
+    for path in evaluated:
+        want = poses_of(read_shard(path)[0])
+        same = poses_of(read_shard(work / "test" / f"noise_{scale:g}" / "generated" / path.name)[0])
+        other = poses_of(read_shard(work / "test" / "noise_1" / "generated" / path.name)[0])
+        assert np.array_equal(same, want) and not np.allclose(other, want)
 
 
 @pytest.mark.slow

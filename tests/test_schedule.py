@@ -109,6 +109,26 @@ def test_reverse_step_is_the_closed_form_posterior_sample(cfg, t):
     assert s.posterior_variance[t].item() == pytest.approx(var, rel=1e-12)
 
 
+@pytest.mark.parametrize("scale", [0.0, 0.5])
+def test_reverse_step_noise_scale_scales_only_the_fresh_noise(scale):
+    """noise_scale s: the same posterior mean plus s times the same draw (s = 1 is the DDPM step,
+    s = 0 the mean); the last step adds no noise at any scale."""
+    s = NoiseSchedule(DEFAULT)
+    g = torch.Generator().manual_seed(5)
+    x0 = torch.rand(16, 3, generator=g, dtype=torch.float64) * 1.6 - 0.8
+    x_t = torch.randn(16, 3, generator=g, dtype=torch.float64)
+    for t in (0, 3, 9):
+        eps = consistent_eps(s, x_t, x0, t)
+        full = s.step(eps, t, x_t, torch.Generator().manual_seed(t))
+        mean = s.step(eps, t, x_t, torch.Generator().manual_seed(t), noise_scale=0.0)
+        out = s.step(eps, t, x_t, torch.Generator().manual_seed(t), noise_scale=scale)
+        torch.testing.assert_close(out, mean + scale * (full - mean), rtol=1e-10, atol=1e-12)
+        if t == 0:
+            torch.testing.assert_close(full, mean, rtol=0, atol=0)
+        else:
+            assert (full - mean).abs().max() > 1e-3  # the draw is there to scale
+
+
 @pytest.mark.parametrize("cfg", [DEFAULT, COSINE], ids=["default", "cosine"])
 def test_reverse_step_empirical_mean_and_variance_at_t_gt_0(cfg):
     """Many draws of one step from one x_t (x0-consistent eps): the sample mean and variance

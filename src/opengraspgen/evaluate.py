@@ -135,6 +135,7 @@ class EvaluateParams:
     fit_objects: int  # training objects (not validation ones) evaluated too: fit/... keys; 0 = none
     near_pi: float  # rad: axis errors of grasps whose generator state has |omega| > pi - near_pi
     refine: RefineParams  # the correction behind the refined/... keys (opengraspgen.refine)
+    noise_scale: float = 1.0  # the generator's reverse-step noise x this (GraspGenerator.sample)
 
     def validate(self) -> None:
         if self.workers < 0:
@@ -143,6 +144,8 @@ class EvaluateParams:
             raise ValueError(f"fit_objects must be >= 0, got {self.fit_objects}")
         if not 0 < self.near_pi < math.pi:
             raise ValueError(f"near_pi must be in (0, pi) rad, got {self.near_pi}")
+        if not 0.0 <= self.noise_scale <= 1.0:
+            raise ValueError(f"noise_scale must be in [0, 1], got {self.noise_scale}")
 
 
 @dataclass
@@ -411,7 +414,9 @@ def simulate_group(
 ) -> dict:
     """Generate grasps for the objects objs into base/generated, refine them into
     base/refined/generated, and simulate both (.../simulated); returns their reports."""
-    sp = SampleParams(p.seed, p.grasps_per_cloud, p.cloud_kinds, p.score_draws, p.threads, p.device)
+    sp = SampleParams(
+        p.seed, p.grasps_per_cloud, p.cloud_kinds, p.score_draws, p.threads, p.device, p.noise_scale
+    )
     run_sampling(
         records=[o.record for o in objs.values()],
         objects_dir=objects_dir,

@@ -35,7 +35,7 @@ from opengraspgen.cloud_filter import DEFAULT
 from opengraspgen.cloud_io import load_points
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_bytes, write_json
-from opengraspgen.predictor import GraspPredictor, Prediction
+from opengraspgen.predictor import NOISE_SCALE, GraspPredictor, Prediction
 from opengraspgen.refine import DEFAULT as REFINE_DEFAULT
 from opengraspgen.se3 import mat_to_quat
 
@@ -118,7 +118,13 @@ def write_outputs(
 
 
 def check_options(
-    samples: int, top_k: int, threshold: float | None, scale: float, seed: int, filter_margin: float
+    samples: int,
+    top_k: int,
+    threshold: float | None,
+    scale: float,
+    seed: int,
+    filter_margin: float,
+    noise_scale: float = NOISE_SCALE,
 ) -> None:
     """Refuse option values that cannot work, one line naming the option (OptionError)."""
     checks = [
@@ -136,6 +142,10 @@ def check_options(
         (
             math.isfinite(filter_margin) and filter_margin >= 0,
             f"--filter-margin must be >= 0 m, got {filter_margin}",
+        ),
+        (
+            0 <= noise_scale <= 1,
+            f"--noise-scale must be in [0, 1] (1 = the DDPM sampler as trained), got {noise_scale}",
         ),
     ]
     for ok, message in checks:
@@ -205,6 +215,13 @@ def main(
             help="m; a cloud point collides only if this deep inside a gripper box (about 2x your depth noise)."
         ),
     ] = DEFAULT.margin,
+    noise_scale: Annotated[
+        float,
+        typer.Option(
+            help="Scale of the noise each diffusion step adds: 1 = the sampler as trained (wider spread), lower = "
+            "'colder' grasps nearer the learnt modes (0.5 held best on the training objects: make bench-sampling-noise)."
+        ),
+    ] = NOISE_SCALE,
     drop_nan: Annotated[
         bool,
         typer.Option(
@@ -222,6 +239,7 @@ def main(
             scale=scale,
             seed=seed,
             filter_margin=filter_margin,
+            noise_scale=noise_scale,
         )
         check_out_dir(out)
         points, mesh = load_points(
@@ -255,6 +273,7 @@ def main(
             cloud_filter=filt,
             refine=(gripper_desc, REFINE_DEFAULT) if refine else None,
             align=(gripper_desc, ALIGN_DEFAULT) if align else None,
+            noise_scale=noise_scale,
         )
         ms = (time.perf_counter() - t0) * 1000
         write_outputs(out, pred, input, gripper_desc.name, gripper_desc.max_opening)

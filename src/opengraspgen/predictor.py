@@ -7,7 +7,8 @@
 The discriminator reuses the generator's frozen encoder (docs/design.md §13), so the cloud is encoded once
 and both networks share the embedding; scoring G grasps is then an MLP over G rows (memory grows
 with G only). Steps: optional outlier removal (docs/design.md §15), resample to the model's point count,
-centre and scale by kappa, sample, map back to the input frame, optionally turn each grasp about
+centre and scale by kappa, sample (the reverse steps' noise scaled by `noise_scale`, default
+`NOISE_SCALE`), map back to the input frame, optionally turn each grasp about
 its approach until its jaws close along the cloud's normals (`align`, opengraspgen.align),
 optionally correct each grasp against the cloud (`refine`, opengraspgen.refine: centred between
 the pads, backed off until the open gripper clears the cloud), score, optionally drop the grasps the observed cloud shows
@@ -38,6 +39,11 @@ from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.model.state import poses_to_state, state_to_poses
 from opengraspgen.refine import RefineParams, refine_grasps
 from opengraspgen.views import cloud_example, from_cloud
+
+# The reverse steps' noise scale of inference unless told otherwise: the evaluate stage's
+# `noise_scale` in params.yaml (a test holds them equal). 0.5 was chosen on the training objects
+# (`make bench-sampling-noise`, docs/learning.md Lever 7); 1 is the DDPM sampler as trained.
+NOISE_SCALE = 0.5
 
 
 @dataclass
@@ -94,11 +100,13 @@ class GraspPredictor:
         cloud_filter: tuple[GripperDescription, CloudFilterParams] | None = None,
         refine: tuple[GripperDescription, RefineParams] | None = None,
         align: tuple[GripperDescription, AlignParams] | None = None,
+        noise_scale: float = NOISE_SCALE,
     ) -> Prediction:
         """Grasps for one cloud, best first. `align` = (the gripper, align params) turns the
         sampled grasps onto the (outlier-free) cloud's normals, then `refine` = (the gripper,
         refine params) corrects them against it, before they are scored; `cloud_filter` =
-        (the gripper, filter params) then drops those the cloud shows colliding or empty."""
+        (the gripper, filter params) then drops those the cloud shows colliding or empty.
+        `noise_scale` in [0, 1] scales each reverse step's noise (`GraspGenerator.sample`)."""
         pts = check_points(np.asarray(points, dtype=np.float64), "input cloud").astype(np.float32)
         if remove_outliers:
             pts, _ = pc.remove_outliers(pts)
@@ -113,7 +121,7 @@ class GraspPredictor:
         g = torch.Generator(device=self.device).manual_seed(seed)
         emb = self.generator.encoder(cloud)
         index = torch.zeros(n_samples, dtype=torch.long, device=self.device)
-        x = self.generator.sample(self.generator.obj_proj(emb), index, g)
+        x = self.generator.sample(self.generator.obj_proj(emb), index, g, noise_scale)
         poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa, self.generator.cfg.rotation))
         if align is not None:
             poses = align_grasps(pts, poses, align[0], align[1]).poses

@@ -55,10 +55,13 @@ class SampleParams:
     score_draws: int  # noise draws per timestep for the generator's denoising score
     threads: int  # torch CPU threads; 0 = all cores
     device: Device  # cpu | cuda | auto (a GPU when there is one)
+    noise_scale: float = 1.0  # reverse steps' noise x this (1 = DDPM; GraspGenerator.sample)
 
     def validate(self) -> None:
         if self.grasps_per_cloud < 1 or not self.cloud_kinds:
             raise ValueError("grasps_per_cloud must be >= 1 and cloud_kinds non-empty")
+        if not 0.0 <= self.noise_scale <= 1.0:
+            raise ValueError(f"noise_scale must be in [0, 1], got {self.noise_scale}")
 
 
 def object_cloud(mesh, kind: CloudKind, clouds: CloudParams, kappa: float, seed: int):
@@ -92,6 +95,7 @@ def sample_object(
     seed: int,
     score_draws: int,
     device: torch.device | str = "cpu",
+    noise_scale: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """(poses (K*n, 4, 4) mesh frame, generator scores (K*n,), layout strings) for one object."""
     poses, scores, layout = [], [], []
@@ -101,7 +105,14 @@ def sample_object(
         except NotVisibleError:
             continue  # a partial render that sees nothing: that kind is left out for this object
         p = generate(
-            model, ex.points, n, kappa, ex.to_cloud, derive_seed(seed, "sample", kind), device
+            model,
+            ex.points,
+            n,
+            kappa,
+            ex.to_cloud,
+            derive_seed(seed, "sample", kind),
+            device,
+            noise_scale,
         )
         x0 = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ p, kappa, model.cfg.rotation)).to(
             device
@@ -172,6 +183,7 @@ def run_sampling(
             derive_seed(p.seed, rec.id),
             p.score_draws,
             device,
+            p.noise_scale,
         )
         if len(layout) < len(p.cloud_kinds):
             report["objects_without_partial_view"].append(rec.id)

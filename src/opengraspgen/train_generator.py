@@ -198,11 +198,13 @@ def generate(
     to_cloud: np.ndarray,
     seed: int,
     device: torch.device | str = "cpu",
+    noise_scale: float = 1.0,
 ) -> np.ndarray:
-    """n grasps (n, 4, 4) in the original frame for one prepared cloud (N, 3) (cloud frame x kappa)."""
+    """n grasps (n, 4, 4) in the original frame for one prepared cloud (N, 3) (cloud frame x kappa),
+    sampled with the reverse steps' noise scaled by noise_scale (`GraspGenerator.sample`)."""
     g = torch.Generator(device=device).manual_seed(seed)
     obj = model.encode(torch.from_numpy(points)[None].to(device))
-    x = model.sample(obj, torch.zeros(n, dtype=torch.long, device=device), g)
+    x = model.sample(obj, torch.zeros(n, dtype=torch.long, device=device), g, noise_scale)
     return from_cloud(to_cloud, state_to_poses(x, kappa, model.cfg.rotation))
 
 

@@ -142,7 +142,7 @@ def paired_difference(a: list, b: list, n: int, seed: int) -> dict:
     }
 
 
-def _pick(m: dict) -> dict:
+def pick_keys(m: dict) -> dict:
     return {
         k: (round(m[k], 4) if isinstance(m.get(k), float) and math.isfinite(m[k]) else None)
         for k in KEYS
@@ -247,13 +247,13 @@ def main(
             keeps = {}
             for v, us in list(units.items()):
                 m, _, _, keeps[v] = set_metrics(us, discs, kappa, device, ep, gripper, False)
-                g["metrics"][v] = _pick(m)
+                g["metrics"][v] = pick_keys(m)
                 for kind in ep.cloud_kinds:  # complete / partial apart: refine differs there
                     ok = np.concatenate([u.success for u in us if u.kind == kind] or [[]])
                     g["metrics"][v][f"{kind}/success_rate"] = round(float(ok.mean()), 4)
                 ycb = [u for u in us if u.source == "ycb"]
                 if group == "test" and ycb:
-                    g["ycb"][v] = _pick(
+                    g["ycb"][v] = pick_keys(
                         set_metrics(ycb, discs, kappa, device, ep, gripper, False)[0]
                     )
             # the filter's decision on the raw grasps, then each kept grasp corrected; the kept
@@ -266,7 +266,7 @@ def main(
                 kept, frac = filter_then_refine(units["raw"], units[v], keeps["raw"])
                 units[f"filter_then_{v}"] = kept
                 m = set_metrics(kept, discs, kappa, device, ep, gripper, False, filtered=False)[0]
-                g["metrics"][f"filter_then_{v}"] = {**_pick(m), "kept_fraction": round(frac, 4)}
+                g["metrics"][f"filter_then_{v}"] = {**pick_keys(m), "kept_fraction": round(frac, 4)}
             for a, b in PAIRS:
                 g["paired_success"][f"{a}-{b}"] = paired_difference(
                     units[a], units[b], bootstrap, derive_seed(ep.seed, "bench.align", a, b)

@@ -175,9 +175,17 @@ class GraspGenerator(nn.Module):
 
     @torch.no_grad()
     def sample(
-        self, obj: torch.Tensor, index: torch.Tensor, generator: torch.Generator | None = None
+        self,
+        obj: torch.Tensor,
+        index: torch.Tensor,
+        generator: torch.Generator | None = None,
+        noise_scale: float = 1.0,
     ) -> torch.Tensor:
-        """The reverse loop: x_T ~ N(0, I) -> x_0 in T steps, for grasps of objects obj[index]."""
+        """The reverse loop: x_T ~ N(0, I) -> x_0 in T steps, for grasps of objects obj[index];
+        each step's fresh noise is scaled by `noise_scale` (1 = the DDPM sampler it was trained
+        for, 0 = the posterior means; `NoiseSchedule.step`)."""
+        if not 0.0 <= noise_scale <= 1.0:
+            raise ValueError(f"noise_scale must be in [0, 1], got {noise_scale}")
         x = torch.randn(
             (index.shape[0], self.cfg.state_dim),
             generator=generator,
@@ -189,8 +197,8 @@ class GraspGenerator(nn.Module):
             e = self.eps(obj, index, x, tt)
             x = torch.cat(
                 [
-                    self.sched_t.step(e[:, :3], t, x[:, :3], generator),
-                    self.sched_r.step(e[:, 3:], t, x[:, 3:], generator),
+                    self.sched_t.step(e[:, :3], t, x[:, :3], generator, noise_scale),
+                    self.sched_r.step(e[:, 3:], t, x[:, 3:], generator, noise_scale),
                 ],
                 1,
             )

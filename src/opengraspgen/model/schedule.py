@@ -126,9 +126,16 @@ class NoiseSchedule:
         return x0.clamp(-1.0, 1.0) if clip else x0
 
     def step(
-        self, eps: torch.Tensor, t: int, x_t: torch.Tensor, generator: torch.Generator | None = None
+        self,
+        eps: torch.Tensor,
+        t: int,
+        x_t: torch.Tensor,
+        generator: torch.Generator | None = None,
+        noise_scale: float = 1.0,
     ) -> torch.Tensor:
-        """One reverse step x_t -> x_{t-1} from an epsilon prediction, with x0 clipped to [-1, 1]."""
+        """One reverse step x_t -> x_{t-1} from an epsilon prediction, with x0 clipped to [-1, 1].
+        The fresh noise is the posterior's standard deviation times `noise_scale` (1 = DDPM;
+        < 1 samples "colder", nearer the learnt modes: docs/learning.md, Lever 7)."""
         tt = torch.full((x_t.shape[0],), t, dtype=torch.long, device=x_t.device)
         x0 = self.predict_x0(x_t, eps, tt)
         ab, ab_prev = (
@@ -144,4 +151,4 @@ class NoiseSchedule:
             return mean
         var = self._at(self.posterior_variance, tt, x_t)
         z = torch.randn(x_t.shape, generator=generator, dtype=x_t.dtype, device=x_t.device)
-        return mean + var.sqrt() * z
+        return mean + noise_scale * var.sqrt() * z
