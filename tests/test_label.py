@@ -343,33 +343,40 @@ def _wait_for_workers(proc, n=2, timeout=60):
     raise AssertionError("the label pool never started")
 
 
+# Start the stage with Ctrl-C as a shell gives it (default disposition, not blocked), then exec
+# it in the same process: a parent that ignores or blocks SIGINT hands that on through exec
+# (POSIX system(), for one, ignores SIGINT in its caller while it runs), and a stage started
+# so never sees the Ctrl-C: it labels every object and exits 0.
+_DEFAULT_SIGINT = (
+    "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+    "signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT]); "
+    "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])"
+)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
 def test_interrupt_stops_promptly_and_leaves_no_processes(workspace, tmp_path, sig):
-    """Ctrl-C (SIGINT to the main process only) stops before the queued objects, says what was kept, exits 130;
+    """Ctrl-C (SIGINT to the main process only) stops at once, says what was kept, exits 130;
     a SIGKILL of the main process takes its pool processes with it."""
     import psutil
 
     cmd, out = _slow_label_cmd(workspace, tmp_path)
     proc = subprocess.Popen(
-        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, "-c", _DEFAULT_SIGINT, *cmd[1:]],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     kids = _wait_for_workers(proc)
     time.sleep(0.5)  # Ctrl-C once the pool is up and its objects are queued
     t0 = time.time()
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=30)
     _gone, alive = psutil.wait_procs(kids, timeout=10)
     assert not alive, f"pool processes left behind: {alive}"
     if sig == signal.SIGINT:
-        # Known bug, not fixed yet: in 3 of ~10 full test runs on 2026-12-22 (fresh clones among
-        # them; never when this test ran alone) the exit waited for the running objects (~20 s,
-        # one object's time) instead of stopping at once. Likely cause: a Ctrl-C that lands
-        # outside executors._local's generator (while its caller handles a result) skips
-        # _stop, and the interpreter's exit then joins the pool's running work. A fix touches
-        # executors.py / label.py, recorded dependencies of label whose shards' resume keys
-        # cover them, so it lands with the next whole locked `dvc repro` (branch ctrl-c-hold
-        # holds a first one). Until then this checks the queued objects: not one more object.
-        assert time.time() - t0 < 45, "Ctrl-C waited for the queued objects"
+        assert time.time() - t0 < 10, "Ctrl-C waited for the queued objects"
         assert proc.returncode == 130, err
         assert "interrupted" in err and "kept" in err and "run the stage again" in err
         assert len(list(out.glob("*.parquet"))) < 4, (
