@@ -142,6 +142,21 @@ def paired_difference(a: list, b: list, n: int, seed: int) -> dict:
     }
 
 
+def variant_metrics(units: list, discs: dict, kappa, device, ep, gripper, ycb: bool):
+    """The evaluation's metrics of one variant's units (`KEYS`, plus success per cloud kind), the
+    same for its YCB units when `ycb` (else None), and the cloud filter's keep masks."""
+    m, _, _, keep = set_metrics(units, discs, kappa, device, ep, gripper, False)
+    out = pick_keys(m)
+    for kind in ep.cloud_kinds:  # complete / partial apart: the corrections differ there
+        ok = np.concatenate([u.success for u in units if u.kind == kind] or [[]])
+        out[f"{kind}/success_rate"] = round(float(ok.mean()), 4)
+    ycb_units = [u for u in units if u.source == "ycb"]
+    ycb_m = None
+    if ycb and ycb_units:
+        ycb_m = pick_keys(set_metrics(ycb_units, discs, kappa, device, ep, gripper, False)[0])
+    return out, ycb_m, keep
+
+
 def pick_keys(m: dict) -> dict:
     return {
         k: (round(m[k], 4) if isinstance(m.get(k), float) and math.isfinite(m[k]) else None)
@@ -246,16 +261,11 @@ def main(
             units = {v: load_units(d, objs, clouds, kappa, ep.seed) for v, d in dirs.items()}
             keeps = {}
             for v, us in list(units.items()):
-                m, _, _, keeps[v] = set_metrics(us, discs, kappa, device, ep, gripper, False)
-                g["metrics"][v] = pick_keys(m)
-                for kind in ep.cloud_kinds:  # complete / partial apart: refine differs there
-                    ok = np.concatenate([u.success for u in us if u.kind == kind] or [[]])
-                    g["metrics"][v][f"{kind}/success_rate"] = round(float(ok.mean()), 4)
-                ycb = [u for u in us if u.source == "ycb"]
-                if group == "test" and ycb:
-                    g["ycb"][v] = pick_keys(
-                        set_metrics(ycb, discs, kappa, device, ep, gripper, False)[0]
-                    )
+                g["metrics"][v], ycb, keeps[v] = variant_metrics(
+                    us, discs, kappa, device, ep, gripper, ycb=group == "test"
+                )
+                if ycb is not None:
+                    g["ycb"][v] = ycb
             # the filter's decision on the raw grasps, then each kept grasp corrected; the kept
             # grasps as generated ("filter_then_raw", the evaluation's filtered/...) are the baseline
             # of the paired differences

@@ -25,14 +25,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import typer
 
-from opengraspgen.bench.align import paired_difference, pick_keys
+from opengraspgen.bench.align import paired_difference, variant_metrics
 from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.distributed import resolve_device
-from opengraspgen.evaluate import EvaluateParams, fit_sample, load_units, set_metrics
+from opengraspgen.evaluate import EvaluateParams, fit_sample, load_units
 from opengraspgen.graspdata import load_objects
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import derive_seed, write_json
@@ -127,15 +126,11 @@ def main(
             units = {v: load_units(d, objs, clouds, kappa, ep.seed) for v, d in dirs.items()}
             g: dict = {"metrics": {}, "ycb": {}, "success_minus_trained": {}}
             for v, us in units.items():
-                m = set_metrics(us, discs, kappa, device, ep, gripper, False)[0]
-                g["metrics"][v] = pick_keys(m)
-                for kind in ep.cloud_kinds:
-                    ok = np.concatenate([u.success for u in us if u.kind == kind] or [[]])
-                    g["metrics"][v][f"{kind}/success_rate"] = round(float(ok.mean()), 4)
-                ycb = [u for u in us if u.source == "ycb"]
-                if group == "test" and ycb:
-                    m = set_metrics(ycb, discs, kappa, device, ep, gripper, False)[0]
-                    g["ycb"][v] = pick_keys(m)
+                g["metrics"][v], ycb, _ = variant_metrics(
+                    us, discs, kappa, device, ep, gripper, ycb=group == "test"
+                )
+                if ycb is not None:
+                    g["ycb"][v] = ycb
                 if v != "1":
                     g["success_minus_trained"][v] = paired_difference(
                         us, units["1"], bootstrap, derive_seed(ep.seed, "bench.noise", v)
