@@ -11,7 +11,7 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install lock lint test test-all smoke-test smoke-test-suction smoke-test-distributed repro dag bench bench-label bench-infer bench-train bench-curve bench-floors bench-filter bench-align bench-sampling-noise bench-torsion infer validate-labels label-sanity clean
+.PHONY: help install lock lint test test-all smoke-test smoke-test-suction smoke-test-distributed repro dag bench bench-label bench-infer bench-train bench-curve bench-floors bench-coverage bench-filter bench-align bench-sampling-noise bench-torsion infer validate-labels label-sanity clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
@@ -78,6 +78,10 @@ bench-curve: install ## the generator's learning curve: 6/12/24/37 training obje
 
 bench-floors: install ## what a perfect generator would score against the labels: closing-axis floor, coverage ceiling (~1 min; needs dvc repro label) -> reports/bench/metric_floors.json
 	$(BIN)/python -m opengraspgen.bench.metric_floors --params params.yaml --out reports/bench/metric_floors.json
+
+bench-coverage: install ## where the generator's coverage goes: 100-800 grasps, at the base and at the TCP, against the oracle (~3 min; needs dvc repro train_generator) -> reports/bench/coverage.json
+	source $(BIN)/activate && dvc repro train_generator && \
+	python -m opengraspgen.bench.coverage --params params.yaml --out reports/bench/coverage.json
 
 bench-filter: install ## the cloud filter's settings swept over the simulated on-generator grasps (train objects; ~10 s) -> reports/bench/cloud_filter.json
 	source $(BIN)/activate && dvc repro resimulate && \

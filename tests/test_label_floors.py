@@ -47,3 +47,40 @@ def test_summarise_without_near_grasps_is_none_not_a_warning():
     assert summarise(np.array([5.0, 12.0, 20.0]))["closing_within10_share"] == pytest.approx(
         1 / 3, abs=1e-3
     )
+
+
+def test_coverage_profile_counts_a_roll_off_the_labels_grid_only_at_the_tcp():
+    """`bench.coverage`: a grasp closing on a positive's contacts but rolled 15° about its closing
+    axis has its base 2.6 cm from the positive's: covered at the TCP, not at the base, while a
+    3° roll (base 5 mm away) is covered at both."""
+    from opengraspgen.bench.coverage import coverage_profile
+
+    positive = rolls(np.zeros(3), 0.0, 1)
+    near, off = rolls(np.zeros(3), 0.0, 120)[[1]], rolls(np.zeros(3), 0.0, 24)[[1]]  # 3°, 15°
+    p = coverage_profile(np.concatenate([off, near]), positive, TCP, [1, 2, 5])
+    assert p[1] == {
+        "coverage": 0.0,
+        "coverage_tcp": 1.0,
+        "near_share": 0.0,
+        "near_tcp_share": 1.0,
+        "near_given_tcp": 0.0,
+    }
+    assert p[2]["coverage"] == 1.0 and p[2]["near_share"] == 0.5 and p[2]["near_given_tcp"] == 0.5
+    assert p[5] == p[2]  # a count above the grasps scores all of them
+    far = positive.copy()
+    far[:, :3, 3] += 0.05
+    assert np.isnan(coverage_profile(far, positive, TCP, [1])[1]["near_given_tcp"])
+
+
+def test_the_coverage_oracle_scores_one_half_of_the_pairs_against_the_other():
+    from opengraspgen.bench.coverage import oracle_grasps
+
+    pairs = [rolls(np.array([0.002 * k, 0.0, 0.0]), 10.0 * k, 3) for k in range(8)]
+    poses = np.concatenate(pairs)
+    a, b = oracle_grasps(poses, TCP, np.random.default_rng(1))
+    assert len(a) + len(b) == len(poses) and len(a) % 3 == 0 and len(b) % 3 == 0
+    from opengraspgen.metrics import tcp_points
+
+    ta, tb = (tcp_points(h, TCP).round(6) for h in (a, b))
+    assert not {tuple(t) for t in ta} & {tuple(t) for t in tb}  # no pair in both halves
+    assert oracle_grasps(pairs[0], TCP, np.random.default_rng(0)) is None  # one pair: no halves

@@ -405,6 +405,28 @@ def test_bench_sampling_noise_samples_as_the_evaluation_does(trained, tmp_path):
         assert np.array_equal(same, want) and not np.allclose(other, want)
 
 
+def test_bench_coverage_reports_the_generator_and_the_oracle(trained, tmp_path):
+    """`make bench-coverage` on the tiny pipeline: coverage of nested draws, generator and oracle,
+    for the test and fit objects, every number a share."""
+    from opengraspgen.bench.coverage import KEYS, app
+
+    ws, out = trained, tmp_path / "coverage.json"
+    args = ["--params", str(ws / "params.yaml"), "--objects", str(ws / "objects")]
+    args += ["--offline", str(ws / "label"), "--generator", str(ws / "gen")]
+    res = CliRunner().invoke(app, [*args, "--grasps", "8", "--counts", "4,8", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    report = json.loads(out.read_text())
+    assert set(report["groups"]) == {"test", "fit"} and report["roll_spacing_deg"] > 0
+    for g in report["groups"].values():
+        assert g["units"] > 0 and set(g["generator"]) == {"4", "8"}
+        for m in (*g["generator"].values(), *g["oracle"].values()):
+            assert set(m) == set(KEYS)
+            assert all(0 <= v <= 1 for v in m.values() if v is not None)  # None: nothing near
+        assert g["generator"]["8"]["coverage"] >= g["generator"]["4"]["coverage"]
+    bad = CliRunner().invoke(app, [*args, "--grasps", "8", "--counts", "16", "--out", str(out)])
+    assert bad.exit_code != 0 and "--counts" in bad.output
+
+
 @pytest.mark.slow
 def test_ddp_two_processes_match_one(ws, tmp_path):
     """torchrun, 2 CPU processes (gloo) vs 1 process: same global batch -> same weights."""
