@@ -33,6 +33,7 @@ import typer
 
 from opengraspgen.align import DEFAULT as ALIGN_DEFAULT
 from opengraspgen.align import AlignParams, align_grasps
+from opengraspgen.bench import DiscOnGeneratorOpt, GeneratorOpt, OfflineOpt, PartsOpt
 from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
 from opengraspgen.config import load_section, to_dict
 from opengraspgen.distributed import resolve_device
@@ -168,18 +169,10 @@ def pick_keys(m: dict) -> dict:
 def main(
     params: ParamsOpt = Path("params.yaml"),
     objects: ObjectsOpt = Path("data/objects"),
-    parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path(
-        "data/decompose"
-    ),
-    offline: Annotated[Path, typer.Option(help="Offline label shards (ground truth).")] = Path(
-        "data/label/shards"
-    ),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
-        "data/train_generator"
-    ),
-    disc_on_generator: Annotated[
-        Path, typer.Option(help="On-generator discriminator checkpoint.")
-    ] = Path("data/train_discriminator/on_generator"),
+    parts: PartsOpt = Path("data/decompose"),
+    offline: OfflineOpt = Path("data/label/shards"),
+    generator: GeneratorOpt = Path("data/train_generator"),
+    disc_on_generator: DiscOnGeneratorOpt = Path("data/train_discriminator/on_generator"),
     evaluation: Annotated[
         Path, typer.Option(help="The evaluate stage's folder (its generated and simulated shards).")
     ] = Path("data/evaluate"),

@@ -41,6 +41,7 @@ import typer
 from tqdm import tqdm
 
 from opengraspgen import metrics
+from opengraspgen.bench import GeneratorOpt, OfflineOpt
 from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.distributed import resolve_device
@@ -59,14 +60,20 @@ app = typer.Typer(add_completion=False, help=__doc__)
 KEYS = ("coverage", "coverage_tcp", "near_share", "near_tcp_share", "near_given_tcp")
 
 
+def at_tcps(poses: np.ndarray, tcp: np.ndarray) -> np.ndarray:
+    """The poses moved to their TCPs (same rotations): coverage on them is coverage at the TCP."""
+    out = poses.copy()
+    out[:, :3, 3] = metrics.tcp_points(poses, tcp)
+    return out
+
+
 def coverage_profile(
     gen: np.ndarray, gt: np.ndarray, tcp: np.ndarray, counts: list[int], radius: float = 0.01
 ) -> dict[int, dict[str, float]]:
     """{n: the module doc's five numbers} for the first n grasps of gen (G, 4, 4) against the
     positives gt (P, 4, 4); a count above G scores all G. NaN shares when nothing is near."""
     base = metrics.coverage_matrix(gen, gt, radius)  # (G, P) bases within radius
-    tg, tp = metrics.tcp_points(gen, tcp), metrics.tcp_points(gt, tcp)
-    at_tcp = np.linalg.norm(tg[:, None] - tp[None], axis=-1) < radius
+    at_tcp = metrics.coverage_matrix(at_tcps(gen, tcp), at_tcps(gt, tcp), radius)  # TCPs within
     out = {}
     for n in counts:
         b, t = base[:n], at_tcp[:n]  # a slice past G is all of them
@@ -110,12 +117,8 @@ def mean_profiles(profiles: list[dict[int, dict[str, float]]]) -> dict[str, dict
 def main(
     params: ParamsOpt = Path("params.yaml"),
     objects: ObjectsOpt = Path("data/objects"),
-    offline: Annotated[Path, typer.Option(help="Offline label shards (ground truth).")] = Path(
-        "data/label/shards"
-    ),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
-        "data/train_generator"
-    ),
+    offline: OfflineOpt = Path("data/label/shards"),
+    generator: GeneratorOpt = Path("data/train_generator"),
     grasps: Annotated[int, typer.Option(help="Grasps drawn per cloud.")] = 800,
     counts: Annotated[
         str, typer.Option(help="Comma-separated numbers of grasps to score (first n of a draw).")
@@ -150,6 +153,7 @@ def main(
             ),
             "groups": {},
         }
+        kinds = tuple(ep.cloud_kinds)
         for name, objs in groups.items():
             gen_units, oracle_units, halves = [], [], []
             for o in tqdm(objs, desc=f"coverage ({name})", unit="obj"):
@@ -157,7 +161,6 @@ def main(
                 if len(gt) == 0:
                     continue
                 seed = derive_seed(ep.seed, o.id)  # the evaluation's seed of this object
-                kinds = tuple(ep.cloud_kinds)
                 poses, _, layout = sample_object(
                     model, o.mesh, clouds, cfg.kappa, grasps, kinds, seed, 1, device, ep.noise_scale
                 )

@@ -27,6 +27,7 @@ from typing import Annotated
 
 import typer
 
+from opengraspgen.bench import DiscOnGeneratorOpt, GeneratorOpt, OfflineOpt, PartsOpt
 from opengraspgen.bench.align import paired_difference, variant_metrics
 from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
 from opengraspgen.config import load_section
@@ -49,18 +50,10 @@ app = typer.Typer(add_completion=False, help=__doc__)
 def main(
     params: ParamsOpt = Path("params.yaml"),
     objects: ObjectsOpt = Path("data/objects"),
-    parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path(
-        "data/decompose"
-    ),
-    offline: Annotated[Path, typer.Option(help="Offline label shards (ground truth).")] = Path(
-        "data/label/shards"
-    ),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
-        "data/train_generator"
-    ),
-    disc_on_generator: Annotated[
-        Path, typer.Option(help="On-generator discriminator checkpoint.")
-    ] = Path("data/train_discriminator/on_generator"),
+    parts: PartsOpt = Path("data/decompose"),
+    offline: OfflineOpt = Path("data/label/shards"),
+    generator: GeneratorOpt = Path("data/train_generator"),
+    disc_on_generator: DiscOnGeneratorOpt = Path("data/train_discriminator/on_generator"),
     work: Annotated[Path, typer.Option(help="Scratch folder this bench owns.")] = Path(
         "data/bench/sampling_noise"
     ),
