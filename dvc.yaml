@@ -11,6 +11,7 @@ stages:
     cmd: python -m stages.objects --params params.yaml --out data/objects
     deps:
       - src/opengraspgen/__init__.py
+      - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/grippers
@@ -33,6 +34,7 @@ stages:
       --out data/decompose --cache-dir .cache/decompose --timings reports/decompose/timings.json
     deps:
       - src/opengraspgen/__init__.py
+      - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/decompose.py
@@ -55,6 +57,7 @@ stages:
       --out data/label/shards --report data/label/report.json --timings reports/label/timings.json
     deps:
       - src/opengraspgen/__init__.py
+      - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/decompose.py
@@ -93,6 +96,7 @@ stages:
       --out reports/kappa/kappa.json
     deps:
       - src/opengraspgen/__init__.py
+      - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/io.py
@@ -119,6 +123,7 @@ stages:
       --metrics reports/train_generator/metrics.json --timings reports/train_generator/timings.json
     deps:
       - src/opengraspgen/__init__.py
+      - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
@@ -163,6 +168,7 @@ stages:
       --report data/sample_on_generator/report.json
     deps:
       - src/opengraspgen/__init__.py
+      - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
@@ -203,6 +209,7 @@ stages:
       --report data/resimulate/report.json --timings reports/resimulate/timings.json
     deps:
       - src/opengraspgen/__init__.py
+      - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/decompose.py
@@ -245,6 +252,7 @@ stages:
       --metrics reports/train_discriminator/on_generator/metrics.json --timings reports/train_discriminator/on_generator/timings.json
     deps:
       - src/opengraspgen/__init__.py
+      - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
@@ -289,6 +297,7 @@ stages:
       --metrics reports/train_discriminator/offline/metrics.json --timings reports/train_discriminator/offline/timings.json
     deps:
       - src/opengraspgen/__init__.py
+      - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
@@ -332,6 +341,7 @@ stages:
       --work data/evaluate --metrics reports/evaluate/metrics.json --curves reports/evaluate/curves
     deps:
       - src/opengraspgen/__init__.py
+      - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/cloud_filter.py
       - src/opengraspgen/config.py

@@ -12,7 +12,14 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ParamsOpt, check_out_dir, exit_if_all_failed, user_errors
+from opengraspgen.cli import (
+    ParamsOpt,
+    check_inputs,
+    check_out_dir,
+    check_out_file,
+    exit_if_all_failed,
+    user_errors,
+)
 from opengraspgen.config import load_section
 from opengraspgen.decompose import DecomposeParams, run_decompose
 from opengraspgen.io import write_json
@@ -40,7 +47,10 @@ def main(
     """Decompose every object mesh into convex parts for MuJoCo."""
     with user_errors():
         check_out_dir(out)
+        check_out_dir(cache_dir, "--cache-dir")
+        check_out_file(timings, "--timings")
         p = load_section(params, "decompose", DecomposeParams)
+        check_inputs(objects=objects)
         report, tim = run_decompose(
             objects_dir=objects, out_dir=out, cache_dir=cache_dir, params=p, progress=progress
         )

@@ -8,11 +8,11 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, check_out_dir, user_errors
+from opengraspgen.cli import ObjectsOpt, ParamsOpt, check_out_dir, check_out_file, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.evaluate import EvaluateParams, run_evaluate
 from opengraspgen.grippers import GripperParams
-from opengraspgen.io import reset_dir, write_json
+from opengraspgen.io import replace_dir, write_json
 from opengraspgen.model.checkpoint import verify_checkpoint
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.sampler import SamplerParams
@@ -54,6 +54,7 @@ def main(
     with user_errors():
         check_out_dir(work, "--work")
         check_out_dir(curves, "--curves")
+        check_out_file(metrics, "--metrics")
         for ckpt, kind in (
             (generator, "generator"),
             (disc_on_generator, "discriminator"),
@@ -79,9 +80,9 @@ def main(
             p=ep,
         )
         write_json(metrics, m)
-        reset_dir(curves, "evaluate", ("*.json",))
-        for name in sorted({pt["ranking"] for pt in points}):
-            write_json(curves / f"{name}.json", [pt for pt in points if pt["ranking"] == name])
+        with replace_dir(curves, "evaluate", ("*.json",)) as staging:
+            for name in sorted({pt["ranking"] for pt in points}):
+                write_json(staging / f"{name}.json", [pt for pt in points if pt["ranking"] == name])
         write_json(work / "report.json", report)
     typer.echo(
         "evaluate: AUC on_generator {a} / offline {b} / no_discriminator {c}; top-10 precision {d}".format(

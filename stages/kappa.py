@@ -7,7 +7,14 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, ShardsOpt, user_errors
+from opengraspgen.cli import (
+    ObjectsOpt,
+    ParamsOpt,
+    ShardsOpt,
+    check_inputs,
+    check_out_file,
+    user_errors,
+)
 from opengraspgen.config import load_section
 from opengraspgen.io import write_json
 from opengraspgen.kappa import KappaParams, compute_kappa
@@ -26,7 +33,9 @@ def main(
 ) -> None:
     """Compute kappa = 1 / mean per-object extent of positive grasp translations."""
     with user_errors():
+        check_out_file(out, "--out")
         kp = load_section(params, "kappa", KappaParams)
+        check_inputs(objects=objects, shards=shards)
         result = compute_kappa(objects, shards, kp)
         write_json(out, result)
     typer.echo(f"kappa = {result['kappa']:.4f} from {result['n_objects']} train objects")

@@ -14,7 +14,15 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, check_out_dir, exit_if_all_failed, user_errors
+from opengraspgen.cli import (
+    ObjectsOpt,
+    ParamsOpt,
+    check_inputs,
+    check_out_dir,
+    check_out_file,
+    exit_if_all_failed,
+    user_errors,
+)
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
@@ -58,6 +66,8 @@ def main(
     """
     with user_errors():
         check_out_dir(out)
+        check_out_file(report, "--report")
+        check_out_file(timings, "--timings")
         gripper = load_section(params, "gripper", GripperParams).load()
         sampler = load_section(params, "sampler", SamplerParams)
         sim = load_section(params, "sim", SimParams)
@@ -74,6 +84,7 @@ def main(
                 raise ValueError(f"--executor must be 'local' or 'ray', got {lp.executor!r}")
             if lp.workers < 0:
                 raise ValueError(f"--workers must be >= 0 (0 = all cores), got {lp.workers}")
+        check_inputs(objects=objects, parts=parts)
         rep, tim = run_label(
             objects_dir=objects,
             parts_dir=parts,

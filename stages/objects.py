@@ -12,9 +12,8 @@ from typing import Annotated
 import typer
 
 from opengraspgen.cli import check_out_dir, exit_if_all_failed, user_errors
-from opengraspgen.config import ParamsError, load_section
-from opengraspgen.grippers import GripperError, GripperParams
-from opengraspgen.io import OutputDirError
+from opengraspgen.config import load_section
+from opengraspgen.grippers import GripperParams
 from opengraspgen.objects.build import ObjectsParams, build_objects, summary
 
 app = typer.Typer(
@@ -49,13 +48,9 @@ def main(
     """
     with user_errors():
         check_out_dir(out)
-    try:
         objects = load_section(params, "objects", ObjectsParams)
         gripper = load_section(params, "gripper", GripperParams).load()
         records = build_objects(objects, gripper, out, progress=progress)
-    except (ParamsError, GripperError, OutputDirError) as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from None
     exit_if_all_failed(
         "objects",
         sum(r.ok for r in records),

@@ -8,7 +8,15 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, check_out_dir, exit_if_all_failed, user_errors
+from opengraspgen.cli import (
+    ObjectsOpt,
+    ParamsOpt,
+    check_inputs,
+    check_out_dir,
+    check_out_file,
+    exit_if_all_failed,
+    user_errors,
+)
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
@@ -45,10 +53,13 @@ def main(
     """Shake-test every generated grasp; colliding ones come out as `initial collision`."""
     with user_errors():
         check_out_dir(out)
+        check_out_file(report, "--report")
+        check_out_file(timings, "--timings")
         rp = load_section(params, "resimulate", ResimulateParams)
         gripper = load_section(params, "gripper", GripperParams).load()
         sim = load_section(params, "sim", SimParams)
         sampler = load_section(params, "sampler", SamplerParams)
+        check_inputs(objects=objects, parts=parts, offline=offline, grasps=grasps)
         rep, tim = run_resimulate(
             in_dir=grasps,
             out_dir=out,

@@ -8,7 +8,14 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, check_out_dir, user_errors
+from opengraspgen.cli import (
+    ObjectsOpt,
+    ParamsOpt,
+    check_inputs,
+    check_out_dir,
+    check_out_file,
+    user_errors,
+)
 from opengraspgen.config import load_section
 from opengraspgen.graspdata import records_of
 from opengraspgen.grippers import GripperParams
@@ -37,10 +44,12 @@ def main(
     """Sample N grasps per training object and cloud kind from the generator."""
     with user_errors():
         check_out_dir(out)
+        check_out_file(report, "--report")
         sp = load_section(params, "sample_on_generator", SampleParams)
         clouds = load_section(params, "clouds", CloudParams)
         gripper = load_section(params, "gripper", GripperParams).load()
         sim = load_section(params, "sim", SimParams)
+        check_inputs(objects=objects, generator=generator)
         rep = run_sampling(
             records=records_of(objects, ("train",)),
             objects_dir=objects,

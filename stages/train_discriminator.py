@@ -11,10 +11,17 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, check_out_dir, user_errors
+from opengraspgen.cli import (
+    ObjectsOpt,
+    ParamsOpt,
+    check_inputs,
+    check_out_dir,
+    check_out_file,
+    user_errors,
+)
 from opengraspgen.config import load_section
-from opengraspgen.io import reset_dir, write_json
-from opengraspgen.model.checkpoint import CHECKPOINT_FILES
+from opengraspgen.io import check_dir, write_json
+from opengraspgen.model.checkpoint import CHECKPOINT_FILES, checkpoint_owner
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.train_discriminator import TrainDiscriminatorParams, train_discriminator
 
@@ -61,9 +68,18 @@ def main(
         timings = timings or reports / "timings.json"
         check_out_dir(out)
         check_out_dir(plots, "--plots")
+        check_out_file(metrics, "--metrics")
+        check_out_file(timings, "--timings")
         tp = load_section(params, "train_discriminator", TrainDiscriminatorParams)
         clouds = load_section(params, "clouds", CloudParams)
-        reset_dir(out, f"train_discriminator_{variant}", CHECKPOINT_FILES)
+        check_inputs(
+            objects=objects,
+            offline=offline,
+            generator=generator,
+            on_generator=on_generator if variant == "on_generator" else None,
+        )
+        # Refused before the training, kept until the new checkpoint is complete (training.finish).
+        check_dir(out, checkpoint_owner("discriminator", variant), CHECKPOINT_FILES)
         result, tim = train_discriminator(
             variant=variant,
             objects_dir=objects,

@@ -16,14 +16,16 @@ from opengraspgen.cli import (
     ObjectsOpt,
     ParamsOpt,
     ShardsOpt,
+    check_inputs,
     check_out_dir,
+    check_out_file,
     read_kappa,
     user_errors,
 )
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
-from opengraspgen.io import reset_dir, write_json
-from opengraspgen.model.checkpoint import CHECKPOINT_FILES
+from opengraspgen.io import check_dir, write_json
+from opengraspgen.model.checkpoint import CHECKPOINT_FILES, checkpoint_owner
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.train_generator import TrainGeneratorParams, train_generator
 
@@ -56,11 +58,15 @@ def main(
     with user_errors():
         check_out_dir(out)
         check_out_dir(plots, "--plots")
+        check_out_file(metrics, "--metrics")
+        check_out_file(timings, "--timings")
         tp = load_section(params, "train_generator", TrainGeneratorParams)
         clouds = load_section(params, "clouds", CloudParams)
         gripper = load_section(params, "gripper", GripperParams).load()
         k = read_kappa(kappa)
-        reset_dir(out, "train_generator", CHECKPOINT_FILES)
+        check_inputs(objects=objects, shards=shards)
+        # Refused before the training, kept until the new checkpoint is complete (training.finish).
+        check_dir(out, checkpoint_owner("generator"), CHECKPOINT_FILES)
         result, tim = train_generator(
             objects_dir=objects,
             shards_dir=shards,

@@ -5,6 +5,7 @@ CheckpointError line naming the file, which the CLIs print as `error: ...` with 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import shutil
@@ -185,24 +186,63 @@ def test_every_broken_checkpoint_is_one_line_naming_the_file(broken, breakit, ne
         _one_line(str(e2.value), str(broken / "gen"))
 
 
-def test_unhashed_checkpoint_with_bad_bytes_is_one_line_without_torch_advice(broken):
-    """A checkpoint written before the hash was recorded still loads, and torch.load failures on
-    it are one line (torch's own text advises weights_only=False)."""
+def test_unhashed_checkpoint_is_refused_in_one_line(broken):
+    """A config.json without weights_sha256 would load weights nobody can check: refused, naming
+    the file (it used to load unchecked)."""
     d = broken / "gen"
     cfg = json.loads((d / CONFIG).read_text())
     del cfg[HASH_KEY]
     (d / CONFIG).write_text(json.dumps(cfg))
-    load_generator(d)
+    for load in (load_generator, lambda f: verify_checkpoint(f, "generator")):
+        with pytest.raises(CheckpointError) as e:
+            load(d)
+        _one_line(str(e.value), str(d / CONFIG), f"no {HASH_KEY}")
+
+
+def _rehash(d):
+    """Record the sha256 of whatever weights.pt now holds (a checkpoint whose hash matches)."""
+    cfg = json.loads((d / CONFIG).read_text())
+    cfg[HASH_KEY] = hashlib.sha256((d / WEIGHTS).read_bytes()).hexdigest()
+    (d / CONFIG).write_text(json.dumps(cfg))
+
+
+def test_unreadable_weights_are_one_line_without_torch_advice(broken, capfd):
+    """torch.load failures are one line (torch's own text advises weights_only=False), and no
+    torch warning is printed before it."""
+    d = broken / "gen"
     _random(d)
+    _rehash(d)
     with pytest.raises(CheckpointError) as e:
         load_generator(d)
     _one_line(
         str(e.value), str(d / WEIGHTS), "not a readable PyTorch state dict", "UnpicklingError"
     )
     (d / WEIGHTS).write_bytes((d / WEIGHTS).read_bytes()[:100])
+    _rehash(d)
     with pytest.raises(CheckpointError) as e:
         load_generator(d)
     _one_line(str(e.value), str(d / WEIGHTS))
+    assert "Warning" not in capfd.readouterr().err
+
+
+def test_non_finite_weights_are_refused_naming_the_file(good, tmp_path):
+    """All-NaN weights (a diverged run) are refused at load, not turned into NaN grasps."""
+    import shutil
+
+    d = tmp_path / "nan"
+    shutil.copytree(good / "gen", d)
+    state = torch.load(d / WEIGHTS, weights_only=True)
+    state = {
+        k: torch.full_like(v, float("nan")) if v.is_floating_point() else v
+        for k, v in state.items()
+    }
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    (d / WEIGHTS).write_bytes(buf.getvalue())
+    _rehash(d)
+    with pytest.raises(CheckpointError) as e:
+        load_generator(d)
+    _one_line(str(e.value), str(d / WEIGHTS), "non-finite weights")
 
 
 def test_wrong_kind_names_the_file(good):

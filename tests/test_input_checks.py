@@ -45,7 +45,7 @@ def test_negative_workers_is_refused_naming_the_key(tmp_path, section, cls):
     p.write_text(yaml.safe_dump(raw))
     with pytest.raises(ParamsError) as e:
         load_section(p, section, cls)
-    assert str(e.value) == f"params.yaml: {section}: workers must be >= 0 (0 = all cores), got -3"
+    assert str(e.value) == f"params.yaml: {section}.workers: must be in [0, 1024], got -3"
     raw[section]["workers"] = 0  # 0 = all cores stays valid
     p.write_text(yaml.safe_dump(raw))
     assert load_section(p, section, cls).workers == 0

@@ -52,7 +52,7 @@ def test_readable_without_the_package(tmp_path):
     df = pd.read_parquet(p)
     assert len(df) == 20 and np.allclose(np.stack(df["pose"].to_numpy()).reshape(-1, 4, 4), poses)
     kv = pq.read_metadata(p).metadata
-    assert kv[b"opengraspgen.schema_version"] == b"2"
+    assert kv[b"opengraspgen.schema_version"] == b"3"
     import duckdb
     import polars as pl
 

@@ -3,7 +3,8 @@
 `from_dict(cls, raw, where)` builds a dataclass from a mapping and rejects unknown keys, missing
 keys and values of the wrong type with a message naming the full key path (e.g.
 `params.yaml: label.sim.dt: expected float, got 'fast'`). Nested dataclasses, tuples, lists,
-`X | None` and `Literal[...]` are supported.
+`X | None` and `Literal[...]` are supported. Every number must be finite and lie inside its range
+in `opengraspgen.bounds.BOUNDS` (`params.yaml: sim.close_time: must be in [0.01, 10], got 1e9`).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import re
 import types
 import typing
@@ -18,6 +20,8 @@ from pathlib import Path
 from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
 import yaml
+
+from opengraspgen.bounds import BOUNDS
 
 T = TypeVar("T")
 
@@ -109,12 +113,27 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParamsError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ParamsError(f"{where}: must be a finite number, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
             raise ParamsError(f"{where}: expected a string, got {value!r}")
         return value
     raise ParamsError(f"{where}: unsupported parameter type {tp!r}")
+
+
+def _check_bounds(cls: type, name: str, value: Any, where: str) -> None:
+    """A numeric field (or each number of a tuple/list field) lies inside its range in
+    `opengraspgen.bounds.BOUNDS` (None, for an optional field, is not checked)."""
+    rng = BOUNDS.get(f"{cls.__name__}.{name}")
+    if rng is None:
+        return
+    lo, hi = rng
+    values = value if isinstance(value, (tuple, list)) else [value]
+    for v in values:
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and not lo <= v <= hi:
+            raise ParamsError(f"{where}: must be in [{lo:g}, {hi:g}], got {v!r}")
 
 
 def from_dict(cls: type[T], raw: Any, where: str) -> T:
@@ -136,6 +155,7 @@ def from_dict(cls: type[T], raw: Any, where: str) -> T:
                 continue
             raise ParamsError(f"{where}.{name}: missing key")
         kwargs[name] = _convert(hints[name], raw[name], f"{where}.{name}")
+        _check_bounds(cls, name, kwargs[name], f"{where}.{name}")
     obj = cls(**kwargs)
     check = getattr(obj, "validate", None)
     if callable(check):

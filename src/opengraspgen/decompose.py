@@ -30,7 +30,14 @@ import trimesh
 
 from opengraspgen.config import stable_hash, to_dict
 from opengraspgen.executors import resolve_workers, run_tasks
-from opengraspgen.io import derive_seed, file_sha256, reset_dir, write_bytes, write_json
+from opengraspgen.io import (
+    derive_seed,
+    file_sha256,
+    is_environment_error,
+    replace_dir,
+    write_bytes,
+    write_json,
+)
 from opengraspgen.objects.manifest import read_manifest
 from opengraspgen.parts import (
     PARTS_DIRNAME,
@@ -41,6 +48,9 @@ from opengraspgen.parts import (
     read_parts,
 )
 from opengraspgen.provenance import DECOMPOSE_LIBRARIES, library_versions, provenance
+
+# What the stage writes in its folder (opengraspgen.io.check_dir).
+DECOMPOSE_FILES = ("report.json", f"{PARTS_DIRNAME}/*.npz")
 
 REPORT_VERSION = 1
 Method = Literal["coacd", "coacd_coarse", "convex_hull"]
@@ -369,7 +379,9 @@ def decompose_task(task: DecomposeTask) -> DecomposeResult:
             write_bytes(cached, data)  # atomic: a killed run never leaves a half-written entry
         entry = {"id": task.id, **meta, "error": ""}
         return DecomposeResult(task.id, data, entry, time.perf_counter() - t0, hit is not None)
-    except Exception as e:  # noqa: BLE001 - reported per object, the run goes on
+    except Exception as e:
+        if is_environment_error(e):  # a full disk is not a bad object: stop the run
+            raise
         entry = {
             "id": task.id,
             "method": None,
@@ -417,21 +429,22 @@ def run_decompose(
     tasks = [
         DecomposeTask(r.id, str(objects_dir / r.file), str(cache_dir), params) for r in records
     ]
-    out = reset_dir(out_dir, "decompose", ("report.json", f"{PARTS_DIRNAME}/*.npz"))
-    parts_dir = out / PARTS_DIRNAME
-    parts_dir.mkdir()
-    t0 = time.perf_counter()
-    results: dict[str, DecomposeResult] = {}
-    # Workers are spawned, non-daemonic processes, so each may start its CoACD child.
-    workers = resolve_workers(params.workers)
-    done = run_tasks(decompose_task, tasks, "local", workers, "decompose", progress=progress)
-    for _, res in done:
-        if res.data is not None:
-            write_bytes(parts_path(parts_dir, res.id), res.data)
-        results[res.id] = res
-    ordered = [results[t.id] for t in tasks]
-    report = _report(ordered, params)
-    write_json(out / "report.json", report)
+    # The old folder stays whole until the new one is complete (a late failure loses nothing).
+    with replace_dir(out_dir, "decompose", DECOMPOSE_FILES) as out:
+        parts_dir = out / PARTS_DIRNAME
+        parts_dir.mkdir()
+        t0 = time.perf_counter()
+        results: dict[str, DecomposeResult] = {}
+        # Workers are spawned, non-daemonic processes, so each may start its CoACD child.
+        workers = resolve_workers(params.workers)
+        done = run_tasks(decompose_task, tasks, "local", workers, "decompose", progress=progress)
+        for _, res in done:
+            if res.data is not None:
+                write_bytes(parts_path(parts_dir, res.id), res.data)
+            results[res.id] = res
+        ordered = [results[t.id] for t in tasks]
+        report = _report(ordered, params)
+        write_json(out / "report.json", report)
     return report, _timings(ordered, time.perf_counter() - t0)
 
 

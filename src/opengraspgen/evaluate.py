@@ -58,7 +58,7 @@ from opengraspgen.cloud_filter import CloudFilterParams, filter_grasps
 from opengraspgen.distributed import Device, resolve_device
 from opengraspgen.graspdata import load_objects
 from opengraspgen.grippers import GripperDescription
-from opengraspgen.io import derive_seed, reset_dir
+from opengraspgen.io import derive_seed, replace_dir
 from opengraspgen.label_floors import floors
 from opengraspgen.model.checkpoint import load_discriminator, read_info
 from opengraspgen.model.state import apply_transform, poses_to_state
@@ -198,20 +198,20 @@ def write_refined(
 ) -> dict:
     """The generated shards of gen_dir with every grasp corrected against the cloud it was sampled
     from (`refine_grasps`), into out_dir (owned); returns the share cleared and the mean moves."""
-    reset_dir(out_dir, "evaluate", SHARD_FILES)
-    moves = {"clear": [], "backoff": [], "shift": []}
-    for path in list_shards(gen_dir):
-        oid = object_id_of(path)
-        table, meta = read_shard(path)
-        poses = poses_of(table).copy()
-        for kind, rows in cloud_layout(meta):
-            ex = unit_cloud(objs[oid], kind, clouds, kappa, p.seed)
-            r = refine_grasps(cloud_points(ex, kappa), poses[rows], gripper, p.refine)
-            poses[rows] = r.poses
-            for k, acc in moves.items():
-                acc.append(getattr(r, k))
-        scores = table.column("score").to_numpy(zero_copy_only=False)
-        write_shard(out_dir / path.name, unsimulated_table(oid, poses, scores), meta)
+    with replace_dir(out_dir, "evaluate", SHARD_FILES) as staging:
+        moves = {"clear": [], "backoff": [], "shift": []}
+        for path in list_shards(gen_dir):
+            oid = object_id_of(path)
+            table, meta = read_shard(path)
+            poses = poses_of(table).copy()
+            for kind, rows in cloud_layout(meta):
+                ex = unit_cloud(objs[oid], kind, clouds, kappa, p.seed)
+                r = refine_grasps(cloud_points(ex, kappa), poses[rows], gripper, p.refine)
+                poses[rows] = r.poses
+                for k, acc in moves.items():
+                    acc.append(getattr(r, k))
+            scores = table.column("score").to_numpy(zero_copy_only=False)
+            write_shard(staging / path.name, unsimulated_table(oid, poses, scores), meta)
     return {
         "clear_fraction": float(np.concatenate(moves["clear"]).mean()),
         "backoff_mean_m": float(np.concatenate(moves["backoff"]).mean()),

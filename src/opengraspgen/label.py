@@ -25,7 +25,7 @@ from opengraspgen.config import stable_hash
 from opengraspgen.decompose import load_parts
 from opengraspgen.executors import Interrupted, run_tasks
 from opengraspgen.grippers import GripperDescription
-from opengraspgen.io import OWNER_FILE, claim_dir, derive_seed, file_sha256
+from opengraspgen.io import OWNER_FILE, claim_dir, derive_seed, file_sha256, is_environment_error
 from opengraspgen.objects.build import load_object_mesh
 from opengraspgen.objects.manifest import SPLITS, ObjectRecord, read_manifest
 from opengraspgen.outcomes import OUTCOME_NAMES, Outcome
@@ -195,7 +195,9 @@ def label_object(task: LabelTask) -> LabelResult:
         )
         write_shard(task.out_path, table, task.meta)
         return LabelResult(rec.id, len(sample.poses), steps, time.perf_counter() - t0)
-    except Exception as e:  # noqa: BLE001 - reported per object, the run goes on
+    except Exception as e:
+        if is_environment_error(e):  # a full disk is not a bad object: stop the run
+            raise
         return LabelResult(rec.id, 0, 0, time.perf_counter() - t0, f"{type(e).__name__}: {e}")
 
 

@@ -26,7 +26,7 @@ from opengraspgen.decompose import load_parts
 from opengraspgen.executors import Interrupted, run_tasks
 from opengraspgen.gripper_geometry import MeshGeometry
 from opengraspgen.grippers import GripperDescription
-from opengraspgen.io import OWNER_FILE, claim_dir, file_sha256
+from opengraspgen.io import OWNER_FILE, claim_dir, file_sha256, is_environment_error
 from opengraspgen.label import simulate_poses
 from opengraspgen.objects.build import load_object_mesh
 from opengraspgen.objects.manifest import ObjectRecord, read_manifest
@@ -128,7 +128,9 @@ def resimulate_object(task: ResimTask) -> ResimResult:
         )
         write_shard(task.out_path, out, task.meta)
         return ResimResult(rec.id, len(poses), steps, time.perf_counter() - t0)
-    except Exception as e:  # noqa: BLE001 - reported per object, the run goes on
+    except Exception as e:
+        if is_environment_error(e):  # a full disk is not a bad object: stop the run
+            raise
         return ResimResult(rec.id, 0, 0, time.perf_counter() - t0, f"{type(e).__name__}: {e}")
 
 

@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from opengraspgen.distributed import Device, resolve_device
 from opengraspgen.grippers import GripperDescription
-from opengraspgen.io import derive_seed, file_sha256, reset_dir
+from opengraspgen.io import derive_seed, file_sha256, replace_dir
 from opengraspgen.model.checkpoint import WEIGHTS, load_generator
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.model.state import poses_to_state
@@ -169,31 +169,34 @@ def run_sampling(
             f"{generator_dir}: generator trained for gripper {cfg.gripper!r}, params say {gripper.name!r}"
         )
     meta_common = (("generator", file_sha256(Path(generator_dir) / WEIGHTS)), ("seed", str(p.seed)))
-    reset_dir(out_dir, "sample_on_generator", SHARD_FILES)
-    report = {"n_objects": 0, "n_grasps": 0, "objects_without_partial_view": []}
-    for rec in tqdm(records, desc="sample generator", disable=not progress, unit="obj"):
-        mesh = load_object_mesh(objects_dir, rec)
-        poses, scores, layout = sample_object(
-            model,
-            mesh,
-            clouds,
-            kappa,
-            p.grasps_per_cloud,
-            p.cloud_kinds,
-            derive_seed(p.seed, rec.id),
-            p.score_draws,
-            device,
-            p.noise_scale,
-        )
-        if len(layout) < len(p.cloud_kinds):
-            report["objects_without_partial_view"].append(rec.id)
-        meta = ShardMeta(
-            gripper.name,
-            sim_params_hash(gripper, sim),
-            extra=(*meta_common, ("clouds", ";".join(layout))),
-            libraries=libraries_json(MODEL_LIBRARIES),
-        )
-        write_shard(out_dir / shard_name(rec.id), unsimulated_table(rec.id, poses, scores), meta)
-        report["n_objects"] += 1
-        report["n_grasps"] += len(poses)
+    # The old shards stay whole until the new set is complete (a late failure loses nothing).
+    with replace_dir(out_dir, "sample_on_generator", SHARD_FILES) as staging:
+        report = {"n_objects": 0, "n_grasps": 0, "objects_without_partial_view": []}
+        for rec in tqdm(records, desc="sample generator", disable=not progress, unit="obj"):
+            mesh = load_object_mesh(objects_dir, rec)
+            poses, scores, layout = sample_object(
+                model,
+                mesh,
+                clouds,
+                kappa,
+                p.grasps_per_cloud,
+                p.cloud_kinds,
+                derive_seed(p.seed, rec.id),
+                p.score_draws,
+                device,
+                p.noise_scale,
+            )
+            if len(layout) < len(p.cloud_kinds):
+                report["objects_without_partial_view"].append(rec.id)
+            meta = ShardMeta(
+                gripper.name,
+                sim_params_hash(gripper, sim),
+                extra=(*meta_common, ("clouds", ";".join(layout))),
+                libraries=libraries_json(MODEL_LIBRARIES),
+            )
+            write_shard(
+                staging / shard_name(rec.id), unsimulated_table(rec.id, poses, scores), meta
+            )
+            report["n_objects"] += 1
+            report["n_grasps"] += len(poses)
     return report

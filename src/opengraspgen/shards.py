@@ -20,7 +20,9 @@ File metadata (Parquet key-value): `opengraspgen.schema_version`, `gripper`, `si
 `code_version`, `libraries` (JSON: the versions of the libraries that shape the rows, see
 `opengraspgen.provenance`), `outcome_names` (JSON), `pose_layout`, `rows_sha256` (a checksum of
 the rows, verified at every read: a shard overwritten mid-file with its footer intact is refused,
-not kept), plus any `extra` keys a stage adds (e.g. the resume key). Files are written atomically and deterministically
+not kept), plus any `extra` keys a stage adds (e.g. the resume key), and `meta_sha256`, a checksum
+of every other metadata key and value, also verified at every read (a flipped byte in the footer
+is refused, not read back as another gripper or another simulator). Files are written atomically and deterministically
 (same rows + metadata => same bytes). Readable without this package by pandas, polars and DuckDB.
 """
 
@@ -41,7 +43,7 @@ from opengraspgen.io import atomic_path
 from opengraspgen.outcomes import OUTCOME_NAMES
 from opengraspgen.provenance import LABEL_LIBRARIES, library_versions
 
-SCHEMA_VERSION = "2"  # 2: libraries + rows_sha256 in the metadata
+SCHEMA_VERSION = "3"  # 2: libraries + rows_sha256 in the metadata; 3: meta_sha256
 SHARD_SUFFIX = ".parquet"
 SHARD_FILES = (
     "*" + SHARD_SUFFIX,
@@ -71,6 +73,7 @@ SCHEMA = pa.schema(
     ]
 )
 _META_PREFIX = "opengraspgen."
+META_HASH_KEY = "meta_sha256"
 NOT_SIMULATED = -1  # outcome of a generated grasp that has not been simulated yet (label False)
 
 
@@ -118,6 +121,7 @@ class ShardMeta:
     rows_sha256: str = ""  # filled in by write_shard; checked by read_shard
 
     def to_kv(self) -> dict[bytes, bytes]:
+        """The Parquet key-value metadata, `meta_sha256` (over all the others) included."""
         kv = {
             "schema_version": SCHEMA_VERSION,
             "gripper": self.gripper,
@@ -130,20 +134,31 @@ class ShardMeta:
         }
         for k, v in sorted(self.extra):
             kv[k] = v
-        return {(_META_PREFIX + k).encode(): v.encode() for k, v in kv.items()}
+        out = {(_META_PREFIX + k).encode(): v.encode() for k, v in kv.items()}
+        out[(_META_PREFIX + META_HASH_KEY).encode()] = meta_digest(out).encode()
+        return out
 
     @classmethod
     def from_kv(cls, kv: dict[bytes, bytes], where: str) -> ShardMeta:
-        d = {
-            k.decode()[len(_META_PREFIX) :]: v.decode()
-            for k, v in kv.items()
-            if k.startswith(_META_PREFIX.encode())
-        }
+        ours = {k: v for k, v in kv.items() if k.startswith(_META_PREFIX.encode())}
+        try:
+            d = {k.decode()[len(_META_PREFIX) :]: v.decode() for k, v in ours.items()}
+        except UnicodeDecodeError:
+            raise ShardError(
+                f"{where}: shard metadata is not valid text (corrupt footer)"
+            ) from None
         if d.get("schema_version") != SCHEMA_VERSION:
             raise ShardError(
                 f"{where}: shard schema version {d.get('schema_version')!r}, expected {SCHEMA_VERSION!r}"
             )
+        stored = ours.pop((_META_PREFIX + META_HASH_KEY).encode(), b"").decode()
+        if stored != meta_digest(ours):
+            raise ShardError(
+                f"{where}: shard metadata does not match its checksum ({META_HASH_KEY}): "
+                "corrupt or edited footer"
+            )
         fixed = {
+            META_HASH_KEY,
             "schema_version",
             "gripper",
             "sim_params_hash",
@@ -173,6 +188,16 @@ class ShardMeta:
 
     def get(self, key: str, default: str | None = None) -> str | None:
         return dict(self.extra).get(key, default)
+
+
+def meta_digest(kv: dict[bytes, bytes]) -> str:
+    """sha256 of metadata key-value pairs (sorted by key), META_HASH_KEY itself left out."""
+    h = hashlib.sha256()
+    skip = (_META_PREFIX + META_HASH_KEY).encode()
+    for k, v in sorted(kv.items()):
+        if k != skip:
+            h.update(len(k).to_bytes(8, "little") + k + len(v).to_bytes(8, "little") + v)
+    return h.hexdigest()
 
 
 def make_table(
@@ -250,16 +275,24 @@ def write_shard(path: str | Path, table: pa.Table, meta: ShardMeta) -> Path:
     return path
 
 
+# What pyarrow raises on a damaged file: ArrowInvalid, ArrowNotImplementedError ("Integers with
+# more than 64 bits not implemented" from a flipped footer byte), OSError, and thrift's errors.
+_UNREADABLE = (pa.ArrowException, OSError, ValueError, EOFError, OverflowError, IndexError)
+
+
+def _unreadable(e: BaseException) -> str:
+    first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+    return f"not a readable Parquet shard (truncated or corrupt?): {first}"
+
+
 def read_shard_meta(path: str | Path) -> ShardMeta:
     path = Path(path)
     try:
         md = pq.read_metadata(path)
     except FileNotFoundError:
         raise ShardError(f"{path}: shard not found") from None
-    except (pa.ArrowInvalid, OSError) as e:
-        raise ShardError(
-            f"{path}: not a readable Parquet shard (truncated or corrupt?): {e}"
-        ) from None
+    except _UNREADABLE as e:  # pyarrow raises several kinds on a damaged footer
+        raise ShardError(f"{path}: {_unreadable(e)}") from None
     return ShardMeta.from_kv(md.metadata or {}, str(path))
 
 
@@ -269,10 +302,8 @@ def read_shard(path: str | Path) -> tuple[pa.Table, ShardMeta]:
     meta = read_shard_meta(path)
     try:
         table = pq.read_table(path)
-    except (pa.ArrowInvalid, OSError) as e:
-        raise ShardError(
-            f"{path}: not a readable Parquet shard (truncated or corrupt?): {e}"
-        ) from None
+    except _UNREADABLE as e:
+        raise ShardError(f"{path}: {_unreadable(e)}") from None
     table = table.replace_schema_metadata(None)
     if not table.schema.equals(SCHEMA):
         raise ShardError(

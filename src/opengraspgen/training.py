@@ -11,7 +11,13 @@ import numpy as np
 import torch
 
 from opengraspgen import distributed as ddp
-from opengraspgen.model.checkpoint import CheckpointInfo, save_checkpoint
+from opengraspgen.io import replace_dir
+from opengraspgen.model.checkpoint import (
+    CHECKPOINT_FILES,
+    CheckpointInfo,
+    checkpoint_owner,
+    save_checkpoint,
+)
 from opengraspgen.plots import write_csv
 from opengraspgen.provenance import MODEL_LIBRARIES, library_versions
 
@@ -108,12 +114,15 @@ def finish(
     d, out_dir, kind: str, model, model_config, info: CheckpointInfo, plots_dir, loss_rows, val_rows
 ) -> bool:
     """End of a training stage: rank 0 writes the checkpoint and the curves; every rank waits and
-    leaves the process group. Returns whether this rank reports (rank 0)."""
+    leaves the process group. Returns whether this rank reports (rank 0). The checkpoint folder is
+    replaced whole (`io.replace_dir`): until the new checkpoint is complete, the old one is kept."""
     if d.main:
         info = dataclasses.replace(
             info, libraries=library_versions(MODEL_LIBRARIES)
         )  # what trained these weights
-        save_checkpoint(out_dir, kind, model, model_config, info)
+        owner = checkpoint_owner(kind, info.variant)
+        with replace_dir(out_dir, owner, CHECKPOINT_FILES) as staging:
+            save_checkpoint(staging, kind, model, model_config, info)
         write_csv(plots_dir / "loss.csv", loss_rows)
         write_csv(plots_dir / "val.csv", val_rows)
     ddp.barrier(d)

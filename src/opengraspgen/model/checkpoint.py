@@ -14,6 +14,7 @@ import io
 import json
 import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -30,6 +31,12 @@ CHECKPOINT_FILES = (WEIGHTS, CONFIG)  # what a checkpoint folder holds (opengras
 FORMAT_VERSION = 1
 HASH_KEY = "weights_sha256"
 _RESTORE = "retrain or restore it"
+
+
+def checkpoint_owner(kind: str, variant: str | None = None) -> str:
+    """The stage that owns a checkpoint folder of `kind` (its OWNER_FILE mark): train_generator,
+    train_discriminator_offline or train_discriminator_on_generator."""
+    return "train_generator" if kind == "generator" else f"train_discriminator_{variant}"
 
 
 class CheckpointError(ValueError):
@@ -151,7 +158,12 @@ def read_config(folder: str | Path, kind: str) -> dict:
     if not isinstance(cfg.get("model"), dict):
         raise CheckpointError(f"{path}: no `model` mapping (the network's config); {_RESTORE}")
     sha = cfg.get(HASH_KEY)
-    if sha is not None and not (isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha)):
+    if sha is None:
+        raise CheckpointError(
+            f"{path}: no {HASH_KEY} (the weights cannot be checked; written by hand or by a version "
+            f"before the hash was recorded); {_RESTORE}"
+        )
+    if not (isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha)):
         raise CheckpointError(
             f"{path}: {HASH_KEY} must be 64 lowercase hex digits, got {sha!r}; {_RESTORE}"
         )
@@ -164,8 +176,8 @@ def read_info(folder: str | Path, kind: str) -> CheckpointInfo:
 
 
 def _weight_bytes(folder: Path, cfg: dict) -> bytes:
-    """weights.pt's bytes, checked against `cfg[weights_sha256]` (checkpoints written before the
-    hash was recorded are not checked)."""
+    """weights.pt's bytes, checked against `cfg[weights_sha256]` (read_config refuses a config
+    without it)."""
     path = folder / WEIGHTS
     try:
         data = path.read_bytes()
@@ -177,8 +189,7 @@ def _weight_bytes(folder: Path, cfg: dict) -> bytes:
         raise CheckpointError(
             f"{path}: the file is empty (an interrupted write or copy?); {_RESTORE}"
         )
-    sha = cfg.get(HASH_KEY)
-    if sha is not None and hashlib.sha256(data).hexdigest() != sha:
+    if hashlib.sha256(data).hexdigest() != cfg[HASH_KEY]:
         raise CheckpointError(
             f"{folder}: {WEIGHTS} does not match the sha256 in {CONFIG} (corrupt or edited); {_RESTORE}"
         )
@@ -204,7 +215,9 @@ def read_weights(
     data = _weight_bytes(folder, cfg)
     path = folder / WEIGHTS
     try:
-        state = torch.load(io.BytesIO(data), map_location=device, weights_only=True)
+        with warnings.catch_warnings():  # torch's own advice would print before our one line
+            warnings.simplefilter("ignore")
+            state = torch.load(io.BytesIO(data), map_location=device, weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unpickling failure is a bad file (torch's text advises weights_only=False)
         raise CheckpointError(
             f"{path}: not a readable PyTorch state dict ({type(e).__name__}); {_RESTORE}"
@@ -215,6 +228,14 @@ def read_weights(
         raise CheckpointError(
             f"{path}: expected a state dict (parameter name -> tensor), got {type(state).__name__}; "
             f"{_RESTORE}"
+        )
+    bad = [
+        k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())
+    ]
+    if bad:
+        more = f" and {len(bad) - 1} more" if len(bad) > 1 else ""
+        raise CheckpointError(
+            f"{path}: non-finite weights (NaN or inf) in {bad[0]}{more} (a diverged training?); {_RESTORE}"
         )
     return state
 

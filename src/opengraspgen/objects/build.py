@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from opengraspgen.config import ParamsError
 from opengraspgen.grippers import GripperDescription
-from opengraspgen.io import atomic_path, derive_seed, reset_dir
+from opengraspgen.io import atomic_path, derive_seed, is_environment_error, replace_dir
 from opengraspgen.objects import folder as folder_source
 from opengraspgen.objects import procedural, ycb
 from opengraspgen.objects.manifest import ObjectRecord, write_manifest
@@ -206,7 +206,9 @@ def process_job(job: _Job, ctx: _Context) -> _Result:
         origin = tuple(float(a + b) for a, b in zip(origin, shift))
     except MeshRejected as e:
         return _Result(_record(job, "rejected", e.reason), None, None)
-    except Exception as e:  # noqa: BLE001 - one bad mesh never stops the run; reason says what
+    except Exception as e:
+        if is_environment_error(e):  # a full disk is not a bad object: stop the run
+            raise
         first = (str(e).strip().splitlines() or [""])[0]
         reason = f"unexpected error: {type(e).__name__}: {first}"
         return _Result(_record(job, "rejected", reason), None, None)
@@ -299,7 +301,7 @@ def _write_mesh(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
 def build_objects(
     params: ObjectsParams, gripper: GripperDescription, out_dir: Path, *, progress: bool = False
 ) -> list[ObjectRecord]:
-    """Build every object of every enabled source into `out_dir` (rewritten whole); the records,
+    """Build every object of every enabled source into `out_dir` (replaced whole, or left as it was on failure); the records,
     sorted by id, ok and rejected, are also written to `out_dir/manifest.json`."""
     jobs = plan_jobs(params)
     ids = [j.id for j in jobs]
@@ -309,20 +311,21 @@ def build_objects(
     ctx = _Context(
         params.density, params.max_faces, params.min_size, params.max_size, gripper.object_width
     )
-    out_dir = reset_dir(out_dir, "objects", OBJECTS_FILES)
-    with tqdm(total=len(jobs), desc="objects", unit="obj", disable=not progress) as bar:
-        results = _run_all(jobs, ctx, params, bar.update)
-        bar.total = bar.n  # a YCB limit can end the run early
-    ok_ids = [r.record.id for r in results if r.record.ok]
-    splits = assign_splits(ok_ids, params.seed, params.test_fraction)
-    records = []
-    for r in sorted(results, key=lambda r: r.record.id):
-        if r.record.ok:
-            _write_mesh(out_dir / r.record.file, r.vertices, r.faces)
-            records.append(dataclasses.replace(r.record, split=splits[r.record.id]))
-        else:
-            records.append(r.record)
-    write_manifest(out_dir, records)
+    # The old folder stays whole until the new one is complete (a late failure loses nothing).
+    with replace_dir(out_dir, "objects", OBJECTS_FILES) as staging:
+        with tqdm(total=len(jobs), desc="objects", unit="obj", disable=not progress) as bar:
+            results = _run_all(jobs, ctx, params, bar.update)
+            bar.total = bar.n  # a YCB limit can end the run early
+        ok_ids = [r.record.id for r in results if r.record.ok]
+        splits = assign_splits(ok_ids, params.seed, params.test_fraction)
+        records = []
+        for r in sorted(results, key=lambda r: r.record.id):
+            if r.record.ok:
+                _write_mesh(staging / r.record.file, r.vertices, r.faces)
+                records.append(dataclasses.replace(r.record, split=splits[r.record.id]))
+            else:
+                records.append(r.record)
+        write_manifest(staging, records)
     return records
 
 
