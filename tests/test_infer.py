@@ -224,6 +224,7 @@ def test_refine_moves_the_sampled_grasps_before_they_are_scored(ckpt):
     # an untrained generator spreads its grasps over ~0.5 m: a dense cloud there puts points
     # between the pads of many of them, so centring moves them
     pts = np.random.default_rng(4).uniform(-0.3, 0.3, (20000, 3)).astype(np.float32)
+    pred.max_points = len(pts)  # the whole dense cloud, not down-sampled (that is tested apart)
     raw = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3)
     ref = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3, refine=(panda, REFINE))
     # the same samples, each refined against the cloud (refinement is per grasp), re-ordered by
@@ -240,6 +241,7 @@ def test_align_turns_the_sampled_grasps_before_they_are_scored(ckpt):
     pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
     panda = load_description("franka_panda")
     pts = np.random.default_rng(4).uniform(-0.3, 0.3, (20000, 3)).astype(np.float32)
+    pred.max_points = len(pts)  # the whole dense cloud, not down-sampled (that is tested apart)
     raw = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3)
     al = pred.predict(pts, n_samples=64, remove_outliers=False, seed=3, align=(panda, ALIGN))
     r = align_grasps(pts, raw.poses, panda, ALIGN)

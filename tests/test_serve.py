@@ -197,6 +197,30 @@ def test_serves_what_the_predictor_predicts(ckpt, client):  # noqa: F811
     assert got["points_used"] == 600
 
 
+def test_a_big_list_cloud_is_decoded_off_the_broker_and_answered_the_same(server, client):
+    """A list-of-lists cloud of 20 000 points (a 560 kB message: the decoder thread's path, over
+    serve.INLINE_BYTES) gets the reply its ndarray form (240 kB: decoded in the broker) gets;
+    both are down-sampled to the predictor's max_points (16 x 256) first, seeded by `seed`."""
+    from opengraspgen.serve import INLINE_BYTES
+
+    pts = np.resize(box_cloud(5000, seed=6), (20000, 3))
+    kw = {"num_grasps": 16, "max_tries": 1, "seed": 4}
+    as_list = msgpack.packb(graspgen_infer(pts, **kw) | {"point_cloud": pts.tolist()})
+    assert (
+        len(as_list)
+        > INLINE_BYTES
+        > len(msgpack.packb(graspgen_infer(pts, **kw), default=nd_encode))
+    )
+    a, b = client.send_raw(as_list), client.call(graspgen_infer(pts, **kw))
+    assert "error" not in a, a
+    assert np.array_equal(a["grasps"], b["grasps"]) and a["points_used"] == b["points_used"]
+    assert b["points_used"] <= 4096
+    deadline = time.monotonic() + 10
+    while "20000 points down-sampled" not in server.log.read_text() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert "serve: 20000 points down-sampled at random (seed 4) to 4096" in server.log.read_text()
+
+
 def bad_messages():
     cloud = box_cloud(300)
     ok = graspgen_infer(cloud)
@@ -505,6 +529,41 @@ def test_client_writes_what_make_infer_writes(ckpt, server, tmp_path):  # noqa: 
     assert np.allclose(zi["poses"], zc["poses"], atol=1e-6) and np.allclose(
         zi["scores"], zc["scores"], atol=1e-6
     )
+
+
+def test_client_on_a_full_disk_keeps_the_old_set(server, tmp_path, monkeypatch):
+    """As `make infer`: the client's files are written whole or not at all."""
+    import errno
+
+    from opengraspgen import client as client_mod
+
+    np.save(tmp_path / "obj.npy", box_cloud(500, seed=4))
+    args = [
+        str(tmp_path / "obj.npy"),
+        "--out",
+        str(tmp_path / "c"),
+        "--host",
+        server.host,
+        "--port",
+        server.port,
+        "--samples",
+        "8",
+        "--no-cloud-filter",
+    ]
+    assert CliRunner().invoke(client_mod.app, args).exit_code == 0
+    old = {p.name: p.read_bytes() for p in (tmp_path / "c").iterdir()}
+    real = client_mod.write_json
+
+    def full(path, obj):  # grasps.json is written, then the disk is full
+        real(path, obj)
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(client_mod, "write_json", full)
+    res = CliRunner().invoke(client_mod.app, [*args, "--seed", "3"])
+    assert res.exit_code == 1 and res.output.count("\n") == 1, res.output
+    assert res.output.startswith(f"error: {tmp_path / 'c'}: No space left on device")
+    assert {p.name: p.read_bytes() for p in (tmp_path / "c").iterdir()} == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c", "obj.npy"]
 
 
 # -- the CLI and its stop ------------------------------------------------------------------------

@@ -67,8 +67,9 @@ def test_scalar_layout_and_a_fortran_array_goes_in_c_order():
         np.eye(4, dtype=np.float64)[None],
     ],
 )
-def test_round_trip(a):
-    back = unpackb(packb({"a": a, "n": [a]}))
+@pytest.mark.parametrize("interruptible", [False, True], ids=["C", "pure-Python"])
+def test_round_trip(a, interruptible):
+    back = unpackb(packb({"a": a, "n": [a]}), interruptible=interruptible)
     for b in (back["a"], back["n"][0]):
         assert b.dtype == a.dtype and b.shape == a.shape and np.array_equal(b, a)
         assert not b.flags.writeable  # a view of the received bytes, as msgpack-numpy's
@@ -114,10 +115,11 @@ GOOD = {b"nd": True, b"type": "<f4", b"kind": b"", b"shape": [2, 3], b"data": by
         ({b"nd": 1}, "true or false"),
     ],
 )
-def test_malformed_array_maps_are_refused(change, match):
+@pytest.mark.parametrize("interruptible", [False, True], ids=["C", "pure-Python"])
+def test_malformed_array_maps_are_refused(change, match, interruptible):
     bad = {**GOOD, **change}
     with pytest.raises(WireError, match=match):
-        unpackb(msgpack.packb({"point_cloud": bad}, use_bin_type=True))
+        unpackb(msgpack.packb({"point_cloud": bad}, use_bin_type=True), interruptible)
 
 
 @pytest.mark.parametrize(
@@ -132,9 +134,37 @@ def test_malformed_array_maps_are_refused(change, match):
         msgpack.packb({"a": 1}) + b"\x00",
     ],
 )
-def test_garbage_is_a_wire_error(raw):
+@pytest.mark.parametrize("interruptible", [False, True], ids=["C", "pure-Python"])
+def test_garbage_is_a_wire_error(raw, interruptible):
     with pytest.raises(WireError, match="not a msgpack message"):
-        unpackb(raw)
+        unpackb(raw, interruptible)
+
+
+def test_the_interruptible_decoder_lets_other_threads_run():
+    """The server decodes big messages off its broker thread; the C unpacker would still hold the
+    GIL for the whole message (a 10^5-point list: tens of ms), the pure-Python one for ~5 ms."""
+    import threading
+    import time
+
+    pts = np.random.default_rng(0).uniform(-0.05, 0.05, (100_000, 3))
+    raw = msgpack.packb({"action": "infer", "point_cloud": pts.tolist()})
+    assert unpackb(raw, interruptible=True) == unpackb(raw)
+    gaps, done = [], threading.Event()
+
+    def decode():
+        unpackb(raw, interruptible=True)
+        done.set()
+
+    t = threading.Thread(target=decode)
+    last = time.perf_counter()
+    t.start()
+    while not done.is_set():
+        time.sleep(0.0005)
+        now = time.perf_counter()
+        gaps.append(now - last)
+        last = now
+    t.join()
+    assert len(gaps) > 20 and sorted(gaps)[-3] < 0.05, sorted(gaps)[-5:]
 
 
 def test_refuses_to_send_objects():

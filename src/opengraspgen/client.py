@@ -14,7 +14,9 @@ reads INPUT with `make infer`'s rules (opengraspgen.cloud_io: .ply .pcd .npy .xy
 become 4096 surface samples, `--scale`, `--drop-nan`), asks the server, and writes what
 `make infer` writes first: DIR/grasps.json ({"input", "frame", "gripper", "poses", "scores",
 "points_used"}) and DIR/grasps.npz, plus grasps.png / .html with `--pictures` (matplotlib and
-plotly, drawn with the built-in gripper the server names). Imports: numpy, pyzmq, msgpack, trimesh,
+plotly, drawn with the built-in gripper the server names). As `make infer`, DIR is replaced
+whole or not at all (a full disk keeps the previous set) and must be new, empty or a grasps
+folder (`.opengraspgen-owner`: infer). Imports: numpy, pyzmq, msgpack, trimesh,
 scipy, typer; a test runs it with torch and mujoco made unimportable.
 """
 
@@ -31,7 +33,7 @@ import typer
 import zmq
 
 from opengraspgen.cli import OptionError, check_out_dir, user_errors
-from opengraspgen.cloud_io import load_points
+from opengraspgen.cloud_io import check_output_dir, load_points, output_set
 from opengraspgen.io import atomic_path, write_json
 from opengraspgen.wire import packb, unpackb
 
@@ -250,6 +252,7 @@ def main(
             if not ok:
                 raise OptionError(message)
         check_out_dir(out)
+        check_output_dir(out)  # refused before asking the server, nothing touched
         points, mesh = load_points(
             input,
             scale=scale,
@@ -270,16 +273,17 @@ def main(
                 cloud_filter=cloud_filter,
                 seed=seed,
             )
-        write_outputs(out, reply, input, str(meta.get("gripper_name", "")))
-        if pictures:
-            draw(
-                out,
-                reply,
-                points,
-                mesh,
-                meta,
-                f"{input.name}: top {len(reply.confidences)} of {samples}",
-            )
+        with output_set(out) as staging:  # the whole set, or the old one untouched
+            write_outputs(staging, reply, input, str(meta.get("gripper_name", "")))
+            if pictures:
+                draw(
+                    staging,
+                    reply,
+                    points,
+                    mesh,
+                    meta,
+                    f"{input.name}: top {len(reply.confidences)} of {samples}",
+                )
     top = ", ".join(f"{s:.3f}" for s in reply.confidences[:10])
     ms = float(reply.raw.get("timing", {}).get("infer_ms", float("nan")))
     typer.echo(

@@ -10,13 +10,15 @@ millimetres; one of a few metres may also be a whole scene, to segment).
 
 from __future__ import annotations
 
+import contextlib
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from opengraspgen.io import check_dir, replace_dir
 from opengraspgen.pointcloud import complete_cloud
 
 CLOUD_SUFFIXES = (".npy", ".xyz", ".txt", ".pcd", ".ply")
@@ -34,6 +36,40 @@ SCENE_MAX_M = 20.0
 
 class InputError(ValueError):
     """The input file cannot be used; the message names the file and says what to do."""
+
+
+# The output folder of one object's grasps, as `make infer` and the server's client write it:
+# its owner mark and every file that may be in it (opengraspgen.io.replace_dir).
+OUTPUT_STAGE = "infer"
+OUTPUT_FILES = (
+    "grasps.json",
+    "grasps.npz",
+    "grasps_graspgen.json",
+    "grasps_isaac.yaml",
+    "grasps.png",
+    "grasps.html",
+)
+
+
+def check_output_dir(out: Path) -> Path:
+    """Refuse `out` before any work unless it is new, empty or a grasps folder (nothing touched)."""
+    return check_dir(out, OUTPUT_STAGE, OUTPUT_FILES)
+
+
+@contextlib.contextmanager
+def output_set(out: Path) -> Iterator[Path]:
+    """A staging folder for one object's grasp files, which replaces `out` whole when the block
+    succeeds; when it fails `out` is exactly as it was (opengraspgen.io.replace_dir). An OSError
+    (a full disk) names `out`, not the staging folder, and says that nothing changed."""
+    try:
+        with replace_dir(out, OUTPUT_STAGE, OUTPUT_FILES) as staging:
+            yield staging
+    except OSError as e:
+        if e.errno is None:
+            raise
+        raise OSError(
+            e.errno, f"{e.strerror}; nothing written, {out} is as it was", str(out)
+        ) from None
 
 
 def _read_pcd(path: Path) -> np.ndarray:
@@ -93,6 +129,46 @@ def _read_pcd(path: Path) -> np.ndarray:
     raise InputError(f"{path}: PCD DATA {mode!r} is not supported (save it as ascii or binary)")
 
 
+def _load_npy(path: Path) -> np.ndarray:
+    """np.load without pickles: an object array (pickled Python objects) is refused, never run."""
+    try:
+        return np.load(path, allow_pickle=False)
+    except ValueError as e:
+        if "allow_pickle" not in str(e):
+            raise
+        raise InputError(
+            f"{path}: holds Python objects (a pickled object array), which are never loaded; "
+            "save an (N, 3) array of numbers"
+        ) from None
+
+
+def _npy_points(arr: np.ndarray, path: Path) -> np.ndarray:
+    """A .npy's coordinates: a plain (N, >= 3) numeric array, or a structured one (a PCL / Open3D
+    export: fields x, y, z, maybe rgb, ...) whose x, y, z fields are stacked. Refused, naming the
+    file: strings or objects (not coordinates), complex numbers (dropping the imaginary part
+    would silently make up a cloud), structured arrays without x, y, z."""
+    if arr.dtype.names is not None:
+        missing = [a for a in "xyz" if a not in arr.dtype.names]
+        if missing:
+            raise InputError(
+                f"{path}: structured array without field(s) {missing} (fields: {list(arr.dtype.names)})"
+            )
+        fields = [arr[a] for a in "xyz"]
+        bad = [f"{a}: {f.dtype}" for a, f in zip("xyz", fields) if f.dtype.kind not in "iuf"]
+        if bad or any(f.shape != arr.shape for f in fields):
+            raise InputError(
+                f"{path}: fields x, y, z must be plain numbers, got {bad or 'sub-arrays'}"
+            )
+        arr = np.stack([f.reshape(-1).astype(np.float64) for f in fields], 1)
+    if arr.dtype.kind == "c":
+        raise InputError(
+            f"{path}: complex numbers ({arr.dtype}); expected real x, y, z coordinates"
+        )
+    if arr.dtype.kind not in "iuf":
+        raise InputError(f"{path}: expected an (N, 3) array of numbers, got dtype {arr.dtype}")
+    return arr
+
+
 def _stderr(message: str) -> None:
     print(message, file=sys.stderr)
 
@@ -108,6 +184,8 @@ def load_points(
     """(points (N, 3) in metres, the mesh if the input was one). `drop_nan`: drop the points with
     a NaN / infinite coordinate (invalid depth pixels) and `warn` how many, instead of refusing."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory, expected a point cloud or mesh file")
     if not path.is_file():
         raise InputError(f"{path}: file not found")
     if path.stat().st_size == 0:
@@ -116,7 +194,7 @@ def load_points(
     mesh = None
     try:
         if suffix == ".npy":
-            pts = np.load(path, allow_pickle=False)
+            pts = _npy_points(_load_npy(path), path)
         elif suffix in (".xyz", ".txt"):
             pts = np.loadtxt(path, ndmin=2, comments="#")
         elif suffix == ".pcd":
@@ -146,12 +224,16 @@ def load_points(
         return complete_cloud(mesh, mesh_points, np.random.default_rng(seed)).astype(
             np.float64
         ), mesh
-    pts = np.asarray(pts, dtype=np.float64)
+    pts = np.asarray(pts)
+    if pts.dtype.kind not in "iuf":  # a parser's strings / objects, or bool
+        raise InputError(f"{path}: expected numbers, got an array of {pts.dtype}")
     if pts.ndim != 2 or pts.shape[1] < 3:
         raise InputError(
             f"{path}: expected an (N, 3) array of x, y, z (extra columns are ignored), got shape {pts.shape}"
         )
-    pts = pts[:, :3] * scale
+    pts = np.asarray(pts[:, :3], dtype=np.float64)
+    if scale != 1.0:
+        pts = pts * scale
     if drop_nan:
         keep = np.all(np.isfinite(pts), axis=1)
         if not keep.all():

@@ -21,14 +21,21 @@ drops grasps before the top-k. Extra request keys: `cloud_filter` (bool), `filte
 `seed`, `timeout_s` (<= the server's). Extra reply keys: `widths` (K,) (the opening each grasp is
 approached with: the gripper's `max_opening`; the models predict no width), `points_used`,
 `filtered_out`, `tries`, `seed`, `timing.queue_ms`. Metadata adds the gripper description, the
-checkpoints, the limits and the defaults. Unknown request keys are ignored, as GraspGen does.
+checkpoints (folders relative to the working folder, or their names, and their weights' sha256:
+never an absolute path of the server's machine), the limits and the defaults. Unknown request
+keys are ignored, as GraspGen does.
+
+A cloud over the predictor's `max_points` is down-sampled once, before the tries (seeded by the
+request's seed); `infer` stops within one reverse-diffusion step once its deadline passes.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -38,6 +45,9 @@ import numpy as np
 from opengraspgen import __version__
 from opengraspgen.cloud_filter import DEFAULT as FILTER_DEFAULT
 from opengraspgen.grippers import GripperDescription
+from opengraspgen.io import file_sha256
+
+log = logging.getLogger("opengraspgen.serve")
 
 ACTIONS = ("health", "metadata", "infer")
 # GraspGenSampler.run_inference's defaults (also its client's and server's).
@@ -50,15 +60,25 @@ GRASPGEN_DEFAULTS = {
     "remove_outliers": True,
 }
 DEFAULT_TOPK = 100  # GraspGen's top-k when neither a threshold nor a top-k is given
+# Rows of a list-of-lists point_cloud converted per np.asarray call: each call holds the GIL,
+# so the server's broker (health, metadata) is never kept waiting long by a big list.
+LIST_CHUNK = 16384
 
 
 class RequestError(ValueError):
     """A request the server refuses; the message (one line) goes back as {"error": ...}."""
 
 
+class Stopped(Exception):
+    """`GraspService.infer` stopped before its result: the request's deadline passed or the
+    server cancelled it (the worker is free again; the broker has answered the timeout)."""
+
+
 @dataclass(frozen=True)
 class Limits:
-    """What one request may ask for (the server's --max-points, --max-grasps, --timeout)."""
+    """What one request may ask for (the server's --max-points, --max-grasps, --timeout).
+    `max_points` bounds the message: a 10^6-point float32 cloud is 11 MiB (under --max-bytes),
+    and the predictor down-samples it first, so it is answered in seconds, not past the timeout."""
 
     max_points: int = 1_000_000
     max_num_grasps: int = 4000
@@ -108,12 +128,7 @@ def point_cloud(value: Any, max_points: int) -> np.ndarray:
                 f"point_cloud has {len(value)} points, more than this server's limit of {max_points}: "
                 "downsample it first"
             )
-        try:
-            value = np.asarray(value, dtype=np.float64)
-        except (ValueError, TypeError):
-            raise RequestError(
-                "point_cloud must be an (N, 3) array of numbers or a list of [x, y, z]"
-            ) from None
+        value = _list_cloud(value)
     if not isinstance(value, np.ndarray):
         raise RequestError(
             f"point_cloud must be an (N, 3) float32 array, got {type(value).__name__}"
@@ -140,6 +155,22 @@ def point_cloud(value: Any, max_points: int) -> np.ndarray:
             "or beyond float32: drop them before sending"
         )
     return pts
+
+
+def _list_cloud(rows: list | tuple) -> np.ndarray:
+    """A list of [x, y, z] as a float64 array, converted LIST_CHUNK rows at a time (see there)."""
+    try:
+        parts = [
+            np.asarray(rows[i : i + LIST_CHUNK], dtype=np.float64)
+            for i in range(0, len(rows), LIST_CHUNK)
+        ]
+        if len(parts) <= 1:  # its shape, right or wrong, is checked by the caller
+            return parts[0] if parts else np.zeros((0, 3))
+        return np.concatenate(parts)
+    except (ValueError, TypeError):
+        raise RequestError(
+            "point_cloud must be an (N, 3) array of numbers or a list of [x, y, z]"
+        ) from None
 
 
 def _number(req: dict, key: str, default: Any) -> float:
@@ -220,12 +251,47 @@ def _plain(obj: Any) -> Any:
     return str(obj)
 
 
+def shown_path(path: str | Path) -> str:
+    """A file or folder as a client may see it: relative to the server's working folder (the
+    repository) when inside it, else its name alone. Never the machine's absolute path: it tells
+    a client the user name and layout of the server and helps nobody reproduce a result (the
+    weights' hash does)."""
+    p = Path(path).resolve()
+    try:
+        return p.relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return p.name
+
+
+def weights_hash(folder: str | Path) -> str | None:
+    """The first 16 hex digits of the sha256 of the checkpoint's weights.pt (None if absent)."""
+    f = Path(folder) / "weights.pt"
+    return file_sha256(f) if f.is_file() else None
+
+
 def gripper_dict(desc: GripperDescription) -> dict:
     d = dataclasses.asdict(desc)
     d.pop(
         "extra", None
     )  # free-form YAML (an mjcf: block): not part of the geometry the client needs
+    if d.get("source") and not str(d["source"]).startswith("builtin:"):
+        d["source"] = shown_path(d["source"])  # a user's description YAML
     return _plain(d)
+
+
+def _stopper(
+    deadline: float | None, cancelled: Callable[[], bool] | None
+) -> Callable[[], bool] | None:
+    """One callable for `predict`: true once `deadline` (time.monotonic()) has passed or
+    `cancelled()` says so."""
+    if deadline is None and cancelled is None:
+        return None
+
+    def stop() -> bool:
+        late = deadline is not None and time.monotonic() > deadline
+        return late or (cancelled is not None and cancelled())
+
+    return stop
 
 
 class GraspService:
@@ -245,14 +311,18 @@ class GraspService:
         self.predictor, self.gripper, self.limits = predictor, gripper, limits
         self.cloud_filter, self.filter_margin = cloud_filter, filter_margin
         gen = predictor.generator
+        # its errors (NaN outputs) go to clients too: name the checkpoints as metadata does
+        predictor.sources = (shown_path(generator_dir), shown_path(disc_dir))
         self.metadata = {
             "gripper_name": gripper.name,
             "model_name": "diffusion-discriminator",
             "gripper_config": str(predictor.gripper),
             # our extras
             "server": f"opengraspgen {__version__}",
-            "generator": str(Path(generator_dir).resolve()),
-            "discriminator": str(Path(disc_dir).resolve()),
+            "generator": shown_path(generator_dir),
+            "generator_sha256": weights_hash(generator_dir),
+            "discriminator": shown_path(disc_dir),
+            "discriminator_sha256": weights_hash(disc_dir),
             "encoder": gen.cfg.encoder.kind,
             "diffusion_steps": int(gen.num_steps),
             "kappa": float(predictor.kappa),
@@ -270,9 +340,18 @@ class GraspService:
     def parse(self, req: dict) -> InferRequest:
         return parse_infer(req, self.limits, self.cloud_filter, self.filter_margin)
 
-    def infer(self, r: InferRequest, deadline: float | None = None) -> dict:
-        """GraspGen's try loop over `predict`; stops early (between tries) past `deadline`
-        (time.monotonic())."""
+    def infer(
+        self,
+        r: InferRequest,
+        deadline: float | None = None,
+        cancelled: Callable[[], bool] | None = None,
+    ) -> dict:
+        """GraspGen's try loop over `predict`. Past `deadline` (time.monotonic()), or once
+        `cancelled()` is true, the work stops within one reverse-diffusion step (Stopped): a
+        timed-out request must not hold its worker. A cloud over the predictor's `max_points`
+        is down-sampled once (seeded by the request's seed), for every try."""
+        from opengraspgen.predictor import Cancelled  # here: this module stays torch-free
+
         topk = r.topk_num_grasps
         if r.grasp_threshold == -1.0 and topk == -1:
             topk = DEFAULT_TOPK
@@ -284,25 +363,36 @@ class GraspService:
             if r.cloud_filter
             else None
         )
+        stop = _stopper(deadline, cancelled)
+        points = self.predictor.downsample(r.points, r.seed)
+        if len(points) < len(r.points):
+            log.info(
+                "serve: %d points down-sampled at random (seed %d) to %d",
+                len(r.points),
+                r.seed,
+                len(points),
+            )
         poses, scores, tries, filtered, used = [], [], 0, 0, 0
         t0 = time.perf_counter()
-        while tries == 0 or (sum(map(len, scores)) < r.min_grasps and tries < r.max_tries):
-            if tries and deadline is not None and time.monotonic() > deadline:
-                break
-            pred = self.predictor.predict(
-                r.points,
-                n_samples=r.num_grasps,
-                top_k=None if topk == -1 else topk,
-                threshold=threshold,
-                remove_outliers=r.remove_outliers,
-                seed=r.seed + tries,
-                cloud_filter=filt,
-            )
-            poses.append(pred.poses)
-            scores.append(pred.scores)
-            filtered += pred.filtered_out
-            used = pred.points_used
-            tries += 1
+        try:
+            while tries == 0 or (sum(map(len, scores)) < r.min_grasps and tries < r.max_tries):
+                pred = self.predictor.predict(
+                    points,
+                    n_samples=r.num_grasps,
+                    top_k=None if topk == -1 else topk,
+                    threshold=threshold,
+                    remove_outliers=r.remove_outliers,
+                    seed=r.seed + tries,
+                    cloud_filter=filt,
+                    cancelled=stop,
+                )
+                poses.append(pred.poses)
+                scores.append(pred.scores)
+                filtered += pred.filtered_out
+                used = pred.points_used
+                tries += 1
+        except Cancelled as e:
+            raise Stopped(f"{e} (try {tries + 1})") from None
         ms = (time.perf_counter() - t0) * 1000
         p = np.concatenate(poses).astype(np.float32).reshape(-1, 4, 4)
         s = np.concatenate(scores).astype(np.float32)

@@ -14,6 +14,12 @@ cloud itself shows colliding with the open gripper, or with nothing between its 
 - grasps_isaac.yaml: the isaac_grasp YAML (position, orientation {w, xyz}, confidence) that
   GraspGen's inference exports
 - grasps.png / grasps.html: the object with the grasps coloured by score
+
+The set is written whole or not at all (opengraspgen.io.replace_dir): every file goes into a
+staging folder beside `--out`, which replaces it only once all are written, so a full disk, a
+late error or Ctrl-C leaves the previous set exactly as it was. `--out` must be new, empty or
+a folder this command wrote (marked `.opengraspgen-owner`: infer). A cloud of more than
+GraspPredictor.max_points points is down-sampled at random (seeded) first, with a line on stderr.
 """
 
 from __future__ import annotations
@@ -32,10 +38,10 @@ import yaml
 from opengraspgen.align import DEFAULT as ALIGN_DEFAULT
 from opengraspgen.cli import OptionError, check_out_dir, user_errors
 from opengraspgen.cloud_filter import DEFAULT
-from opengraspgen.cloud_io import load_points
+from opengraspgen.cloud_io import check_output_dir, load_points, output_set
 from opengraspgen.grippers import GripperParams
-from opengraspgen.io import write_bytes, write_json
-from opengraspgen.predictor import NOISE_SCALE, GraspPredictor, Prediction
+from opengraspgen.io import atomic_path, write_bytes, write_json
+from opengraspgen.predictor import MAX_POINTS_FACTOR, NOISE_SCALE, GraspPredictor, Prediction
 from opengraspgen.refine import DEFAULT as REFINE_DEFAULT
 from opengraspgen.se3 import mat_to_quat
 
@@ -95,6 +101,7 @@ def graspgen_json(pred: Prediction, object_file: str) -> dict:
 def write_outputs(
     out: Path, pred: Prediction, input_path: Path, gripper_name: str, max_opening: float
 ) -> None:
+    """The grasp files in `out` (infer's staging folder: replace_dir makes them the set)."""
     out.mkdir(parents=True, exist_ok=True)
     write_json(
         out / "grasps.json",
@@ -107,9 +114,8 @@ def write_outputs(
             "points_used": pred.points_used,
         },
     )
-    tmp = out / ".grasps.tmp.npz"
-    np.savez(tmp, poses=pred.poses, scores=pred.scores)
-    tmp.replace(out / "grasps.npz")
+    with atomic_path(out / "grasps.npz") as tmp, open(tmp, "wb") as f:
+        np.savez(f, poses=pred.poses, scores=pred.scores)
     write_json(out / "grasps_graspgen.json", graspgen_json(pred, input_path.name))
     write_bytes(
         out / "grasps_isaac.yaml",
@@ -242,6 +248,7 @@ def main(
             noise_scale=noise_scale,
         )
         check_out_dir(out)
+        check_output_dir(out)  # refused before any work, nothing touched
         points, mesh = load_points(
             input,
             scale=scale,
@@ -261,6 +268,15 @@ def main(
                 f"--gripper {gripper!r} is {desc.name!r}, but the checkpoints were trained for {pred_model.gripper!r}"
             )
         gripper_desc = desc
+        used = pred_model.downsample(points, seed)
+        if len(used) < len(points):
+            typer.secho(
+                f"infer: {input}: {len(points)} points, down-sampled at random (seed {seed}) to "
+                f"{len(used)} ({MAX_POINTS_FACTOR} x the {pred_model.num_points} points the "
+                "networks see)",
+                err=True,
+            )
+        points = used
         t0 = time.perf_counter()
         filt = (gripper_desc, replace(DEFAULT, margin=filter_margin)) if cloud_filter else None
         pred = pred_model.predict(
@@ -276,19 +292,20 @@ def main(
             noise_scale=noise_scale,
         )
         ms = (time.perf_counter() - t0) * 1000
-        write_outputs(out, pred, input, gripper_desc.name, gripper_desc.max_opening)
-        if pictures:
-            from opengraspgen.render import grasps_figure
+        with output_set(out) as staging:  # the whole set, or the old one untouched
+            write_outputs(staging, pred, input, gripper_desc.name, gripper_desc.max_opening)
+            if pictures:
+                from opengraspgen.render import grasps_figure
 
-            grasps_figure(
-                out / "grasps",
-                points=points if mesh is None else None,
-                mesh=mesh,
-                poses=pred.poses,
-                scores=pred.scores,
-                gripper=gripper_desc,
-                title=f"{input.name}: top {len(pred.scores)} of {samples}",
-            )
+                grasps_figure(
+                    staging / "grasps",
+                    points=points if mesh is None else None,
+                    mesh=mesh,
+                    poses=pred.poses,
+                    scores=pred.scores,
+                    gripper=gripper_desc,
+                    title=f"{input.name}: top {len(pred.scores)} of {samples}",
+                )
     top = ", ".join(f"{s:.3f}" for s in pred.scores[:10])
     dropped = (
         f"; {pred.filtered_out} of {samples} dropped by the cloud filter" if cloud_filter else ""

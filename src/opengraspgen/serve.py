@@ -7,16 +7,26 @@ opengraspgen.wire; our torch-free client: opengraspgen.client; docs/serving.md).
 
 Built to stay up:
 
-    clients (REQ/DEALER) --tcp--> ROUTER  (the broker: main thread; decodes and checks every
-                                    |      request, answers health / metadata / errors itself)
+    clients (REQ/DEALER) --tcp--> ROUTER  (the broker: main thread; decodes and checks small
+                                    |      requests, answers health / metadata / errors itself)
+              messages > INLINE_BYTES|  ^ inproc PULL: "decoded" bells
+                                    v   |
+                          a decoder thread (pure-Python msgpack: never holds the GIL long)
+                                    |
                           jobs queue|      ^ inproc PULL: replies, each worker its own PUSH
                                     v      |
                           N worker threads, one shared GraspPredictor (torch threads limited)
 
-- a slow request holds one worker; the others, and health / metadata, go on;
-- each infer has a deadline (--timeout, or the request's `timeout_s` if shorter): past it the
-  client gets {"error": "timeout ..."} and the late result is dropped; waiting requests beyond
-  workers + --max-queue get {"error": "server busy ..."} at once;
+- a slow request holds one worker; the others, and health / metadata, go on, also while a big
+  message is being decoded (it is decoded off the broker's thread, in a way that lets the broker
+  run: the C unpacker held the GIL, and so the broker, for 2.4 s on a 32 MiB list cloud);
+- each infer has a deadline (--timeout, or the request's `timeout_s` if shorter), counted from
+  its arrival: past it the client gets {"error": "timeout ..."}, and the worker stops within one
+  reverse-diffusion step (the predictor polls the deadline), so it is free for the next request;
+  waiting requests beyond workers + --max-queue get {"error": "server busy ..."} at once;
+- a cloud of more than the predictor's max_points (16 x the networks' point count) is
+  down-sampled at random (seeded by the request's seed) before any work, so --max-points only
+  bounds the message (its decoding time and memory);
 - a message over --max-bytes is refused by ZMQ itself (ZMQ_MAXMSGSIZE: it never reaches Python,
   the peer is disconnected), a cloud over --max-points, garbage, NaN, a wrong shape or dtype and
   unknown or missing actions get {"error": ...}; a client that leaves mid-request costs nothing
@@ -28,6 +38,8 @@ Built to stay up:
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import itertools
 import logging
 import math
@@ -36,7 +48,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated
@@ -53,6 +65,7 @@ from opengraspgen.grasp_service import (
     InferRequest,
     Limits,
     RequestError,
+    Stopped,
     as_request,
     short,
 )
@@ -63,6 +76,9 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 DEFAULT_PORT = 5556  # GraspGen's
 MiB = 1024 * 1024
+# Messages up to this size are decoded in the broker (health, metadata and clouds of up to ~20 000
+# points: at most a few ms); bigger ones by the decoder thread.
+INLINE_BYTES = 256 * 1024
 
 
 @dataclass(frozen=True)
@@ -89,6 +105,32 @@ class Job:
         self.points = len(self.request.points)
 
 
+@dataclass
+class Decoded:
+    """One message after decoding: its action and checked request, or the error to send."""
+
+    envelope: list[bytes]
+    received: float
+    action: str = "?"
+    points: int = 0
+    request: InferRequest | None = None  # infer only
+    error: str = ""
+
+
+@contextlib.contextmanager
+def _no_cyclic_gc() -> Iterator[None]:
+    """The cyclic garbage collector off for the block: decoding a list cloud makes millions of
+    objects (no cycles), which it would traverse again and again, holding the GIL (a quarter of
+    the decode time, and pauses of ~0.1 s for the broker)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def split_envelope(frames: list[bytes]) -> tuple[list[bytes], list[bytes]]:
     """ROUTER frames -> (routing envelope up to the empty delimiter, message frames). A REQ peer
     sends [id, b"", body]; a DEALER peer may leave the delimiter out: [id, body]."""
@@ -110,6 +152,9 @@ class GraspServer:
         self.ids = itertools.count(1)
         self.replies = 0
         self.endpoint = ""
+        self.to_decode: queue.Queue[tuple[list[bytes], bytes, float] | None] = queue.Queue()
+        self.decoded: queue.Queue[Decoded] = queue.Queue()
+        self.decoding = 0  # big messages received, not yet dispatched
         self._health = packb({"status": "ok"})
         limits = {
             **service.metadata["limits"],
@@ -130,10 +175,15 @@ class GraspServer:
                 if not job.cancelled:
                     start = time.monotonic()
                     try:
-                        reply = self.service.infer(job.request, deadline=job.deadline)
+                        reply = self.service.infer(
+                            job.request, deadline=job.deadline, cancelled=lambda: job.cancelled
+                        )
                         reply["timing"]["queue_ms"] = (start - job.received) * 1000
                         body = packb(reply)
                         head.update(grasps=reply["num_grasps"], status="ok")
+                    except Stopped as e:  # past the deadline: the broker answers the timeout
+                        head.update(status="stopped", error=str(e))
+                        log.debug("serve: request %d stopped: %s", job.id, e)
                     except ValueError as e:  # InputError: too few points left, wrong units, ...
                         body = packb({"error": str(e)})
                         head.update(status="error", error=str(e))
@@ -187,21 +237,33 @@ class GraspServer:
     def _request(self, front: zmq.Socket, frames: list[bytes], stopping: bool) -> None:
         t0 = time.monotonic()
         envelope, body = split_envelope(frames)
-        action, points = "?", 0
+        if len(body) != 1:
+            message = f"expected one message frame after the envelope, got {len(body)}"
+            return self._error(front, envelope, message, "?", t0)
+        if len(body[0]) <= INLINE_BYTES:
+            return self._dispatch(front, self._decode(envelope, body[0], t0), stopping)
+        if stopping:  # not worth decoding: its answer would be this anyway
+            return self._error(front, envelope, "server is shutting down", "?", t0)
+        if self._busy():  # a big message is an infer: refused before the work of decoding it
+            return self._error(front, envelope, self._busy_message(), "?", t0, 0, "busy")
+        self.decoding += 1
+        self.to_decode.put((envelope, body[0], t0))
+
+    def _decode(
+        self, envelope: list[bytes], raw: bytes, t0: float, interruptible: bool = False
+    ) -> Decoded:
+        """Decode and check one message (any thread: touches no broker state)."""
+        d = Decoded(envelope, t0)
         try:
-            if len(body) != 1:
-                raise RequestError(
-                    f"expected one message frame after the envelope, got {len(body)}"
-                )
-            req = as_request(unpackb(body[0]))
+            req = as_request(unpackb(raw, interruptible=interruptible))
             cloud = req.get("point_cloud")
-            points = (
+            d.points = (
                 len(cloud)
                 if isinstance(cloud, (list, tuple)) or getattr(cloud, "ndim", 0) >= 1
                 else 0
             )
             raw_action = req.get("action")
-            action = raw_action if isinstance(raw_action, str) and raw_action in ACTIONS else "?"
+            d.action = raw_action if isinstance(raw_action, str) and raw_action in ACTIONS else "?"
             if raw_action is None:
                 raise RequestError(
                     "missing 'action': send {'action': 'health' | 'metadata' | 'infer', ...}"
@@ -210,37 +272,70 @@ class GraspServer:
                 raise RequestError(
                     f"Unknown action: {short(raw_action)} (one of {', '.join(ACTIONS)})"
                 )
-            if stopping:
-                raise RequestError("server is shutting down")
-            if action == "health":
-                self._send(front, envelope, self._health)
-                return self._log(action, 0, 0, t0, "ok")
-            if action == "metadata":
-                self._send(front, envelope, self._metadata)
-                return self._log(action, 0, 0, t0, "ok")
-            r = self.service.parse(req)
-            busy = len(self.inflight) >= self.cfg.workers + self.cfg.max_queue
-            if busy:
-                return self._error(
-                    front,
-                    envelope,
-                    f"server busy: {len(self.inflight)} infer requests in flight; retry later",
-                    action,
-                    t0,
-                    points,
-                    "busy",
-                )
-            job = Job(next(self.ids), envelope, r, t0, t0 + r.timeout_s)
-            self.awaiting[job.id] = job
-            self.inflight.add(job.id)
-            self.jobs.put(job)
+            if d.action == "infer":
+                d.request = self.service.parse(req)
         except (WireError, RequestError) as e:
-            self._error(front, envelope, str(e), action, t0, points)
-        except Exception as e:  # never let one message stop the broker
+            d.error = str(e)
+        except Exception as e:  # never let one message stop the broker or the decoder
             log.exception("serve: request failed")
-            self._error(
-                front, envelope, f"internal error: {type(e).__name__}: {e}", action, t0, points
-            )
+            d.error = f"internal error: {type(e).__name__}: {e}"
+        return d
+
+    def _busy(self) -> bool:
+        return len(self.inflight) + self.decoding >= self.cfg.workers + self.cfg.max_queue
+
+    def _busy_message(self) -> str:
+        n = len(self.inflight) + self.decoding
+        return f"server busy: {n} infer requests in flight; retry later"
+
+    def _dispatch(self, front: zmq.Socket, d: Decoded, stopping: bool) -> None:
+        """Answer a decoded message (health, metadata, an error) or queue its infer job."""
+        envelope, t0 = d.envelope, d.received
+        if d.error:
+            return self._error(front, envelope, d.error, d.action, t0, d.points)
+        if stopping:
+            return self._error(front, envelope, "server is shutting down", d.action, t0, d.points)
+        if d.action == "health":
+            self._send(front, envelope, self._health)
+            return self._log(d.action, 0, 0, t0, "ok")
+        if d.action == "metadata":
+            self._send(front, envelope, self._metadata)
+            return self._log(d.action, 0, 0, t0, "ok")
+        r = d.request
+        if self._busy():
+            return self._error(front, envelope, self._busy_message(), "infer", t0, d.points, "busy")
+        job = Job(next(self.ids), envelope, r, t0, t0 + r.timeout_s)
+        if time.monotonic() > job.deadline:  # its decoding took the whole time
+            return self._timeout(front, job)
+        self.awaiting[job.id] = job
+        self.inflight.add(job.id)
+        self.jobs.put(job)
+
+    def _decoded(self, front: zmq.Socket, stopping: bool) -> None:
+        """Dispatch what the decoder thread has finished."""
+        while True:
+            try:
+                d = self.decoded.get_nowait()
+            except queue.Empty:
+                return
+            self.decoding -= 1
+            self._dispatch(front, d, stopping)
+
+    def _decode_loop(self, ctx: zmq.Context, addr: str) -> None:
+        """The decoder thread: big messages, one at a time, each followed by a bell."""
+        bell = ctx.socket(zmq.PUSH)
+        bell.setsockopt(zmq.LINGER, 0)
+        bell.connect(addr)
+        try:
+            while (item := self.to_decode.get()) is not None:
+                envelope, raw, t0 = item
+                with _no_cyclic_gc():
+                    d = self._decode(envelope, raw, t0, interruptible=True)
+                del item, raw  # the message's bytes and objects are freed here, not in the broker
+                self.decoded.put(d)
+                bell.send(b"")
+        finally:
+            bell.close()
 
     def _result(self, front: zmq.Socket, frames: list[bytes]) -> None:
         head, body = msgpack.unpackb(frames[0]), frames[1]
@@ -293,6 +388,7 @@ class GraspServer:
         )  # per peer; beyond it ZMQ stops reading that connection (no loss)
         front.setsockopt(zmq.LINGER, 1000)
         results = ctx.socket(zmq.PULL)
+        bells = ctx.socket(zmq.PULL)
         workers: list[threading.Thread] = []
         try:
             front.bind(f"tcp://{self.cfg.host}:{self.cfg.port or '*'}")
@@ -305,6 +401,13 @@ class GraspServer:
                 )
                 t.start()
                 workers.append(t)
+            bell_addr = f"inproc://grasp-decoded-{id(self)}"
+            bells.bind(bell_addr)
+            decoder = threading.Thread(
+                target=self._decode_loop, args=(ctx, bell_addr), name="grasp-decoder", daemon=True
+            )
+            decoder.start()
+            workers.append(decoder)
             log.info(
                 "serve: listening on %s (workers=%d, timeout=%gs, max points=%d, max bytes=%d)",
                 self.endpoint,
@@ -315,13 +418,15 @@ class GraspServer:
             )
             if ready:
                 ready(self.endpoint)
-            self._loop(front, results, stop)
+            self._loop(front, results, bells, stop)
         finally:
+            self.to_decode.put(None)
             for _ in workers:
                 self.jobs.put(None)
             for t in workers:
                 t.join(timeout=1.0)
             results.close(linger=0)
+            bells.close(linger=0)
             front.close()
             if any(
                 t.is_alive() for t in workers
@@ -336,10 +441,13 @@ class GraspServer:
         log.info("serve: stopped after %d replies", self.replies)
         return self.replies
 
-    def _loop(self, front: zmq.Socket, results: zmq.Socket, stop: threading.Event) -> None:
+    def _loop(
+        self, front: zmq.Socket, results: zmq.Socket, bells: zmq.Socket, stop: threading.Event
+    ) -> None:
         poller = zmq.Poller()
         poller.register(front, zmq.POLLIN)
         poller.register(results, zmq.POLLIN)
+        poller.register(bells, zmq.POLLIN)
         drain_until = None
         while True:
             if stop.is_set() and drain_until is None:
@@ -349,7 +457,8 @@ class GraspServer:
                     len(self.awaiting),
                     self.cfg.grace_s,
                 )
-            if drain_until is not None and (not self.awaiting or time.monotonic() > drain_until):
+            idle = not self.awaiting and not self.decoding
+            if drain_until is not None and (idle or time.monotonic() > drain_until):
                 for job in list(self.awaiting.values()):
                     self._error(
                         front,
@@ -371,6 +480,11 @@ class GraspServer:
                     self._result(front, results.recv_multipart(zmq.NOBLOCK))
                 except zmq.Again:
                     break
+            if bells in events:
+                with contextlib.suppress(zmq.Again):
+                    for _ in range(256):
+                        bells.recv(zmq.NOBLOCK)
+            self._decoded(front, stopping=drain_until is not None)
             for _ in range(256):
                 if front not in events:
                     break
@@ -439,7 +553,14 @@ def main(
     timeout: Annotated[
         float, typer.Option(help="s; an infer request gets an error if not answered by then.")
     ] = 30.0,
-    max_points: Annotated[int, typer.Option(help="Largest point cloud accepted.")] = 1_000_000,
+    max_points: Annotated[
+        int,
+        typer.Option(
+            help="Largest point cloud accepted: bounds the message (its decoding time and memory); "
+            "a cloud over 16 x the networks' point count is down-sampled first, so 10^6 points "
+            "are answered in seconds."
+        ),
+    ] = 1_000_000,
     max_bytes: Annotated[
         int,
         typer.Option(

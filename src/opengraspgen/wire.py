@@ -13,6 +13,11 @@ and a NumPy scalar is {b"nd": False, b"type": dtype.str, b"data": its raw bytes}
 unpickles `kind` b"O" arrays: we refuse those, and every other malformed map, with `WireError`).
 Clients in other languages often use str keys ({"nd": true, ...}): `unpackb` accepts those too.
 Decoded arrays are read-only views of the received bytes (as msgpack-numpy's are).
+
+`unpackb(raw, interruptible=True)` decodes the same bytes to the same objects with msgpack's
+pure-Python unpacker: slower on many small objects (a list-of-lists cloud: ~5x), but it never
+holds the GIL for more than one small step, so a server thread decoding a 32 MiB message does
+not stall the others (the C unpacker holds it for the whole message: 0.6 s for 1 M points).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from typing import Any
 
 import msgpack
 import numpy as np
+from msgpack import fallback
 
 KEYS = ("nd", "type", "kind", "shape", "data")
 NUMERIC_KINDS = "biufc"  # bool, signed / unsigned int, float, complex: no objects, no structs
@@ -112,11 +118,13 @@ def packb(obj: Any) -> bytes:
     return msgpack.packb(obj, default=encode, use_bin_type=True)
 
 
-def unpackb(raw: bytes | memoryview) -> Any:
+def unpackb(raw: bytes | memoryview, interruptible: bool = False) -> Any:
     """msgpack bytes -> obj (str as str, bin as bytes, array maps as ndarrays); WireError if the
-    bytes are not one complete msgpack object or hold a malformed array map."""
+    bytes are not one complete msgpack object or hold a malformed array map. `interruptible`:
+    the pure-Python unpacker (same result; lets other threads run during a big message)."""
+    unpack = fallback.unpackb if interruptible else msgpack.unpackb
     try:
-        return msgpack.unpackb(raw, raw=False, object_hook=decode)
+        return unpack(raw, raw=False, object_hook=decode)
     except WireError:
         raise
     except (
