@@ -10,6 +10,7 @@ with the opposite sign of the inertia tensor (trimesh's `moment_inertia`); we fl
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -98,12 +99,43 @@ def read_acronym(path: str | Path) -> AcronymGrasps:
             raise AcronymError(f"{p}: missing key {e} (not an ACRONYM grasp file?)") from None
 
 
-def resolve_mesh(object_file: str, mesh_root: str | Path) -> Path:
+def path_escape(named: str, root: str | Path, found: str | Path | None = None) -> str | None:
+    """Why a path that a data file names must not be opened under `root`, or None if it may.
+
+    Mesh paths come from the files being read (an .h5's `object/file`, a GraspGen JSON's
+    `object.file`, a uuid map's values), not from the user: `../../x`, `/etc/passwd` or a symlink
+    in the root that leads elsewhere would make a read open a file the user never pointed at.
+    `named` joined to the root must stay in it as written (an absolute path replaces the root,
+    `..` climbs): checked before any file is touched; a candidate `found` to exist is then
+    resolved (symlinks followed) and must lie under the resolved root."""
+    base = Path(os.path.abspath(root))
+    joined = Path(os.path.normpath(base / named))
+    if not joined.is_relative_to(base):
+        return f"leads to {joined}"
+    if found is not None:
+        real = Path(found).resolve()
+        if not real.is_relative_to(Path(root).resolve()):
+            return f"leads to {real} through a symlink"
+    return None
+
+
+def refused_path(source: str | Path | None, named: str, root: str | Path, why: str) -> str:
+    """The one-line refusal: the data file, the path it names, why, and the root it must stay in."""
+    where = f"{source}: " if source is not None else ""
+    return f"{where}mesh path {named!r} {why}, outside the mesh root {root}: refused"
+
+
+def resolve_mesh(object_file: str, mesh_root: str | Path, source: str | Path | None = None) -> Path:
     """Find the mesh an ACRONYM file names (`meshes/<Category>/<hash>.obj`) under a mesh root.
 
     Tries root/file, root/<file without a leading 'meshes/'>, root/<category>/<name> and
-    root/<name>; the error lists every path tried."""
+    root/<name>; the error lists every path tried. A path that leaves the root (absolute
+    elsewhere, `..`, a symlink out) is refused (`path_escape`); `source`, the .h5 that names it,
+    heads the message."""
     root = Path(mesh_root)
+    why = path_escape(object_file, root)
+    if why:
+        raise AcronymError(refused_path(source, object_file, root, why))
     rel = Path(object_file)
     candidates = [root / rel]
     if rel.parts and rel.parts[0] == "meshes":
@@ -116,6 +148,9 @@ def resolve_mesh(object_file: str, mesh_root: str | Path) -> Path:
         if c not in seen:
             seen.append(c)
             if c.is_file():
+                why = path_escape(object_file, root, c)
+                if why:
+                    raise AcronymError(refused_path(source, object_file, root, why))
                 return c
     tried = ", ".join(str(c) for c in seen)
     raise AcronymError(

@@ -18,7 +18,6 @@ repeatable a single label is, which bounds the agreement any one simulator can r
 
 from __future__ import annotations
 
-import pickle
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -33,9 +32,10 @@ from opengraspgen.acronym import AcronymError, AcronymGrasps, read_acronym, reso
 from opengraspgen.config import ParamsError, from_dict, load_section, load_yaml, read_params
 from opengraspgen.decompose import DecomposeParams, cache_key, decompose_mesh
 from opengraspgen.grippers import GripperDescription, GripperParams
-from opengraspgen.io import atomic_path, file_sha256
+from opengraspgen.io import file_sha256
 from opengraspgen.objects.repair import recentre
 from opengraspgen.outcomes import OUTCOME_NAMES
+from opengraspgen.parts import PartsError, read_parts, write_parts
 from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, TrialBatch, sim_params_hash
 
 # Initial-clearance buckets of the report, mm: [lo, hi)
@@ -144,7 +144,7 @@ def load_acronym_object(
     grasps: AcronymGrasps, mesh_root: Path, decompose: DecomposeParams, parts_cache: Path | None
 ) -> LoadedObject:
     """Mesh (scaled), mass properties at the file's density, and convex parts (cached if asked)."""
-    path = resolve_mesh(grasps.object_file, mesh_root)
+    path = resolve_mesh(grasps.object_file, mesh_root, grasps.path)
     mesh = trimesh.load(path, force="mesh")
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise AcronymError(f"{path}: not a single non-empty triangle mesh")
@@ -182,16 +182,35 @@ def load_acronym_object(
 def _parts(
     mesh: trimesh.Trimesh, path: Path, scale: float, params: DecomposeParams, cache: Path | None
 ) -> list:
+    """The mesh's convex parts, through `cache` when given. The cache holds data only: the
+    decompose stage's `.npz` (`opengraspgen.parts`, read with allow_pickle=False and validated),
+    never a pickle, so a file planted in a shared cache folder cannot run code; one that does not
+    read back as parts of this key is reported in one line and recomputed."""
     if cache is None:
         return decompose_mesh(mesh, params).parts
     key = cache_key(file_sha256(path, 64), params) + f"-s{scale:.12g}-recentred"
-    f = cache / f"{key}.pkl"
-    if f.is_file():
-        return pickle.loads(f.read_bytes())
+    f = cache / f"{key}.npz"
+    cached = _read_cached_parts(f, key)
+    if cached is not None:
+        return cached
     parts = decompose_mesh(mesh, params).parts
-    with atomic_path(f) as tmp:
-        tmp.write_bytes(pickle.dumps(parts))
+    write_parts(f, parts, {"cache_key": key})
     return parts
+
+
+def _read_cached_parts(f: Path, key: str) -> list | None:
+    """Parts cached under `key`, or None (not cached, or unusable: said on stderr)."""
+    if not f.exists():
+        return None
+    try:
+        cached = read_parts(f)
+    except PartsError as e:
+        print(f"parts cache ignored, recomputing: {e}", file=sys.stderr)
+        return None
+    if cached.meta.get("cache_key") != key:
+        print(f"parts cache ignored, recomputing: {f} was written for another key", file=sys.stderr)
+        return None
+    return cached.parts
 
 
 def _run_chunk(args: tuple[GripperDescription, SimParams, SimObject, np.ndarray]) -> TrialBatch:

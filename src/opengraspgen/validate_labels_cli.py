@@ -37,7 +37,8 @@ def main(
     subset_seed: Annotated[int, typer.Option(help="seed of that subset")] = 0,
     workers: Annotated[int, typer.Option(help="simulation processes")] = 1,
     parts_cache: Annotated[
-        Path | None, typer.Option(help="folder caching the convex parts between runs")
+        Path | None,
+        typer.Option(help="folder caching the convex parts between runs (.npz, data only)"),
     ] = None,
     set_: Annotated[
         list[str] | None,

@@ -59,7 +59,6 @@ def _per_object_rate(mesh, parts, rec, gripper, sampler, sim, seed):
     }
 
 
-@app.command()
 def _single_core(
     recs, objects: Path, parts: Path, gripper, sampler, sim, repeats: int
 ) -> tuple[list, list]:
@@ -137,6 +136,7 @@ def _coacd_times(recs, objects: Path, dec: DecomposeParams) -> list[dict]:
     return coacd
 
 
+@app.command()
 def main(
     params: Annotated[Path, typer.Option(help="params.yaml")] = Path("params.yaml"),
     objects: Annotated[Path, typer.Option(help="objects stage output")] = Path("data/objects"),

@@ -1,6 +1,8 @@
 """Import ACRONYM / GraspGen grasp data as objects + shards, or export shards as GraspGen JSON.
 
-Errors (missing file, malformed data, bad option) print one line and exit with code 2.
+Errors (missing file, malformed data, bad option) print one line and exit with code 2. One bad
+object (unreadable file, missing mesh, a mesh path that leaves --meshes) is a rejected record and
+the import goes on; an import in which every object was rejected exits with code 1.
 """
 
 from __future__ import annotations
@@ -11,10 +13,11 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import user_errors
+from opengraspgen.cli import exit_if_all_failed, user_errors
 from opengraspgen.interop.acronym_import import import_acronym
 from opengraspgen.interop.graspgen import graspgen_to_shards, parse_offset, shards_to_graspgen
 from opengraspgen.objects.build import summary
+from opengraspgen.objects.manifest import MANIFEST_NAME, ObjectRecord
 
 app = typer.Typer(add_completion=False, help=__doc__, no_args_is_help=True)
 
@@ -45,6 +48,18 @@ OffsetOut = Annotated[
 ]
 
 
+def _finish(command: str, records: list[ObjectRecord], objects_out: Path) -> None:
+    """An import that rejected every object must not look like success (as the stages: exit 1);
+    otherwise the one-line summary."""
+    exit_if_all_failed(
+        command,
+        sum(r.ok for r in records),
+        {r.id: r.reason for r in records if not r.ok},
+        objects_out / MANIFEST_NAME,
+    )
+    typer.echo(f"{command}: {summary(records)}")
+
+
 @app.command("acronym")
 def acronym_cmd(
     h5: Annotated[list[Path], typer.Argument(help="ACRONYM .h5 grasp files.")],
@@ -58,7 +73,7 @@ def acronym_cmd(
     """Import ACRONYM .h5 files: one object + one shard (FleX labels and motion metrics) each."""
     with user_errors():
         records = import_acronym(h5, meshes, objects_out, shards_out, test_fraction, seed, gripper)
-    typer.echo(f"acronym: {summary(records)}")
+    _finish("acronym", records, objects_out)
 
 
 @app.command("to-graspgen")
@@ -108,7 +123,7 @@ def from_graspgen_cmd(
         records = graspgen_to_shards(
             graspgen_dir, meshes, objects_out, shards_out, gripper, test_fraction, seed, offset
         )
-    typer.echo(f"from-graspgen: {summary(records)}")
+    _finish("from-graspgen", records, objects_out)
 
 
 if __name__ == "__main__":

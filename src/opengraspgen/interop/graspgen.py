@@ -67,7 +67,8 @@ from pathlib import Path
 import numpy as np
 import trimesh.transformations as tra
 
-from opengraspgen.io import atomic_path, reset_dir, write_bytes
+from opengraspgen.acronym import path_escape, refused_path
+from opengraspgen.io import atomic_path, is_environment_error, replace_dir, write_bytes
 from opengraspgen.objects.build import MESH_DIR, OBJECTS_FILES, assign_splits, ply_bytes
 from opengraspgen.objects.folder import safe_name
 from opengraspgen.objects.manifest import ObjectRecord, read_manifest, write_manifest
@@ -395,51 +396,54 @@ def shards_to_graspgen(
         raise GraspGenFormatError(f"{shards_dir}: no shards to export")
     inv = invert_offset(offset)
     _check_outputs([Path(shards_dir), Path(objects_dir)], [Path(out_dir)])
-    out = reset_dir(out_dir, "export_graspgen", (f"{GRASP_DIR}/*", f"{SPLIT_DIR}/*.txt"))
-    grasp_dir = out / GRASP_DIR
-    lists: dict[str, list[str]] = {SPLIT_FILES[s]: [] for s in ("train", "test")}
-    uuid_map: dict[str, str] = {}
-    n_grasps, skipped = 0, []
-    for path in paths:
-        table, meta = read_shard(path)
-        ids = set(table.column("object_id").to_pylist())
-        object_id = next(iter(ids)) if len(ids) == 1 else object_id_of(path)
-        if len(ids) > 1:
-            raise GraspGenFormatError(f"{path}: shard holds several objects {sorted(ids)}")
-        rec = records.get(object_id)
-        if rec is None or not rec.ok:
-            why = (
-                "not in the manifest" if rec is None else f"rejected in the manifest ({rec.reason})"
+    # The folder is replaced whole at the end, or kept as it was on a failure.
+    with replace_dir(out_dir, "export_graspgen", (f"{GRASP_DIR}/*", f"{SPLIT_DIR}/*.txt")) as out:
+        grasp_dir = out / GRASP_DIR
+        lists: dict[str, list[str]] = {SPLIT_FILES[s]: [] for s in ("train", "test")}
+        uuid_map: dict[str, str] = {}
+        n_grasps, skipped = 0, []
+        for path in paths:
+            table, meta = read_shard(path)
+            ids = set(table.column("object_id").to_pylist())
+            object_id = next(iter(ids)) if len(ids) == 1 else object_id_of(path)
+            if len(ids) > 1:
+                raise GraspGenFormatError(f"{path}: shard holds several objects {sorted(ids)}")
+            rec = records.get(object_id)
+            if rec is None or not rec.ok:
+                why = (
+                    "not in the manifest"
+                    if rec is None
+                    else f"rejected in the manifest ({rec.reason})"
+                )
+                raise GraspGenFormatError(f"{path}: object {object_id!r} is {why}")
+            outcome = table.column("outcome").to_numpy()
+            keep = outcome >= 0
+            if rec.split not in splits or not keep.any():
+                skipped.append(object_id)
+                continue
+            poses = poses_of(table)[keep]
+            success = table.column("label").to_numpy(zero_copy_only=False)[keep]
+            name = f"{object_id}.json"
+            write_graspgen_object(
+                grasp_dir / name,
+                rec.file,
+                1.0,
+                apply_offset(poses, inv),
+                success,
+                gripper_name=meta.gripper,
+                offset=offset,
             )
-            raise GraspGenFormatError(f"{path}: object {object_id!r} is {why}")
-        outcome = table.column("outcome").to_numpy()
-        keep = outcome >= 0
-        if rec.split not in splits or not keep.any():
-            skipped.append(object_id)
-            continue
-        poses = poses_of(table)[keep]
-        success = table.column("label").to_numpy(zero_copy_only=False)[keep]
-        name = f"{object_id}.json"
-        write_graspgen_object(
-            grasp_dir / name,
-            rec.file,
-            1.0,
-            apply_offset(poses, inv),
-            success,
-            gripper_name=meta.gripper,
-            offset=offset,
-        )
-        lists[SPLIT_FILES[rec.split]].append(rec.file)
-        uuid_map[rec.file] = name
-        n_grasps += int(keep.sum())
-    if not uuid_map:
-        raise GraspGenFormatError(
-            f"{shards_dir}: no simulated grasps of the splits {list(splits)} to export"
-        )
-    with atomic_path(grasp_dir / UUID_MAP) as tmp:
-        tmp.write_text(json.dumps(uuid_map, sort_keys=True, indent=2) + "\n")
-    for stem, keys in lists.items():
-        _write_lines(out / SPLIT_DIR / f"{stem}.txt", sorted(keys))
+            lists[SPLIT_FILES[rec.split]].append(rec.file)
+            uuid_map[rec.file] = name
+            n_grasps += int(keep.sum())
+        if not uuid_map:
+            raise GraspGenFormatError(
+                f"{shards_dir}: no simulated grasps of the splits {list(splits)} to export"
+            )
+        with atomic_path(grasp_dir / UUID_MAP) as tmp:
+            tmp.write_text(json.dumps(uuid_map, sort_keys=True, indent=2) + "\n")
+        for stem, keys in lists.items():
+            _write_lines(out / SPLIT_DIR / f"{stem}.txt", sorted(keys))
     return {
         "objects": len(uuid_map),
         "grasps": n_grasps,
@@ -495,12 +499,19 @@ def read_graspgen_splits(graspgen_dir: str | Path) -> dict[str, set[str]] | None
     return None
 
 
-def resolve_graspgen_mesh(key: str, mesh_root: str | Path) -> Path:
+def resolve_graspgen_mesh(
+    key: str, mesh_root: str | Path, source: str | Path | None = None
+) -> Path:
     """Where GraspGen finds an object's mesh: `<root>/<key>`, else the key looked up in
-    `<root>/map_uuid_to_path_simplified.json` or `<root>/map_uuid_to_path.json`."""
+    `<root>/map_uuid_to_path_simplified.json` or `<root>/map_uuid_to_path.json`. Both the key
+    (from `source`, the grasp JSON) and the map's path (from the map file) must stay inside the
+    root (`acronym.path_escape`: not as written, with `..` or an absolute path, nor through a
+    symlink); one that leaves it is refused with MeshRejected naming the file it came from."""
     root = Path(mesh_root)
+    _refuse_escape(key, root, source)
     direct = root / key
     if direct.is_file():
+        _refuse_escape(key, root, source, direct)
         return direct
     tried = [str(direct)]
     for name in ("map_uuid_to_path_simplified.json", "map_uuid_to_path.json"):
@@ -511,12 +522,23 @@ def resolve_graspgen_mesh(key: str, mesh_root: str | Path) -> Path:
             except json.JSONDecodeError as e:
                 raise MeshRejected(f"{m}: not valid JSON ({e})") from None
             if isinstance(mapping, dict) and key in mapping:
-                p = root / str(mapping[key])
+                named = str(mapping[key])
+                _refuse_escape(named, root, m)
+                p = root / named
                 if p.is_file():
+                    _refuse_escape(named, root, m, p)
                     return p
                 tried.append(str(p))
             break
     raise MeshRejected(f"mesh for {key!r} not found under {root} (tried: {', '.join(tried)})")
+
+
+def _refuse_escape(
+    named: str, root: Path, source: str | Path | None, found: Path | None = None
+) -> None:
+    why = path_escape(named, root, found)
+    if why:
+        raise MeshRejected(refused_path(source, named, root, why))
 
 
 def _empty_record(
@@ -595,8 +617,9 @@ def graspgen_to_shards(
     clearance NaN, sim_params_hash "imported:graspgen"). Poses are `json @ offset` (offset: the
     argument, else the file's gripper block, else identity). Splits come from the dataset's
     train/valid lists when present (valid -> "test"; an object in both is "train"; one in
-    neither is hashed), else from `assign_splits(seed, test_fraction)`. A bad file or mesh gets a
-    rejected record with the reason and the import goes on. Both output folders are rewritten."""
+    neither is hashed), else from `assign_splits(seed, test_fraction)`. A bad file or mesh, or a
+    mesh path that leaves `mesh_root`, gets a rejected record with the reason and the import goes
+    on. Both output folders are rewritten."""
     if not 0 < test_fraction < 1:
         raise ValueError("test_fraction must be in (0, 1)")
     files = find_graspgen_files(graspgen_dir)
@@ -605,27 +628,30 @@ def graspgen_to_shards(
     _check_outputs([Path(graspgen_dir), Path(mesh_root)], [Path(objects_out), Path(shards_out)])
     split_lists = read_graspgen_splits(graspgen_dir)
     parsed, ids = _parse_all(files)
-    objects_out = reset_dir(objects_out, "import_graspgen", OBJECTS_FILES)
-    shards_out = reset_dir(shards_out, "import_graspgen", SHARD_FILES)
-    records: list[ObjectRecord] = []
-    pending: list[tuple[ObjectRecord, GraspGenObject]] = []
-    for oid, obj, f in zip(ids, parsed, files):
-        if not isinstance(obj, GraspGenObject):
-            records.append(_empty_record(oid, "graspgen", f.stem, 1.0, _reason(obj)))
-            continue
-        rec = _import_mesh(oid, obj, mesh_root, objects_out, density)
-        if rec.ok:
-            pending.append((rec, obj))
-        else:
+    # Both folders are replaced whole at the end, or kept as they were on a failure.
+    with (
+        replace_dir(objects_out, "import_graspgen", OBJECTS_FILES) as objects_stage,
+        replace_dir(shards_out, "import_graspgen", SHARD_FILES) as shards_stage,
+    ):
+        records: list[ObjectRecord] = []
+        pending: list[tuple[ObjectRecord, GraspGenObject]] = []
+        for oid, obj, f in zip(ids, parsed, files):
+            if not isinstance(obj, GraspGenObject):
+                records.append(_empty_record(oid, "graspgen", f.stem, 1.0, _reason(obj)))
+                continue
+            rec = _import_mesh(oid, obj, mesh_root, objects_stage, density)
+            if rec.ok:
+                pending.append((rec, obj))
+            else:
+                records.append(rec)
+        hashed = assign_splits([r.id for r, _ in pending], seed, test_fraction)
+        for rec, obj in pending:
+            rec = _with_split(rec, obj, hashed[rec.id], split_lists)
+            _write_grasps(
+                rec, obj, offset if offset is not None else obj.offset, shards_stage, gripper_name
+            )
             records.append(rec)
-    hashed = assign_splits([r.id for r, _ in pending], seed, test_fraction)
-    for rec, obj in pending:
-        rec = _with_split(rec, obj, hashed[rec.id], split_lists)
-        _write_grasps(
-            rec, obj, offset if offset is not None else obj.offset, shards_out, gripper_name
-        )
-        records.append(rec)
-    write_manifest(objects_out, records)
+        write_manifest(objects_stage, records)
     return sorted(records, key=lambda r: r.id)
 
 
@@ -652,9 +678,13 @@ def _import_mesh(
     name = Path(obj.key).stem or obj.key
     try:
         mesh, notes = repair_mesh(
-            read_mesh(resolve_graspgen_mesh(obj.key, mesh_root), obj.scale), MIN_SIZE, MAX_SIZE
+            read_mesh(resolve_graspgen_mesh(obj.key, mesh_root, obj.path), obj.scale),
+            MIN_SIZE,
+            MAX_SIZE,
         )
-    except Exception as e:  # noqa: BLE001 - one bad object never stops the import
+    except Exception as e:
+        if is_environment_error(e):  # a full disk is not a bad object: stop the import
+            raise
         return _empty_record(oid, "graspgen", name, obj.scale, _reason(e))
     mp = mass_properties(mesh, density)
     rel = write_object_mesh(objects_out, oid, mesh)
