@@ -74,9 +74,10 @@ def test_a_tug_beyond_the_grip_pulls_the_object_out(panda):
     """The tug is a real force: 1 g on a 32 g box is held; 2000 g pulls it out along +z."""
     sim = ShakeSimulator(panda, params(), box_object())
     assert sim.run(centred_at_pads(panda)[None]).label[0]
-    heavy = ShakeSimulator(
-        panda, params(tug_acceleration=2000 * 9.81, tug_directions=("+z",)), box_object()
-    )
+    # 2000 g lies far outside params.yaml's range for tug_acceleration (a probe of the physics,
+    # not a protocol): built past the load-time bounds check.
+    probe = dataclasses.replace(params(tug_directions=("+z",)), tug_acceleration=2000 * 9.81)
+    heavy = ShakeSimulator(panda, probe, box_object())
     assert not heavy.run(centred_at_pads(panda)[None]).label[0]
 
 

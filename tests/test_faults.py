@@ -25,10 +25,7 @@ import yaml
 from typer.testing import CliRunner
 
 from opengraspgen.config import ParamsError, load_section
-from opengraspgen.decompose import DecomposeParams, run_decompose
-from opengraspgen.grippers import GripperParams
 from opengraspgen.io import OWNER_FILE, OutputDirError, check_dir, replace_dir
-from opengraspgen.objects.build import ObjectsParams, build_objects
 from opengraspgen.overrides import deep_merge
 from opengraspgen.shards import (
     MOTION_COLUMNS,
@@ -41,35 +38,12 @@ from opengraspgen.shards import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-OVERRIDES = {
-    "objects": {
-        "procedural": {"families": ["box", "cylinder", "mug", "torus"], "count": 1},
-        "ycb": {"enabled": False},
-        "workers": 1,
-    },
-    "decompose": {"workers": 1},
-    "sampler": {"n_grasps": 12},
-    "label": {"workers": 1, "executor": "local"},
-}
 
 
 @pytest.fixture(scope="module")
-def ws(tmp_path_factory):
-    """params + objects + parts of 4 small procedural objects (read-only for the tests)."""
-    ws = tmp_path_factory.mktemp("faults")
-    params = deep_merge(yaml.safe_load((ROOT / "params.yaml").read_text()), OVERRIDES)
-    (ws / "params.yaml").write_text(yaml.safe_dump(params))
-    p = ws / "params.yaml"
-    gripper = load_section(p, "gripper", GripperParams).load()
-    build_objects(load_section(p, "objects", ObjectsParams), gripper, ws / "objects")
-    run_decompose(
-        objects_dir=ws / "objects",
-        out_dir=ws / "parts",
-        cache_dir=ws / "cache",
-        params=load_section(p, "decompose", DecomposeParams),
-        progress=False,
-    )
-    return ws
+def ws(tiny_label_workspace):
+    """params + objects + parts of 4 small procedural objects (tests/conftest.py), read-only."""
+    return tiny_label_workspace
 
 
 def _one_line(res, *needles: str) -> None:

@@ -19,46 +19,23 @@ import yaml
 from typer.testing import CliRunner
 
 from opengraspgen.config import load_section
-from opengraspgen.decompose import DecomposeParams, run_decompose
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import OWNER_FILE
 from opengraspgen.label import LabelParams, run_label
-from opengraspgen.objects.build import ObjectsParams, build_objects
 from opengraspgen.overrides import deep_merge
 from opengraspgen.sampler import SamplerParams
 from opengraspgen.shards import ShardError, list_shards, poses_of, read_shards
 from opengraspgen.sim import SimParams
+from tests.conftest import TINY_LABEL_OVERRIDES, prepare_workspace
 
 ROOT = Path(__file__).resolve().parents[1]
-N_GRASPS = 12
-OVERRIDES = {
-    "objects": {
-        "procedural": {"families": ["box", "cylinder", "mug", "torus"], "count": 1},
-        "ycb": {"enabled": False},
-        "workers": 1,
-    },
-    "decompose": {"workers": 1},
-    "sampler": {"n_grasps": N_GRASPS},
-    "label": {"workers": 1, "executor": "local"},
-}
+N_GRASPS = TINY_LABEL_OVERRIDES["sampler"]["n_grasps"]
 
 
 @pytest.fixture(scope="module")
-def workspace(tmp_path_factory):
-    """A params file + objects + parts, shared by the tests of this module (read-only)."""
-    ws = tmp_path_factory.mktemp("label")
-    params = deep_merge(yaml.safe_load((ROOT / "params.yaml").read_text()), OVERRIDES)
-    (ws / "params.yaml").write_text(yaml.safe_dump(params))
-    p = ws / "params.yaml"
-    gripper = load_section(p, "gripper", GripperParams).load()
-    build_objects(load_section(p, "objects", ObjectsParams), gripper, ws / "objects")
-    run_decompose(
-        objects_dir=ws / "objects",
-        out_dir=ws / "parts",
-        cache_dir=ws / "cache",
-        params=load_section(p, "decompose", DecomposeParams),
-    )
-    return ws
+def workspace(tiny_label_workspace):
+    """A params file + objects + parts (tests/conftest.py), read-only."""
+    return tiny_label_workspace
 
 
 def _run(ws: Path, out: Path, **label_overrides):
@@ -255,7 +232,7 @@ def test_a_mesh_anywhere_in_its_file_gets_the_same_labels(tmp_path):
     params = deep_merge(
         yaml.safe_load((ROOT / "params.yaml").read_text()),
         {
-            **OVERRIDES,
+            **TINY_LABEL_OVERRIDES,
             "sampler": {"n_grasps": 48},
             "objects": {
                 "procedural": {"families": [], "count": 0},
@@ -271,16 +248,7 @@ def test_a_mesh_anywhere_in_its_file_gets_the_same_labels(tmp_path):
         (ws / "in").mkdir(parents=True)
         (ws / "in" / "box.ply").write_bytes(ply_bytes(box.vertices + (d, -d / 2, d / 3), box.faces))
         params["objects"]["folder"] = {"path": str(ws / "in"), "scale": 1.0}
-        (ws / "params.yaml").write_text(yaml.safe_dump(params))
-        p = ws / "params.yaml"
-        gripper = load_section(p, "gripper", GripperParams).load()
-        build_objects(load_section(p, "objects", ObjectsParams), gripper, ws / "objects")
-        run_decompose(
-            objects_dir=ws / "objects",
-            out_dir=ws / "parts",
-            cache_dir=ws / "cache",
-            params=load_section(p, "decompose", DecomposeParams),
-        )
+        prepare_workspace(ws, params)
         _run(ws, ws / "shards", splits=("train", "test"))
         (rec,) = read_manifest(ws / "objects")
         assert rec.origin == pytest.approx((d, -d / 2, d / 3), abs=1e-12)

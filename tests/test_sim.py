@@ -130,9 +130,9 @@ def test_a_heavy_box_on_the_fingertips_slips_out_but_not_on_the_pads(gripper):
 def test_exploding_simulation_is_unstable_not_a_crash(gripper):
     # explicit Euler with an unlimited 1e9 N/m finger servo diverges within a few steps
     unrated = dataclasses.replace(gripper, rating=None)  # 1e9 N is beyond any hand's rating
-    sim = ShakeSimulator(
-        unrated, params(integrator="Euler", finger_kp=1e9, finger_force_limit=1e9), box_object()
-    )
+    # 1e9 lies outside params.yaml's ranges (opengraspgen.bounds): built past the load check
+    wild = dataclasses.replace(params(integrator="Euler"), finger_kp=1e9, finger_force_limit=1e9)
+    sim = ShakeSimulator(unrated, wild, box_object())
     r = sim.run(np.stack([centred_at_pads(gripper), np.full((4, 4), np.nan)]))
     assert list(r.outcome) == [Outcome.UNSTABLE, Outcome.UNSTABLE]
 
