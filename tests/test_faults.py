@@ -105,6 +105,11 @@ def test_check_dir_accepts_only_absent_empty_or_marked_folders(tmp_path):
     check_dir(tmp_path / "absent", "s", ("*.json",))
     (tmp_path / "empty").mkdir()
     check_dir(tmp_path / "empty", "s", ("*.json",))
+    lookalike = tmp_path / "lookalike"  # a user's folder whose files match the stage's globs
+    lookalike.mkdir()
+    (lookalike / "results.json").write_text("{}")
+    with pytest.raises(OutputDirError, match="not marked"):
+        check_dir(lookalike, "s", ("*.json",))
     marked = tmp_path / "marked"
     marked.mkdir()
     (marked / OWNER_FILE).write_text("s\n")
