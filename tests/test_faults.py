@@ -140,6 +140,22 @@ def test_replace_dir_keeps_the_old_set_when_the_block_fails(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
+def test_replace_dir_takes_an_empty_folder_and_clears_a_killed_runs_leftovers(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()  # made by the user beforehand: empty, unmarked
+    leftover = tmp_path / ".staging-out-abc123"  # a SIGKILLed run's partial set
+    leftover.mkdir()
+    (leftover / OWNER_FILE).write_text("s\n")
+    (leftover / "a.json").write_text("partial")
+    other = tmp_path / ".staging-out-def456"  # another stage's: not ours to delete
+    other.mkdir()
+    (other / OWNER_FILE).write_text("t\n")
+    with replace_dir(out, "s", ("*.json",)) as d:
+        (d / "a.json").write_text("new")
+    assert (out / "a.json").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".staging-out-def456", "out"]
+
+
 def _fake_checkpoint(folder: Path, owner: str) -> dict[str, bytes]:
     folder.mkdir(parents=True)
     (folder / OWNER_FILE).write_text(owner + "\n")
@@ -425,3 +441,23 @@ def test_sigterm_says_what_was_kept_and_exits_143(ws, tmp_path):
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 143, err
     assert "kept" in err and "SIGTERM" in err and "Traceback" not in err, err
+
+
+# --- paths inside data files --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("bad", ["../../etc/passwd", "/etc/passwd", "meshes/../../x.ply"])
+def test_a_manifest_naming_a_mesh_outside_its_folder_is_refused(ws, tmp_path, bad):
+    """A manifest is a data file a user can be handed: its mesh paths stay in the objects folder."""
+    import shutil
+
+    from opengraspgen.objects.manifest import ManifestError, read_manifest
+
+    objects = tmp_path / "objects"
+    shutil.copytree(ws / "objects", objects)
+    raw = json.loads((objects / "manifest.json").read_text())
+    raw["objects"][0]["file"] = bad
+    (objects / "manifest.json").write_text(json.dumps(raw))
+    with pytest.raises(ManifestError) as e:
+        read_manifest(objects)
+    assert str(objects / "manifest.json") in str(e.value) and bad in str(e.value)

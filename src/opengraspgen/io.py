@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fnmatch
+import glob
 import hashlib
 import json
 import math
@@ -180,6 +181,7 @@ def replace_dir(path: str | Path, stage: str, owns: tuple[str, ...]) -> Iterator
     is exactly as it was. So a failed run never costs the user the last good output."""
     final = check_dir(path, stage, owns)  # refuse before any work
     final.parent.mkdir(parents=True, exist_ok=True)
+    _remove_leftovers(final, stage)
     staging = Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{final.name}-", dir=final.parent))
     try:
         os.chmod(staging, 0o777 & ~_UMASK)  # mkdtemp makes 0700 folders; give the usual mode
@@ -200,13 +202,20 @@ def replace_dir(path: str | Path, stage: str, owns: tuple[str, ...]) -> Iterator
                 os.replace(old / final.name, final)  # put the old set back
             raise
         if old is not None:
-            _delete_owned(old / final.name)
-            (old / final.name / OWNER_FILE).unlink()
-            (old / final.name).rmdir()
-            old.rmdir()
+            shutil.rmtree(old)  # what check_dir has just accepted: the stage's own files
     finally:
         if staging.exists():
             shutil.rmtree(staging)
+
+
+def _remove_leftovers(final: Path, stage: str) -> None:
+    """Delete the staging folders a killed run of `stage` left beside `final` (a partial set,
+    marked at its top). A `-old-` folder is kept: its mark lies one level down, and after a
+    crash between replace_dir's two renames it holds the last good output."""
+    for leftover in sorted(final.parent.glob(glob.escape(f"{STAGING_PREFIX}{final.name}-") + "*")):
+        marker = leftover / OWNER_FILE
+        if marker.is_file() and marker.read_text(errors="replace").strip() == stage:
+            shutil.rmtree(leftover)
 
 
 def write_text(path: str | Path, text: str) -> None:

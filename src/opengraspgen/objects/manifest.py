@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 
@@ -92,7 +92,21 @@ def read_manifest(objects_dir: str | Path) -> list[ObjectRecord]:
             row["extents"] = tuple(row["extents"])
             row["inertia"] = tuple(tuple(r) for r in row["inertia"])
             row["origin"] = tuple(row.get("origin", (0.0, 0.0, 0.0)))
-            out.append(ObjectRecord(**row))
+            rec = ObjectRecord(**row)
         except (TypeError, KeyError) as e:
             raise ManifestError(f"{path}: objects[{i}] is malformed ({e})") from None
+        if rec.file and not _inside(rec.file):
+            raise ManifestError(
+                f"{path}: objects[{i}] ({rec.id}) names the mesh {rec.file!r}, outside the "
+                "objects folder: a manifest's paths must stay inside it"
+            )
+        out.append(rec)
     return out
+
+
+def _inside(file: str) -> bool:
+    """A relative POSIX path that stays in its folder (no absolute path, no `..`)."""
+    p = PurePosixPath(file)
+    return (
+        isinstance(file, str) and not p.is_absolute() and ".." not in p.parts and "\\" not in file
+    )
