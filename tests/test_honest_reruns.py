@@ -52,7 +52,7 @@ def _label_in_copy(code: Path, ws: Path) -> dict:
     return json.loads((ws / "timings.json").read_text())
 
 
-def test_a_simulator_change_relabels_and_a_docstring_change_does_not(workspace, tmp_path):  # noqa: F811
+def test_a_simulator_change_relabels_and_a_docstring_or_unreached_change_does_not(workspace, tmp_path):  # noqa: F811
     code = tmp_path / "code"
     shutil.copytree(
         ROOT / "src", code / "src", ignore=shutil.ignore_patterns("*.egg-info", "__pycache__")
@@ -71,7 +71,11 @@ def test_a_simulator_change_relabels_and_a_docstring_change_does_not(workspace, 
     shake.write_text(text.replace('"""', '"""Edited docstring only. ', 1))
     assert _label_in_copy(code, ws)["objects_resumed"] == 4, "a docstring edit cannot change labels"
 
-    shake.write_text(text + "\n_UNUSED_CONSTANT = 1  # a code change, however small\n")
+    shake.write_text(text + "\n_UNUSED_CONSTANT = 1  # code the labeller never runs\n")
+    assert _label_in_copy(code, ws)["objects_resumed"] == 4, "unreached code cannot change labels"
+
+    assert "\n_SHUT_EPS = 0.0005\n" in text  # a constant the shake test reads
+    shake.write_text(text.replace("\n_SHUT_EPS = 0.0005\n", "\n_SHUT_EPS = 0.0005 * 1.0\n"))
     again = _label_in_copy(code, ws)
     assert again["objects_run"] == 4 and again["objects_resumed"] == 0, "stale shards were kept"
 

@@ -342,9 +342,9 @@ def load_mesh(path: str | Path) -> trimesh.Trimesh:
 
 def cache_key(mesh_sha256: str, params: DecomposeParams) -> str:
     """The mesh bytes + every parameter that can change the stored parts or their metrics + the
-    code of this module's import closure + the versions of CoACD, trimesh and numpy (a cache hit
+    code that decomposes a mesh (`provenance.code_digest`) + the versions of CoACD, trimesh and numpy (a cache hit
     must give what a fresh run would)."""
-    code = provenance("opengraspgen.decompose", DECOMPOSE_LIBRARIES)
+    code = provenance(decompose_task, DECOMPOSE_LIBRARIES)
     return f"{mesh_sha256[:32]}-{stable_hash([params.result_hash(), code])}"
 
 

@@ -2,12 +2,13 @@
 parallel jaw, the analytic seal test for a suction cup), write one Parquet shard per object.
 
 Resumable by construction: every shard carries a `resume_key` (hash of the object's mesh and
-parts, the gripper, the sampler and simulator parameters, the seed, the code of this module's
-import closure and the versions of the libraries that shape labels). On start, shards whose key
+parts, the gripper, the sampler and simulator parameters, the seed, the code that labels an
+object (`provenance.code_digest`) and the versions of the libraries that shape labels). On start, shards whose key
 matches and whose rows pass their checksum are kept; stale or damaged shards of ours are
 relabelled, and only the missing objects are labelled. The folder is the stage's own (see
-`opengraspgen.io.OutputDir`): a file there that the stage did not write stops the run, untouched. Each shard is deterministic, so an interrupted-then-resumed run ends byte-identical to
-an uninterrupted one.
+`opengraspgen.io.claim_dir`): a file there that the stage did not write stops the run,
+untouched. Each shard is deterministic, so an interrupted-then-resumed run ends byte-identical
+to an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -242,7 +243,7 @@ def plan_tasks(
                 "sampler": sampler,
                 "sim": simhash,
                 "seed": seed,
-                "code": code_digest("opengraspgen.label"),
+                "code": code_digest(label_object),
                 "libraries": library_versions(LABEL_LIBRARIES),
             }
         )

@@ -5,11 +5,15 @@ Two questions decide whether an artefact can be reused:
   whose behaviour changes our bytes (measured: trimesh 5.2.4 -> 5.2.5 and manifold3d 3.5.5 ->
   4.0.0 change the object meshes; mujoco 4.0.1 -> 4.1.0 changes the labels). Every stage writes
   them next to its outputs, so two artefacts that differ can be told apart.
-- **Which code made it?** `code_digest(module)` hashes the source of a module and of every module
-  of this package it imports, directly or not (its *import closure*). Resume keys and caches
-  include it, so a change to the simulator relabels instead of keeping stale shards. The hash is
-  taken over the parsed syntax tree without docstrings, so editing a comment, a docstring or the
-  layout of a file keeps the results (it cannot change them); any change to code does not.
+- **Which code made it?** `code_digest(entry, ...)` hashes the code that an entry point runs: the
+  entry (a function, a class, or a module's public names) and every function, class and constant
+  of this package that it names, followed name by name through the imports. Resume keys and
+  caches include it, so a change to the simulator relabels instead of keeping stale shards. The
+  hash is taken over each definition's syntax tree without docstrings and without the name of
+  the file it lives in, so editing a comment, a docstring or the layout of a file, or moving a
+  function to another module, keeps the results (none of these can change them); any change to
+  the code a label runs does not. (Until 2026-12 the digest covered whole files of the import
+  closure, so moving a function, or editing an unrelated one beside it, relabelled everything.)
 
 `import_closure` is also what `tests/test_dvc_consistency.py` compares `dvc.yaml`'s deps with.
 Run `python -m opengraspgen.provenance stages.label` to print a stage's closure as `dvc.yaml` deps.
@@ -18,10 +22,12 @@ Run `python -m opengraspgen.provenance stages.label` to print a stage's closure 
 from __future__ import annotations
 
 import ast
+import copy
 import functools
 import hashlib
 import importlib.metadata
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 PACKAGE = "opengraspgen"
@@ -147,19 +153,196 @@ def _strip_docstrings(tree: ast.AST) -> ast.AST:
     return tree
 
 
+# --- the code digest: definitions reached from an entry point, file names left out -------------
+
+
+@dataclass
+class _Module:
+    """One source file's top-level definitions and the names its imports bind."""
+
+    name: str
+    defs: dict[str, list[ast.AST]]  # top-level name -> the statements that define it
+    imports: dict[str, tuple[str, str | None]]  # bound name -> (module, attribute or None)
+
+
+def _import_bindings(stmts: list[ast.stmt], module: str, is_package: bool) -> dict:
+    """Names bound by the `import` statements in `stmts` (nested blocks included, local
+    imports inside a function too when `stmts` is its body)."""
+    package = module if is_package else module.rpartition(".")[0]
+    out: dict[str, tuple[str, str | None]] = {}
+    for stmt in stmts:
+        for node in ast.walk(stmt):
+            if isinstance(node, ast.Import):
+                for a in node.names:
+                    if a.asname:
+                        out[a.asname] = (a.name, None)
+                    else:
+                        out[a.name.split(".")[0]] = (a.name.split(".")[0], None)
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    src = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    src = node.module or ""
+                for a in node.names:
+                    out[a.asname or a.name] = (src, a.name)
+    return out
+
+
 @functools.cache
-def code_digest(module: str, n: int = 16) -> str:
-    """Hash of the code (syntax trees without docstrings) of `module`'s import closure."""
+def _module(name: str) -> _Module | None:
+    """The parsed module `name` of this package, or None for any other (numpy, torch, ...)."""
+    if not _is_local(name):
+        return None
+    try:
+        path = module_file(name)
+    except ModuleNotFoundError:
+        return None
+    tree = ast.parse(path.read_text(), filename=str(path))
+    defs: dict[str, list[ast.AST]] = {}
+    for stmt in tree.body:
+        if isinstance(stmt, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            defs.setdefault(stmt.name, []).append(stmt)
+        elif isinstance(stmt, (ast.Assign, ast.AnnAssign)):
+            targets = stmt.targets if isinstance(stmt, ast.Assign) else [stmt.target]
+            for t in targets:
+                for n in ast.walk(t):
+                    if isinstance(n, ast.Name):
+                        defs.setdefault(n.id, []).append(stmt)
+    return _Module(name, defs, _import_bindings(tree.body, name, path.name == "__init__.py"))
+
+
+def _resolve(module: str, name: str, seen: frozenset = frozenset()) -> tuple[str, object]:
+    """What `name` means at the top of `module`: ("defs", [statements]), ("module", dotted name)
+    or ("other", None) (a local variable, a builtin, another library)."""
+    mod = _module(module)
+    if mod is None or (module, name) in seen:
+        return ("other", None)
+    if name in mod.defs:
+        return ("defs", mod.defs[name])
+    if name in mod.imports:
+        return _follow(mod.imports[name], seen | {(module, name)})
+    if _module(f"{module}.{name}") is not None:
+        return ("module", f"{module}.{name}")
+    return ("other", None)
+
+
+def _follow(binding: tuple[str, str | None], seen: frozenset = frozenset()) -> tuple[str, object]:
+    src, attr = binding
+    if attr is None:
+        return ("module", src) if _module(src) is not None else ("other", None)
+    if _module(f"{src}.{attr}") is not None:  # `from pkg import submodule`
+        return ("module", f"{src}.{attr}")
+    return _resolve(src, attr, seen)  # `from mod import name`, through re-exports
+
+
+def _named(node: ast.AST, module: str, local: dict) -> list[ast.AST]:
+    """The definitions of this package that the code of `node` names (`f`, `mod.f`, `pkg.mod.f`)."""
+    found: list[ast.AST] = []
+    for n in ast.walk(node):
+        chain: list[str] = []
+        base = n
+        if isinstance(n, ast.Attribute):
+            while isinstance(base, ast.Attribute):
+                chain.insert(0, base.attr)
+                base = base.value
+            if not isinstance(base, ast.Name):
+                continue
+        elif not isinstance(n, ast.Name):
+            continue
+        name = base.id
+        kind, what = _follow(local[name]) if name in local else _resolve(module, name)
+        for attr in chain:  # walk `mod.sub.f` while it names modules
+            if kind != "module":
+                break
+            kind, what = _resolve(what, attr)
+        if kind == "defs":
+            found.extend(what)
+    return found
+
+
+def _owner(node: ast.AST) -> str:
+    """The module that defines `node` (one of `_module`'s cached statements)."""
+    return _owners()[id(node)]
+
+
+@functools.cache
+def _owners() -> dict[int, str]:
+    return {
+        id(d): name for name in _all_modules() for ds in _module(name).defs.values() for d in ds
+    }
+
+
+@functools.cache
+def _all_modules() -> tuple[str, ...]:
+    """Every module of this package and of `stages`."""
+    out = []
+    for base, top in ((PACKAGE_DIR, PACKAGE), (REPO_DIR / "stages", "stages")):
+        for path in sorted(base.rglob("*.py")):
+            parts = [top, *path.relative_to(base).with_suffix("").parts]
+            if parts[-1] == "__init__":
+                parts.pop()
+            out.append(".".join(parts))
+    return tuple(out)
+
+
+def _entry_defs(entry: object) -> list[tuple[str, ast.AST]]:
+    if isinstance(entry, str):  # a module: its public names (a package's re-exports too)
+        mod = _module(entry)
+        if mod is None:
+            raise ModuleNotFoundError(f"{entry}: not a module of this package")
+        names = sorted(n for n in (*mod.defs, *mod.imports) if not n.startswith("_"))
+        out = []
+        for n in names:
+            kind, what = _resolve(entry, n)
+            if kind == "defs":
+                out.extend((_owner(d), d) for d in what)
+        return out
+    module = getattr(entry, "__module__", "")
+    name = getattr(entry, "__qualname__", "").split(".")[0]
+    mod = _module(module)
+    if mod is None or name not in mod.defs:
+        raise LookupError(f"{entry!r}: not a top-level definition of this package")
+    return [(module, d) for d in mod.defs[name]]
+
+
+def reached_definitions(*entries: object) -> list[ast.AST]:
+    """Every top-level definition of this package that the entries name, directly or through
+    what they name; each once."""
+    todo = [d for e in entries for d in _entry_defs(e)]
+    seen: dict[int, ast.AST] = {}
+    while todo:
+        module, node = todo.pop()
+        if id(node) in seen:
+            continue
+        seen[id(node)] = node
+        local = {}
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            local = _import_bindings(node.body, module, module_file(module).name == "__init__.py")
+        todo.extend((_owner(d), d) for d in _named(node, module, local) if id(d) not in seen)
+    return list(seen.values())
+
+
+def code_digest(*entries: object, n: int = 16) -> str:
+    """Hash of the code an entry point runs (see the module docstring): `entries` are functions,
+    classes or module names ("opengraspgen.sim": the names the package exports)."""
+    return _digest_of(tuple(entries), n)
+
+
+@functools.cache
+def _digest_of(entries: tuple, n: int) -> str:
+    dumps = sorted(
+        {ast.dump(_strip_docstrings(copy.deepcopy(d))) for d in reached_definitions(*entries)}
+    )
     h = hashlib.sha256()
-    for m in import_closure(module):
-        tree = _strip_docstrings(ast.parse(module_file(m).read_text()))
-        h.update(m.encode() + b"\0" + ast.dump(tree).encode() + b"\0")
+    for d in dumps:
+        h.update(d.encode() + b"\0")
     return h.hexdigest()[:n]
 
 
-def provenance(module: str, libraries: tuple[str, ...] = SHAPING_LIBRARIES) -> dict:
+def provenance(entry: object, libraries: tuple[str, ...] = SHAPING_LIBRARIES) -> dict:
     """What an artefact records about its making: the code digest and the library versions."""
-    return {"code": code_digest(module), "libraries": library_versions(libraries)}
+    return {"code": code_digest(entry), "libraries": library_versions(libraries)}
 
 
 def main(argv: list[str]) -> int:

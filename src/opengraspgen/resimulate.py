@@ -156,7 +156,7 @@ def plan(
                 "in": file_sha256(path),
                 "sim": simhash,
                 "spacing": spacing,
-                "code": code_digest("opengraspgen.resimulate"),
+                "code": code_digest(resimulate_object),
                 "libraries": library_versions(LABEL_LIBRARIES),
             }
         )
