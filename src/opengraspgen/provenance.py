@@ -323,6 +323,20 @@ def reached_definitions(*entries: object) -> list[ast.AST]:
     return list(seen.values())
 
 
+def _without_imports(tree: ast.AST) -> ast.AST:
+    """Drop `import` statements inside definitions: they only say where a name comes from, and
+    the definitions they lead to are hashed themselves."""
+    for node in ast.walk(tree):
+        for field in ("body", "orelse", "finalbody"):
+            stmts = getattr(node, field, None)
+            if isinstance(stmts, list) and any(
+                isinstance(s, (ast.Import, ast.ImportFrom)) for s in stmts
+            ):
+                kept = [s for s in stmts if not isinstance(s, (ast.Import, ast.ImportFrom))]
+                setattr(node, field, kept or [ast.Pass()])
+    return tree
+
+
 def code_digest(*entries: object, n: int = 16) -> str:
     """Hash of the code an entry point runs (see the module docstring): `entries` are functions,
     classes or module names ("opengraspgen.sim": the names the package exports)."""
@@ -332,7 +346,10 @@ def code_digest(*entries: object, n: int = 16) -> str:
 @functools.cache
 def _digest_of(entries: tuple, n: int) -> str:
     dumps = sorted(
-        {ast.dump(_strip_docstrings(copy.deepcopy(d))) for d in reached_definitions(*entries)}
+        {
+            ast.dump(_without_imports(_strip_docstrings(copy.deepcopy(d))))
+            for d in reached_definitions(*entries)
+        }
     )
     h = hashlib.sha256()
     for d in dumps:
