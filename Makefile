@@ -44,13 +44,13 @@ test-all: install ## run every test, slow ones included
 	$(BIN)/python -m pytest -m "slow or not slow"
 
 smoke-test: install ## run the whole DAG on tiny params in a temporary workspace
-	$(BIN)/python -m opengraspgen.smoke --repo . --overrides smoke-params.yaml
+	$(BIN)/python -m opengraspgen.pipeline.smoke --repo . --overrides smoke-params.yaml
 
 smoke-test-suction: install ## the same tiny DAG with the suction cup (gripper switch + analytic seal labels)
-	$(BIN)/python -m opengraspgen.smoke --repo . --overrides smoke-params.yaml --overrides smoke-suction.yaml
+	$(BIN)/python -m opengraspgen.pipeline.smoke --repo . --overrides smoke-params.yaml --overrides smoke-suction.yaml
 
 smoke-test-distributed: install ## the tiny DAG on the scale paths: Ray labelling, torchrun (DDP) training
-	$(BIN)/python -m opengraspgen.smoke --repo . --overrides smoke-params.yaml --overrides smoke-distributed.yaml --launch "torchrun --standalone --nproc_per_node=2"
+	$(BIN)/python -m opengraspgen.pipeline.smoke --repo . --overrides smoke-params.yaml --overrides smoke-distributed.yaml --launch "torchrun --standalone --nproc_per_node=2"
 
 repro: install ## run the default pipeline (dvc repro) on the embedded data
 	source $(BIN)/activate && dvc repro
@@ -62,61 +62,61 @@ bench: bench-label bench-infer ## all benchmarks
 
 bench-label: install ## labelling throughput + CoACD timing on all default YCB objects (~12 min) -> reports/bench/label.json
 	source $(BIN)/activate && dvc repro decompose && \
-	python -m opengraspgen.bench.label --params params.yaml --objects data/objects --parts data/decompose \
+	python -m experiments.label --params params.yaml --objects data/objects --parts data/decompose \
 	  --out reports/bench/label.json
 
 bench-infer: install ## inference latency (2048 points, 200 grasps, 10 steps + scoring) and scoring memory -> reports/bench/infer.json
-	$(BIN)/python -m opengraspgen.bench.infer run --params params.yaml --out reports/bench/infer.json
+	$(BIN)/python -m experiments.infer run --params params.yaml --out reports/bench/infer.json
 
 bench-train: install ## a generator training step timed by phase, 2 vs 1 threads, 64/128 grasps, bf16 (needs dvc repro kappa) -> reports/bench/train_step.json
-	$(BIN)/python -m opengraspgen.bench.train_step --params params.yaml --steps 20 --threads 0,1 --grasps 64,128 --bf16 --profile \
+	$(BIN)/python -m experiments.train_step --params params.yaml --steps 20 --threads 0,1 --grasps 64,128 --bf16 --profile \
 	  --out reports/bench/train_step.json
 
 bench-curve: install ## the generator's learning curve: 6/12/24/37 training objects x 2000 steps each, held-out and fit errors (~80 min; needs dvc repro kappa) -> reports/bench/learning_curve.json
-	$(BIN)/python -m opengraspgen.bench.learning_curve --params params.yaml --counts 6,12,24,37 --steps 2000 \
+	$(BIN)/python -m experiments.learning_curve --params params.yaml --counts 6,12,24,37 --steps 2000 \
 	  --out reports/bench/learning_curve.json
 
 bench-floors: install ## what a perfect generator would score against the labels: closing-axis floor, coverage ceiling (~1 min; needs dvc repro label) -> reports/bench/metric_floors.json
-	$(BIN)/python -m opengraspgen.bench.metric_floors --params params.yaml --out reports/bench/metric_floors.json
+	$(BIN)/python -m experiments.metric_floors --params params.yaml --out reports/bench/metric_floors.json
 
 bench-coverage: install ## where the generator's coverage goes: 100-800 grasps, at the base and at the TCP, against the oracle (~3 min; needs dvc repro train_generator) -> reports/bench/coverage.json
 	source $(BIN)/activate && dvc repro train_generator && \
-	python -m opengraspgen.bench.coverage --params params.yaml --out reports/bench/coverage.json
+	python -m experiments.coverage --params params.yaml --out reports/bench/coverage.json
 
 bench-filter: install ## the cloud filter's settings swept over the simulated on-generator grasps (train objects; ~10 s) -> reports/bench/cloud_filter.json
 	source $(BIN)/activate && dvc repro resimulate && \
-	python -m opengraspgen.bench.cloud_filter --params params.yaml --out reports/bench/cloud_filter.json
+	python -m experiments.cloud_filter --params params.yaml --out reports/bench/cloud_filter.json
 
-bench-align: install ## the evaluation's generated grasps turned onto the cloud's normals (opengraspgen.align), simulated (~3-5 min; needs dvc repro evaluate) -> reports/bench/align.json
+bench-align: install ## the evaluation's generated grasps turned onto the cloud's normals (opengraspgen.deploy.align), simulated (~3-5 min; needs dvc repro evaluate) -> reports/bench/align.json
 	source $(BIN)/activate && dvc repro evaluate && \
-	python -m opengraspgen.bench.align --params params.yaml --out reports/bench/align.json
+	python -m experiments.align --params params.yaml --out reports/bench/align.json
 
 bench-sampling-noise: install ## the evaluation's grasps sampled at noise scales 1, 0.75 ... 0.25, simulated (~6 min; needs dvc repro train_discriminator) -> reports/bench/sampling_noise.json
 	source $(BIN)/activate && dvc repro train_discriminator && \
-	python -m opengraspgen.bench.sampling_noise --params params.yaml --out reports/bench/sampling_noise.json
+	python -m experiments.sampling_noise --params params.yaml --out reports/bench/sampling_noise.json
 
 infer: install ## grasps for one object with the default trained models: make infer INPUT=<mesh or cloud> OUT=<dir> [ARGS="--refine ..."]
 	@test -n "$(INPUT)" || (echo "usage: make infer INPUT=<mesh or cloud file> OUT=<dir> [ARGS='--refine']" && exit 2)
-	$(BIN)/python -m opengraspgen.infer "$(INPUT)" --out "$(or $(OUT),infer_out)" $(ARGS)
+	$(BIN)/python -m opengraspgen.deploy.infer "$(INPUT)" --out "$(or $(OUT),infer_out)" $(ARGS)
 
 H5 ?= ../shared/reference/acronym/grasps/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5
 MESHES ?= ../shared/reference/acronym
 validate-labels: install ## agreement with ACRONYM labels: make validate-labels H5=<.h5> MESHES=<mesh root> OUT=<report.json>
-	$(BIN)/python -m opengraspgen.validate_labels --params params.yaml --h5 "$(H5)" --meshes "$(MESHES)" --out "$(or $(OUT),reports/validate/mug.json)"
+	$(BIN)/python -m opengraspgen.labels.validate --params params.yaml --h5 "$(H5)" --meshes "$(MESHES)" --out "$(or $(OUT),reports/validate/mug.json)"
 
 label-sanity: install ## held share per default object vs mass, size, grasp width; the 20 % YCB bar (label stage's shards) -> reports/validate/sanity.json + .png
 	source $(BIN)/activate && dvc repro label && \
-	python -m opengraspgen.label_sanity --params params.yaml --out reports/validate/sanity.json
+	python -m opengraspgen.labels.sanity --params params.yaml --out reports/validate/sanity.json
 
 bench-torsion: install ## how much twist about the grasp axis the simulated pads resist (condim 3 vs 4, ~10 s) -> reports/bench/torsion.json
-	$(BIN)/python -m opengraspgen.bench.torsion --params params.yaml --out reports/bench/torsion.json
+	$(BIN)/python -m experiments.torsion --params params.yaml --out reports/bench/torsion.json
 
 clean: ## remove pipeline outputs and caches (keeps .venv)
 	rm -rf data reports/bench .cache .dvc/cache .dvc/tmp
 
 .PHONY: serve bench-serve
 serve: install ## grasp server on GraspGen's ZMQ protocol, models loaded once: make serve [PORT=5556] [HOST=127.0.0.1] (docs/serving.md)
-	$(BIN)/python -m opengraspgen.serve --host "$(or $(HOST),127.0.0.1)" --port "$(or $(PORT),5556)"
+	$(BIN)/python -m opengraspgen.deploy.serve --host "$(or $(HOST),127.0.0.1)" --port "$(or $(PORT),5556)"
 
 bench-serve: install ## the grasp server under load on loopback: latency, throughput, RSS soak, bad clients (~3 min) -> reports/bench/serve.json
-	$(BIN)/python -m opengraspgen.bench.serve --params params.yaml --out reports/bench/serve.json
+	$(BIN)/python -m experiments.serve --params params.yaml --out reports/bench/serve.json

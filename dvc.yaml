@@ -14,13 +14,15 @@ stages:
       - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
-      - src/opengraspgen/grippers
+      - src/opengraspgen/grippers/__init__.py
+      - src/opengraspgen/grippers/description.py
+      - src/opengraspgen/grippers/user_hand.py
+      - src/opengraspgen/grippers/user_mjcf.py
+      - src/opengraspgen/grippers/user_model.py
       - src/opengraspgen/io.py
       - src/opengraspgen/objects
-      - src/opengraspgen/outcomes.py
       - src/opengraspgen/provenance.py
       - src/opengraspgen/se3.py
-      - src/opengraspgen/sim
       - stages/objects.py
     params:
       - objects
@@ -37,12 +39,11 @@ stages:
       - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
-      - src/opengraspgen/decompose.py
       - src/opengraspgen/executors.py
       - src/opengraspgen/io.py
       - src/opengraspgen/objects/__init__.py
       - src/opengraspgen/objects/manifest.py
-      - src/opengraspgen/parts.py
+      - src/opengraspgen/parts
       - src/opengraspgen/provenance.py
       - stages/decompose.py
       - data/objects
@@ -60,21 +61,23 @@ stages:
       - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
-      - src/opengraspgen/decompose.py
       - src/opengraspgen/executors.py
-      - src/opengraspgen/gripper_geometry.py
       - src/opengraspgen/grippers
       - src/opengraspgen/io.py
-      - src/opengraspgen/label.py
-      - src/opengraspgen/objects
+      - src/opengraspgen/labels/__init__.py
+      - src/opengraspgen/labels/label.py
+      - src/opengraspgen/labels/sampler.py
+      - src/opengraspgen/labels/simulate.py
+      - src/opengraspgen/labels/suction.py
+      - src/opengraspgen/objects/__init__.py
+      - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py
-      - src/opengraspgen/parts.py
+      - src/opengraspgen/parts/__init__.py
+      - src/opengraspgen/parts/format.py
       - src/opengraspgen/provenance.py
-      - src/opengraspgen/sampler.py
       - src/opengraspgen/se3.py
       - src/opengraspgen/shards.py
       - src/opengraspgen/sim
-      - src/opengraspgen/suction.py
       - stages/label.py
       - data/objects
       - data/decompose
@@ -100,7 +103,8 @@ stages:
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/io.py
-      - src/opengraspgen/kappa.py
+      - src/opengraspgen/labels/__init__.py
+      - src/opengraspgen/labels/kappa.py
       - src/opengraspgen/objects/__init__.py
       - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py
@@ -127,22 +131,28 @@ stages:
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
-      - src/opengraspgen/graspdata.py
-      - src/opengraspgen/grippers
+      - src/opengraspgen/grippers/__init__.py
+      - src/opengraspgen/grippers/description.py
+      - src/opengraspgen/grippers/user_hand.py
+      - src/opengraspgen/grippers/user_mjcf.py
+      - src/opengraspgen/grippers/user_model.py
       - src/opengraspgen/io.py
+      - src/opengraspgen/learning/__init__.py
+      - src/opengraspgen/learning/dataset.py
+      - src/opengraspgen/learning/sampling.py
+      - src/opengraspgen/learning/train_generator.py
+      - src/opengraspgen/learning/training.py
+      - src/opengraspgen/learning/views.py
       - src/opengraspgen/metrics.py
       - src/opengraspgen/model
-      - src/opengraspgen/objects
+      - src/opengraspgen/objects/__init__.py
+      - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py
       - src/opengraspgen/plots.py
       - src/opengraspgen/pointcloud.py
       - src/opengraspgen/provenance.py
       - src/opengraspgen/se3.py
       - src/opengraspgen/shards.py
-      - src/opengraspgen/sim
-      - src/opengraspgen/train_generator.py
-      - src/opengraspgen/training.py
-      - src/opengraspgen/views.py
       - stages/train_generator.py
       - ${data.objects}
       - ${data.offline_shards}
@@ -172,23 +182,26 @@ stages:
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
-      - src/opengraspgen/graspdata.py
-      - src/opengraspgen/grippers
+      - src/opengraspgen/grippers/__init__.py
+      - src/opengraspgen/grippers/description.py
+      - src/opengraspgen/grippers/user_hand.py
+      - src/opengraspgen/grippers/user_mjcf.py
+      - src/opengraspgen/grippers/user_model.py
       - src/opengraspgen/io.py
-      - src/opengraspgen/metrics.py
+      - src/opengraspgen/learning/__init__.py
+      - src/opengraspgen/learning/dataset.py
+      - src/opengraspgen/learning/sample_on_generator.py
+      - src/opengraspgen/learning/sampling.py
+      - src/opengraspgen/learning/views.py
       - src/opengraspgen/model
-      - src/opengraspgen/objects
+      - src/opengraspgen/objects/__init__.py
+      - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py
-      - src/opengraspgen/plots.py
       - src/opengraspgen/pointcloud.py
       - src/opengraspgen/provenance.py
-      - src/opengraspgen/sample_on_generator.py
       - src/opengraspgen/se3.py
       - src/opengraspgen/shards.py
       - src/opengraspgen/sim
-      - src/opengraspgen/train_generator.py
-      - src/opengraspgen/training.py
-      - src/opengraspgen/views.py
       - stages/sample_on_generator.py
       - ${data.objects}
       - data/train_generator
@@ -212,22 +225,24 @@ stages:
       - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
-      - src/opengraspgen/decompose.py
       - src/opengraspgen/executors.py
-      - src/opengraspgen/gripper_geometry.py
       - src/opengraspgen/grippers
       - src/opengraspgen/io.py
-      - src/opengraspgen/label.py
-      - src/opengraspgen/objects
+      - src/opengraspgen/labels/__init__.py
+      - src/opengraspgen/labels/sampler.py
+      - src/opengraspgen/labels/simulate.py
+      - src/opengraspgen/labels/suction.py
+      - src/opengraspgen/learning/__init__.py
+      - src/opengraspgen/learning/resimulate.py
+      - src/opengraspgen/objects/__init__.py
+      - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py
-      - src/opengraspgen/parts.py
+      - src/opengraspgen/parts/__init__.py
+      - src/opengraspgen/parts/format.py
       - src/opengraspgen/provenance.py
-      - src/opengraspgen/resimulate.py
-      - src/opengraspgen/sampler.py
       - src/opengraspgen/se3.py
       - src/opengraspgen/shards.py
       - src/opengraspgen/sim
-      - src/opengraspgen/suction.py
       - stages/resimulate.py
       - ${data.objects}
       - ${data.parts}
@@ -256,21 +271,21 @@ stages:
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
-      - src/opengraspgen/graspdata.py
-      - src/opengraspgen/grippers
       - src/opengraspgen/io.py
+      - src/opengraspgen/learning/__init__.py
+      - src/opengraspgen/learning/dataset.py
+      - src/opengraspgen/learning/train_discriminator.py
+      - src/opengraspgen/learning/training.py
+      - src/opengraspgen/learning/views.py
       - src/opengraspgen/model
-      - src/opengraspgen/objects
+      - src/opengraspgen/objects/__init__.py
+      - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py
       - src/opengraspgen/plots.py
       - src/opengraspgen/pointcloud.py
       - src/opengraspgen/provenance.py
       - src/opengraspgen/se3.py
       - src/opengraspgen/shards.py
-      - src/opengraspgen/sim
-      - src/opengraspgen/train_discriminator.py
-      - src/opengraspgen/training.py
-      - src/opengraspgen/views.py
       - stages/train_discriminator.py
       - ${data.objects}
       - ${data.offline_shards}
@@ -301,21 +316,21 @@ stages:
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
-      - src/opengraspgen/graspdata.py
-      - src/opengraspgen/grippers
       - src/opengraspgen/io.py
+      - src/opengraspgen/learning/__init__.py
+      - src/opengraspgen/learning/dataset.py
+      - src/opengraspgen/learning/train_discriminator.py
+      - src/opengraspgen/learning/training.py
+      - src/opengraspgen/learning/views.py
       - src/opengraspgen/model
-      - src/opengraspgen/objects
+      - src/opengraspgen/objects/__init__.py
+      - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py
       - src/opengraspgen/plots.py
       - src/opengraspgen/pointcloud.py
       - src/opengraspgen/provenance.py
       - src/opengraspgen/se3.py
       - src/opengraspgen/shards.py
-      - src/opengraspgen/sim
-      - src/opengraspgen/train_discriminator.py
-      - src/opengraspgen/training.py
-      - src/opengraspgen/views.py
       - stages/train_discriminator.py
       - ${data.objects}
       - ${data.offline_shards}
@@ -343,37 +358,38 @@ stages:
       - src/opengraspgen/__init__.py
       - src/opengraspgen/bounds.py
       - src/opengraspgen/cli.py
-      - src/opengraspgen/cloud_filter.py
       - src/opengraspgen/config.py
-      - src/opengraspgen/decompose.py
+      - src/opengraspgen/deploy/__init__.py
+      - src/opengraspgen/deploy/cloud_filter.py
+      - src/opengraspgen/deploy/refine.py
       - src/opengraspgen/distributed.py
-      - src/opengraspgen/evaluate.py
+      - src/opengraspgen/evaluation
       - src/opengraspgen/executors.py
-      - src/opengraspgen/graspdata.py
-      - src/opengraspgen/gripper_geometry.py
       - src/opengraspgen/grippers
       - src/opengraspgen/io.py
-      - src/opengraspgen/label.py
-      - src/opengraspgen/label_floors.py
+      - src/opengraspgen/labels/__init__.py
+      - src/opengraspgen/labels/floors.py
+      - src/opengraspgen/labels/sampler.py
+      - src/opengraspgen/labels/simulate.py
+      - src/opengraspgen/labels/suction.py
+      - src/opengraspgen/learning/__init__.py
+      - src/opengraspgen/learning/dataset.py
+      - src/opengraspgen/learning/resimulate.py
+      - src/opengraspgen/learning/sample_on_generator.py
+      - src/opengraspgen/learning/sampling.py
+      - src/opengraspgen/learning/views.py
       - src/opengraspgen/metrics.py
       - src/opengraspgen/model
-      - src/opengraspgen/objects
+      - src/opengraspgen/objects/__init__.py
+      - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py
-      - src/opengraspgen/parts.py
-      - src/opengraspgen/plots.py
+      - src/opengraspgen/parts/__init__.py
+      - src/opengraspgen/parts/format.py
       - src/opengraspgen/pointcloud.py
       - src/opengraspgen/provenance.py
-      - src/opengraspgen/refine.py
-      - src/opengraspgen/resimulate.py
-      - src/opengraspgen/sample_on_generator.py
-      - src/opengraspgen/sampler.py
       - src/opengraspgen/se3.py
       - src/opengraspgen/shards.py
       - src/opengraspgen/sim
-      - src/opengraspgen/suction.py
-      - src/opengraspgen/train_generator.py
-      - src/opengraspgen/training.py
-      - src/opengraspgen/views.py
       - stages/evaluate.py
       - ${data.objects}
       - ${data.parts}

@@ -1,7 +1,7 @@
 # A bigger run than the default 2-core one, for a GPU machine and a labelling cluster
 # (docs/learning.md, "The scale recipe"). Merged over params.yaml: every key must exist there.
-#   python -m opengraspgen.overrides check params-large.yaml    # validate the merged params
-#   python -m opengraspgen.overrides exp-run params-large.yaml  # dvc exp run -n params-large -S ...
+#   python -m opengraspgen.pipeline.overrides check params-large.yaml    # validate the merged params
+#   python -m opengraspgen.pipeline.overrides exp-run params-large.yaml  # dvc exp run -n params-large -S ...
 # Sizes follow GraspGen's data and network; the training lengths are a starting point, not a
 # measured optimum (the default run's learning curve is in docs/learning.md).
 objects:

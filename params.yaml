@@ -264,13 +264,13 @@ evaluate:                     # docs/design.md §14, on the test split, simulate
   workers: 0
   threads: 0
   device: cpu
-  cloud_filter:               # deploy-time filter on the observed cloud (src/opengraspgen/cloud_filter.py): the filtered/... metrics
+  cloud_filter:               # deploy-time filter on the observed cloud (src/opengraspgen/deploy/cloud_filter.py): the filtered/... metrics
     margin: 0.003             # m, a cloud point counts as inside the open gripper only this deep in a box (depth noise 1.5 mm)
     max_points_inside: 0      # more points than this inside the open gripper's boxes = collision
     min_points_between: 1     # fewer points than this between the open pads = nothing to grip (0 = off)
   fit_objects: 8              # training objects (a seeded sample, validation ones excluded) evaluated too: fit/... keys
   near_pi: 0.314              # rad (18 deg): axis errors of grasps whose generator rotation is within this of |omega| = pi, apart
-  refine:                     # correct each grasp against its cloud before ranking (src/opengraspgen/refine.py): refined/... keys
+  refine:                     # correct each grasp against its cloud before ranking (src/opengraspgen/deploy/refine.py): refined/... keys
     centre: true              # shift along the closing axis onto the points between the pads
     max_shift: 0.02           # m
     max_backoff: 0.03         # m, retreat along the approach axis until the open gripper clears the cloud

@@ -21,8 +21,8 @@ from opengraspgen.cli import (
     user_errors,
 )
 from opengraspgen.config import load_section
-from opengraspgen.decompose import DecomposeParams, run_decompose
 from opengraspgen.io import write_json
+from opengraspgen.parts.decompose import DecomposeParams, run_decompose
 
 app = typer.Typer(add_completion=False, help=__doc__)
 

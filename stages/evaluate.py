@@ -10,12 +10,12 @@ import typer
 
 from opengraspgen.cli import ObjectsOpt, ParamsOpt, check_out_dir, check_out_file, user_errors
 from opengraspgen.config import load_section
-from opengraspgen.evaluate import EvaluateParams, run_evaluate
+from opengraspgen.evaluation.evaluate import EvaluateParams, run_evaluate
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import replace_dir, write_json
+from opengraspgen.labels.sampler import SamplerParams
 from opengraspgen.model.checkpoint import verify_checkpoint
 from opengraspgen.pointcloud import CloudParams
-from opengraspgen.sampler import SamplerParams
 from opengraspgen.sim import SimParams
 
 app = typer.Typer(add_completion=False, help=__doc__)

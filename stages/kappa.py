@@ -17,7 +17,7 @@ from opengraspgen.cli import (
 )
 from opengraspgen.config import load_section
 from opengraspgen.io import write_json
-from opengraspgen.kappa import KappaParams, compute_kappa
+from opengraspgen.labels.kappa import KappaParams, compute_kappa
 
 app = typer.Typer(add_completion=False, help=__doc__)
 

@@ -26,8 +26,8 @@ from opengraspgen.cli import (
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
-from opengraspgen.label import LabelParams, run_label
-from opengraspgen.sampler import SamplerParams
+from opengraspgen.labels.label import LabelParams, run_label
+from opengraspgen.labels.sampler import SamplerParams
 from opengraspgen.sim import SimParams
 
 app = typer.Typer(add_completion=False, help=__doc__)

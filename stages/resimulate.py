@@ -20,8 +20,8 @@ from opengraspgen.cli import (
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
-from opengraspgen.resimulate import ResimulateParams, run_resimulate
-from opengraspgen.sampler import SamplerParams
+from opengraspgen.labels.sampler import SamplerParams
+from opengraspgen.learning.resimulate import ResimulateParams, run_resimulate
 from opengraspgen.sim import SimParams
 
 app = typer.Typer(add_completion=False, help=__doc__)

@@ -17,11 +17,11 @@ from opengraspgen.cli import (
     user_errors,
 )
 from opengraspgen.config import load_section
-from opengraspgen.graspdata import records_of
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
+from opengraspgen.learning.dataset import records_of
+from opengraspgen.learning.sample_on_generator import SampleParams, run_sampling
 from opengraspgen.pointcloud import CloudParams
-from opengraspgen.sample_on_generator import SampleParams, run_sampling
 from opengraspgen.sim import SimParams
 
 app = typer.Typer(add_completion=False, help=__doc__)

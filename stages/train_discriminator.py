@@ -21,9 +21,9 @@ from opengraspgen.cli import (
 )
 from opengraspgen.config import load_section
 from opengraspgen.io import check_dir, write_json
+from opengraspgen.learning.train_discriminator import TrainDiscriminatorParams, train_discriminator
 from opengraspgen.model.checkpoint import CHECKPOINT_FILES, checkpoint_owner
 from opengraspgen.pointcloud import CloudParams
-from opengraspgen.train_discriminator import TrainDiscriminatorParams, train_discriminator
 
 app = typer.Typer(add_completion=False, help=__doc__)
 

@@ -25,9 +25,9 @@ from opengraspgen.cli import (
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import check_dir, write_json
+from opengraspgen.learning.train_generator import TrainGeneratorParams, train_generator
 from opengraspgen.model.checkpoint import CHECKPOINT_FILES, checkpoint_owner
 from opengraspgen.pointcloud import CloudParams
-from opengraspgen.train_generator import TrainGeneratorParams, train_generator
 
 app = typer.Typer(add_completion=False, help=__doc__)
 

@@ -1,4 +1,4 @@
-"""Fixtures shared by several test modules."""
+"""Fixtures shared by several test modules (plain helpers are in tests/helpers.py)."""
 
 from __future__ import annotations
 
@@ -7,41 +7,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from opengraspgen.config import load_section
-from opengraspgen.decompose import DecomposeParams, run_decompose
-from opengraspgen.grippers import GripperParams
-from opengraspgen.objects.build import ObjectsParams, build_objects
-from opengraspgen.overrides import deep_merge
+from opengraspgen.pipeline.overrides import deep_merge
+from tests.helpers import TINY_LABEL_OVERRIDES, prepare_workspace, save_small_networks
 
 ROOT = Path(__file__).resolve().parents[1]
-# Four small procedural objects, 12 candidates each, one process: labelled in seconds.
-TINY_LABEL_OVERRIDES = {
-    "objects": {
-        "procedural": {"families": ["box", "cylinder", "mug", "torus"], "count": 1},
-        "ycb": {"enabled": False},
-        "workers": 1,
-    },
-    "decompose": {"workers": 1},
-    "sampler": {"n_grasps": 12},
-    "label": {"workers": 1, "executor": "local"},
-}
-
-
-def prepare_workspace(ws: Path, params: dict) -> Path:
-    """Write `params` to ws/params.yaml, build ws/objects and decompose them into ws/parts."""
-    ws.mkdir(parents=True, exist_ok=True)
-    p = ws / "params.yaml"
-    p.write_text(yaml.safe_dump(params))
-    gripper = load_section(p, "gripper", GripperParams).load()
-    build_objects(load_section(p, "objects", ObjectsParams), gripper, ws / "objects")
-    run_decompose(
-        objects_dir=ws / "objects",
-        out_dir=ws / "parts",
-        cache_dir=ws / "cache",
-        params=load_section(p, "decompose", DecomposeParams),
-        progress=False,
-    )
-    return ws
 
 
 @pytest.fixture(scope="session")
@@ -50,3 +19,17 @@ def tiny_label_workspace(tmp_path_factory) -> Path:
     to label; shared by the tests of a session, so treat it as read-only."""
     params = deep_merge(yaml.safe_load((ROOT / "params.yaml").read_text()), TINY_LABEL_OVERRIDES)
     return prepare_workspace(tmp_path_factory.mktemp("label"), params)
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    """Small untrained networks saved as real checkpoints (I/O and frames do not need training)."""
+    d = tmp_path_factory.mktemp("ckpt")
+    save_small_networks(d)
+    return d
+
+
+@pytest.fixture(scope="module")
+def workspace(tiny_label_workspace):
+    """A params file + objects + parts (`tiny_label_workspace`), read-only."""
+    return tiny_label_workspace

@@ -1,4 +1,4 @@
-"""Turning generated grasps onto the cloud's normals (opengraspgen.align)."""
+"""Turning generated grasps onto the cloud's normals (opengraspgen.deploy.align)."""
 
 import dataclasses
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from opengraspgen.align import DEFAULT, align_grasps, estimate_normals
+from opengraspgen.deploy.align import DEFAULT, align_grasps, estimate_normals
 from opengraspgen.grippers import load_description
 from opengraspgen.se3 import make_pose
 
@@ -82,15 +82,15 @@ def test_the_turns_are_tried_smallest_first_and_bad_params_are_refused():
 def test_the_bench_pairs_units_and_its_interval_brackets_the_pooled_difference():
     from types import SimpleNamespace
 
-    from opengraspgen.bench.align import paired_difference
+    from opengraspgen.metrics import paired_rate_difference
 
     def units(*succ):
         return [SimpleNamespace(success=np.array(s, bool)) for s in succ]
 
     a = units([1, 1, 0, 0], [1, 0], [1, 1, 1, 1])
     b = units([1, 0, 0, 0], [0, 0], [1, 1, 1, 0])
-    d = paired_difference(a, b, 500, 0)
+    d = paired_rate_difference([u.success for u in a], [u.success for u in b], 500, 0)
     assert d["estimate"] == pytest.approx(3 / 10)  # 7 of 10 held against 4 of 10
     assert d["low"] <= d["estimate"] <= d["high"] and d["low"] > 0  # every unit gains
-    same = paired_difference(a, a, 100, 0)
+    same = paired_rate_difference([u.success for u in a], [u.success for u in a], 100, 0)
     assert same == {"estimate": 0.0, "low": 0.0, "high": 0.0}

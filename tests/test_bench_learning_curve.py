@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from opengraspgen.bench.learning_curve import link_shards, object_order
+from experiments.learning_curve import link_shards, object_order
+
 from opengraspgen.shards import shard_name
 
 

@@ -16,7 +16,7 @@ import torch
 from typer.testing import CliRunner
 
 from opengraspgen.config import from_dict
-from opengraspgen.infer import app as infer_app
+from opengraspgen.deploy.infer import app as infer_app
 from opengraspgen.model.checkpoint import (
     CONFIG,
     HASH_KEY,
@@ -30,7 +30,7 @@ from opengraspgen.model.checkpoint import (
 )
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
-from tests.test_generator import SCHED, SMALL_ENCODER
+from tests.helpers import SCHED, SMALL_ENCODER
 
 INFO = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from opengraspgen.cloud_filter import CloudFilterParams, filter_grasps, points_in_boxes
+from opengraspgen.deploy.cloud_filter import CloudFilterParams, filter_grasps, points_in_boxes
 from opengraspgen.grippers import load_description
 from opengraspgen.grippers.description import Box
 from opengraspgen.se3 import make_pose, random_rotations

@@ -122,7 +122,7 @@ def test_unknown_top_level_section_is_refused_by_every_loader(tmp_path):
 
 
 def test_known_sections_are_the_registry():
-    from opengraspgen.params import SECTIONS
+    from opengraspgen.pipeline.params import SECTIONS
 
     assert set(SECTIONS) == set(KNOWN_SECTIONS) and len(KNOWN_SECTIONS) == len(set(KNOWN_SECTIONS))
 
@@ -140,6 +140,6 @@ def test_shipped_params_files_use_known_sections(name):
     raw = load_yaml((ROOT / name).read_text())
     check_sections(raw, name)  # overrides files are merged over params.yaml: same sections
     if name == "params.yaml":
-        from opengraspgen.params import load_all
+        from opengraspgen.pipeline.params import load_all
 
         assert set(load_all(ROOT / name)) == set(KNOWN_SECTIONS)

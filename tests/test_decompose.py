@@ -19,16 +19,15 @@ from stages.decompose import app
 from typer.testing import CliRunner
 
 from opengraspgen.config import ParamsError, from_dict, to_dict
-from opengraspgen.decompose import (
+from opengraspgen.objects.manifest import ObjectRecord, write_manifest
+from opengraspgen.parts.decompose import (
     CoacdSetting,
     DecomposeParams,
     decompose_mesh,
-    load_parts,
     part_quality,
     run_decompose,
 )
-from opengraspgen.objects.manifest import ObjectRecord, write_manifest
-from opengraspgen.parts import PartsError, parts_to_bytes, read_parts
+from opengraspgen.parts.format import PartsError, load_parts, parts_to_bytes, read_parts
 
 SETTING = CoacdSetting(
     threshold=0.05,

@@ -1,4 +1,4 @@
-"""dvc.yaml <-> stages <-> params.yaml consistency (STYLE.md practice 5)."""
+"""dvc.yaml <-> stages <-> params.yaml consistency: every stage module exists, its import closure is its code deps, its params sections parse (docs/design.md §3)."""
 
 import ast
 import importlib
@@ -9,7 +9,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from opengraspgen.params import SECTIONS, load_all
+from opengraspgen.pipeline.params import SECTIONS, load_all
 from opengraspgen.provenance import closure_files, import_closure, module_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -167,7 +167,7 @@ def test_closure_scan_finds_known_imports():
     label = closure_files("stages.label")
     assert (
         Path("src/opengraspgen/sim/shake.py") in label
-        and Path("src/opengraspgen/sampler.py") in label
+        and Path("src/opengraspgen/labels/sampler.py") in label
     )
     assert Path("src/opengraspgen/model/generator.py") in closure_files("stages.evaluate")
     assert Path("src/opengraspgen/model/generator.py") not in label

@@ -12,7 +12,7 @@ from opengraspgen.grippers import GripperParams
 from opengraspgen.grippers.description import GripperError, parse_description
 from opengraspgen.sim.envelope import EnvelopeError, check_envelope, largest_shake, shake_peaks
 from opengraspgen.sim.shake import ShakeSimulator, _out_and_back, _tug_profile
-from tests.test_sim import box_object, centred_at_pads, params
+from tests.helpers import box_object, centred_at_pads, params
 
 
 @pytest.fixture(scope="module")

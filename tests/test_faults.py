@@ -26,7 +26,7 @@ from typer.testing import CliRunner
 
 from opengraspgen.config import ParamsError, load_section
 from opengraspgen.io import OWNER_FILE, OutputDirError, check_dir, replace_dir
-from opengraspgen.overrides import deep_merge
+from opengraspgen.pipeline.overrides import deep_merge
 from opengraspgen.shards import (
     MOTION_COLUMNS,
     ShardError,
@@ -341,7 +341,7 @@ def test_a_shard_with_a_flipped_gripper_is_relabelled(ws, tmp_path):
     ],
 )
 def test_a_param_outside_its_range_is_one_line_at_load(tmp_path, section, key, value):
-    from opengraspgen.params import SECTIONS
+    from opengraspgen.pipeline.params import SECTIONS
 
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())
     node = raw[section]
@@ -363,7 +363,7 @@ def test_every_numeric_param_has_a_range():
     from typing import get_args, get_type_hints
 
     from opengraspgen.bounds import BOUNDS
-    from opengraspgen.params import SECTIONS
+    from opengraspgen.pipeline.params import SECTIONS
 
     fields, seen = set(), set()
 
@@ -398,7 +398,7 @@ def test_every_numeric_param_has_a_range():
     ],
 )
 def test_the_shipped_params_lie_inside_the_ranges(tmp_path, name):
-    from opengraspgen.params import load_all
+    from opengraspgen.pipeline.params import load_all
 
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())
     if name != "params.yaml":

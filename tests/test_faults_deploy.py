@@ -22,24 +22,30 @@ import pytest
 import torch
 import trimesh
 import zmq
+from experiments.serve import ServerProcess
 from typer.testing import CliRunner
 
-from opengraspgen import infer as infer_mod
 from opengraspgen import pointcloud as pc
-from opengraspgen.bench.serve import ServerProcess
-from opengraspgen.cloud_io import InputError, load_points
-from opengraspgen.grasp_service import GraspService, Limits, parse_infer
+from opengraspgen.deploy import infer as infer_mod
+from opengraspgen.deploy.cloud_io import InputError, load_points
+from opengraspgen.deploy.grasp_service import GraspService, Limits, parse_infer
+from opengraspgen.deploy.predictor import GraspPredictor
+from opengraspgen.deploy.serve import GraspServer, ServerConfig
 from opengraspgen.grippers import GripperParams, load_description
 from opengraspgen.model.checkpoint import CheckpointError, load_discriminator, load_generator
-from opengraspgen.predictor import GraspPredictor
-from opengraspgen.serve import GraspServer, ServerConfig
-from tests.test_infer import ckpt, save_small_networks  # noqa: F401 - the fixture
-from tests.test_serve import ProtocolClient, box_cloud, graspgen_infer, nd_encode, server_args
+from tests.helpers import (
+    ProtocolClient,
+    box_cloud,
+    graspgen_infer,
+    nd_encode,
+    save_small_networks,
+    server_args,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def infer_args(ckpt, cloud: Path, out: Path, *extra: str) -> list[str]:  # noqa: F811
+def infer_args(ckpt, cloud: Path, out: Path, *extra: str) -> list[str]:
     return [
         str(cloud),
         "--out",
@@ -72,7 +78,7 @@ def surface(n: int = 600, seed: int = 0) -> np.ndarray:
 
 
 # -- 1. a full disk mid-set ---------------------------------------------------------------------
-def test_full_disk_mid_set_keeps_the_old_set_whole_in_one_line(ckpt, tmp_path, monkeypatch):  # noqa: F811
+def test_full_disk_mid_set_keeps_the_old_set_whole_in_one_line(ckpt, tmp_path, monkeypatch):
     np.save(tmp_path / "obj.npy", surface())
     out = tmp_path / "o"
     first = CliRunner().invoke(infer_mod.app, infer_args(ckpt, tmp_path / "obj.npy", out))
@@ -92,7 +98,7 @@ def test_full_disk_mid_set_keeps_the_old_set_whole_in_one_line(ckpt, tmp_path, m
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "obj.npy"]  # no staging left
 
 
-def test_out_folder_of_someone_else_is_refused_before_any_work(ckpt, tmp_path):  # noqa: F811
+def test_out_folder_of_someone_else_is_refused_before_any_work(ckpt, tmp_path):
     np.save(tmp_path / "obj.npy", surface())
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep me")
@@ -104,7 +110,7 @@ def test_out_folder_of_someone_else_is_refused_before_any_work(ckpt, tmp_path): 
 
 
 # -- 2. a folder as the input -------------------------------------------------------------------
-def test_a_folder_given_as_input_is_called_a_folder(ckpt, tmp_path):  # noqa: F811
+def test_a_folder_given_as_input_is_called_a_folder(ckpt, tmp_path):
     (tmp_path / "scans").mkdir()
     with pytest.raises(InputError, match="is a directory, expected a point cloud or mesh file"):
         load_points(tmp_path / "scans")
@@ -170,10 +176,10 @@ def nan_predictor(d: Path, part: str) -> GraspPredictor:
 @pytest.mark.parametrize(
     "part, names", [("generator", "gen"), ("discriminator", "disc")], ids=["poses", "scores"]
 )
-def test_nan_outputs_are_refused_naming_the_checkpoint(ckpt, part, names):  # noqa: F811
+def test_nan_outputs_are_refused_naming_the_checkpoint(ckpt, part, names):
     pred = nan_predictor(ckpt, part)
     panda = load_description("franka_panda")
-    from opengraspgen.cloud_filter import DEFAULT
+    from opengraspgen.deploy.cloud_filter import DEFAULT
 
     for filt in (None, (panda, DEFAULT)):  # with the filter on, NaN poses were "0 grasps"
         with pytest.raises(CheckpointError) as e:
@@ -203,7 +209,7 @@ def test_nan_weights_on_disk_fail_infer_in_one_line(tmp_path):
 
 
 # -- 5. a big cloud ------------------------------------------------------------------------------
-def test_a_big_cloud_is_down_sampled_before_the_heavy_steps(ckpt, tmp_path, monkeypatch):  # noqa: F811
+def test_a_big_cloud_is_down_sampled_before_the_heavy_steps(ckpt, tmp_path, monkeypatch):
     pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
     assert pred.max_points == 16 * pred.num_points == 4096
     big = surface(10_000, seed=2)
@@ -232,7 +238,7 @@ def test_a_big_cloud_is_down_sampled_before_the_heavy_steps(ckpt, tmp_path, monk
     assert [x for x in res.output.splitlines() if "down-sampled" in x] == [want]
 
 
-def test_a_cloud_at_the_servers_point_limit_is_answered_in_time(ckpt):  # noqa: F811
+def test_a_cloud_at_the_servers_point_limit_is_answered_in_time(ckpt):
     """The server's default --max-points, with its defaults (outlier removal and the cloud filter
     on): answered well inside the default --timeout (before: the k-NN filter and the cloud filter
     ran on all 10^6 points)."""
@@ -252,7 +258,7 @@ def test_a_cloud_at_the_servers_point_limit_is_answered_in_time(ckpt):  # noqa: 
 def test_peak_rss_of_a_4m_point_infer(tmp_path):
     """`make infer` (pictures on) on a 4 M-point cloud with networks of params.yaml's size: peak
     RSS of the process (ru_maxrss). Before the down-sample: 12.6 GiB. Prints the number."""
-    from opengraspgen.bench.serve import checkpoints
+    from experiments.serve import checkpoints
 
     gen, disc, _ = checkpoints(ROOT / "params.yaml", tmp_path / "none", tmp_path / "none", tmp_path)
     rng = np.random.default_rng(0)
@@ -260,7 +266,7 @@ def test_peak_rss_of_a_4m_point_infer(tmp_path):
     np.save(tmp_path / "big.npy", cloud.astype(np.float32))
     del cloud
     rss_mb, wall = peak_rss_mb(
-        [sys.executable, "-m", "opengraspgen.infer", str(tmp_path / "big.npy"), "--out",
+        [sys.executable, "-m", "opengraspgen.deploy.infer", str(tmp_path / "big.npy"), "--out",
          str(tmp_path / "o"), "--generator", str(gen), "--discriminator", str(disc)]
     )  # fmt: skip
     print(f"\npeak RSS of a 4 M-point infer: {rss_mb:.0f} MiB in {wall:.0f} s")
@@ -284,7 +290,7 @@ def peak_rss_mb(cmd: list[str]) -> tuple[float, float]:
 
 
 # -- 6. the server: a timed-out request stops, a big message does not stall health ---------------
-def test_a_timed_out_request_stops_its_worker(ckpt):  # noqa: F811
+def test_a_timed_out_request_stops_its_worker(ckpt):
     pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
     steps: list[float] = []
 
@@ -319,7 +325,7 @@ def test_a_timed_out_request_stops_its_worker(ckpt):  # noqa: F811
         thread.join(30)
 
 
-def test_health_answers_while_a_big_message_is_decoded(ckpt, tmp_path):  # noqa: F811
+def test_health_answers_while_a_big_message_is_decoded(ckpt, tmp_path):
     """A 27 MiB list-of-lists cloud (10^6 points): the C unpacker held the GIL, and so the broker,
     for the whole decode (0.85 s on an idle machine, 2.4 s on a busy one). The decoded path's
     replies are tested in tests/test_serve.py (test_a_big_list_cloud_is_decoded_off_the_broker)."""
@@ -359,7 +365,7 @@ def strings(obj) -> list[str]:
     return [obj] if isinstance(obj, str) else []
 
 
-def test_metadata_names_no_absolute_path(ckpt, tmp_path, monkeypatch):  # noqa: F811
+def test_metadata_names_no_absolute_path(ckpt, tmp_path, monkeypatch):
     pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
     yaml_path = tmp_path / "my_hand.yaml"
     yaml_path.write_text((ROOT / "src/opengraspgen/grippers/data/franka_panda.yaml").read_text())
@@ -385,8 +391,9 @@ def test_server_numbers_on_networks_of_params_size(tmp_path):
     (untrained; one worker): health latency while a 10^6-point list cloud is decoded, the time a
     10^6-point request takes (ndarray and list, GraspGen's defaults), and how soon the one worker
     takes the next request after a timeout. Prints them."""
-    from opengraspgen.bench.serve import checkpoints
-    from opengraspgen.wire import packb
+    from experiments.serve import checkpoints
+
+    from opengraspgen.deploy.wire import packb
 
     gen, disc, _ = checkpoints(ROOT / "params.yaml", tmp_path / "none", tmp_path / "none", tmp_path)
     args = ["--generator", str(gen), "--discriminator", str(disc), "--workers", "1"]

@@ -14,6 +14,8 @@ import trimesh
 
 from opengraspgen import se3
 from opengraspgen.config import from_dict, load_section, to_dict
+from opengraspgen.learning.train_generator import TrainGeneratorParams
+from opengraspgen.learning.views import complete_view, make_example
 from opengraspgen.metrics import coverage_matrix
 from opengraspgen.model.checkpoint import (
     CheckpointError,
@@ -23,33 +25,11 @@ from opengraspgen.model.checkpoint import (
     save_checkpoint,
 )
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
-from opengraspgen.model.encoders import DEFAULT_PTV3_CONFIG, EncoderConfig
+from opengraspgen.model.encoders import EncoderConfig
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 from opengraspgen.model.state import poses_to_state, six_d_to_rotation, state_dim, state_to_poses
 from opengraspgen.pointcloud import DEFAULT_CLOUD_PARAMS
-from opengraspgen.train_generator import TrainGeneratorParams
-from opengraspgen.views import complete_view, make_example
-
-SMALL_ENCODER = {
-    "kind": "pointnet2",
-    "pointnet2": {
-        "npoints": [64, 16],
-        "radii": [0.15, 0.3],
-        "nsamples": [16, 16],
-        "mlps": [[32, 32], [32, 64]],
-        "global_mlp": [64, 128],
-        "out_dim": 64,
-    },
-    "ptv3": to_dict(DEFAULT_PTV3_CONFIG),
-}
-SCHED = {
-    "kind": "log_snr_linear",
-    "num_steps": 10,
-    "beta_start": 1e-4,
-    "beta_end": 0.02,
-    "cosine_s": 0.008,
-    "max_beta": 0.999,
-}
+from tests.helpers import SCHED, SMALL_ENCODER
 
 
 def small_config(hidden: int = 128) -> GeneratorConfig:

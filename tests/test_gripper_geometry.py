@@ -3,7 +3,8 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-from opengraspgen.gripper_geometry import (
+from opengraspgen.grippers import load_description
+from opengraspgen.grippers.geometry import (
     DEFAULT_SPACING,
     MeshGeometry,
     _box_frames,
@@ -12,7 +13,6 @@ from opengraspgen.gripper_geometry import (
     open_gripper_clearance,
     surface_grid,
 )
-from opengraspgen.grippers import load_description
 from opengraspgen.se3 import make_pose, random_rotations
 
 PANDA = load_description("franka_panda")

@@ -22,7 +22,7 @@ from typer.testing import CliRunner
 
 from opengraspgen.io import OWNER_FILE, OutputDirError, claim_dir, reset_dir
 from opengraspgen.shards import ShardError, list_shards, read_shard
-from tests.test_label import ROOT, _run, workspace  # noqa: F401 - `workspace` is a fixture
+from tests.helpers import ROOT, run_tiny_label
 
 LABEL_ARGS = [
     "--objects",
@@ -52,7 +52,9 @@ def _label_in_copy(code: Path, ws: Path) -> dict:
     return json.loads((ws / "timings.json").read_text())
 
 
-def test_a_simulator_change_relabels_and_a_docstring_or_unreached_change_does_not(workspace, tmp_path):  # noqa: F811
+def test_a_simulator_change_relabels_and_a_docstring_or_unreached_change_does_not(
+    workspace, tmp_path
+):
     code = tmp_path / "code"
     shutil.copytree(
         ROOT / "src", code / "src", ignore=shutil.ignore_patterns("*.egg-info", "__pycache__")
@@ -80,9 +82,9 @@ def test_a_simulator_change_relabels_and_a_docstring_or_unreached_change_does_no
     assert again["objects_run"] == 4 and again["objects_resumed"] == 0, "stale shards were kept"
 
 
-def test_a_shard_overwritten_mid_file_is_refused_and_relabelled(workspace, tmp_path):  # noqa: F811
+def test_a_shard_overwritten_mid_file_is_refused_and_relabelled(workspace, tmp_path):
     out = tmp_path / "shards"
-    _run(workspace, out)
+    run_tiny_label(workspace, out)
     path = list_shards(out)[0]
     good = path.read_bytes()
     data = bytearray(good)
@@ -99,20 +101,20 @@ def test_a_shard_overwritten_mid_file_is_refused_and_relabelled(workspace, tmp_p
     path.write_bytes(bytes(data))
     with pytest.raises(ShardError, match=str(path.name)):
         read_shard(path)
-    _, timings = _run(workspace, out)
+    _, timings = run_tiny_label(workspace, out)
     assert timings["objects_run"] == 1 and timings["objects_resumed"] == 3
     assert path.read_bytes() == good
 
 
-def test_label_refuses_a_folder_with_files_it_did_not_write(workspace, tmp_path):  # noqa: F811
+def test_label_refuses_a_folder_with_files_it_did_not_write(workspace, tmp_path):
     out = tmp_path / "shards"
-    _run(workspace, out)
+    run_tiny_label(workspace, out)
     notes = out / "my-notes.txt"
     notes.write_text("keep me")
     (out / "sub").mkdir()
     before = sorted(p.name for p in out.iterdir())
     with pytest.raises(OutputDirError, match="my-notes.txt|sub"):
-        _run(workspace, out)
+        run_tiny_label(workspace, out)
     assert sorted(p.name for p in out.iterdir()) == before and notes.read_text() == "keep me"
 
 
@@ -159,11 +161,11 @@ def _params_with(tmp_path: Path, **label) -> Path:
     return p
 
 
-def test_an_unknown_split_is_an_error_and_deletes_nothing(workspace, tmp_path):  # noqa: F811
+def test_an_unknown_split_is_an_error_and_deletes_nothing(workspace, tmp_path):
     from stages.label import app
 
     out = tmp_path / "shards"
-    _run(workspace, out)
+    run_tiny_label(workspace, out)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     p = _params_with(tmp_path, splits=["trian"])
     res = CliRunner().invoke(
@@ -187,7 +189,7 @@ def test_an_unknown_split_is_an_error_and_deletes_nothing(workspace, tmp_path): 
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
-def test_a_run_where_every_object_fails_exits_non_zero(workspace, tmp_path):  # noqa: F811
+def test_a_run_where_every_object_fails_exits_non_zero(workspace, tmp_path):
     from stages.label import app
 
     empty_parts = tmp_path / "no-parts"
@@ -216,18 +218,18 @@ def test_a_run_where_every_object_fails_exits_non_zero(workspace, tmp_path):  # 
     )  # the report still says why
 
 
-def test_labels_of_another_mujoco_release_are_refused(workspace, tmp_path, monkeypatch):  # noqa: F811
+def test_labels_of_another_mujoco_release_are_refused(workspace, tmp_path, monkeypatch):
     """The simulator identity includes the MuJoCo version: offline labels made with another
     release are not mixed with on-generator labels made with this one."""
     import mujoco
 
     from opengraspgen.config import load_section
     from opengraspgen.grippers import GripperParams
-    from opengraspgen.resimulate import SimulatorMismatch, check_same_simulator
+    from opengraspgen.learning.resimulate import SimulatorMismatch, check_same_simulator
     from opengraspgen.sim import SimParams
 
     out = tmp_path / "shards"
-    _run(workspace, out)
+    run_tiny_label(workspace, out)
     p = workspace / "params.yaml"
     gripper, sim = (
         load_section(p, "gripper", GripperParams).load(),
@@ -239,7 +241,7 @@ def test_labels_of_another_mujoco_release_are_refused(workspace, tmp_path, monke
         check_same_simulator(gripper, sim, out)
 
 
-def test_artefacts_record_the_library_versions_that_shaped_them(workspace, tmp_path):  # noqa: F811
+def test_artefacts_record_the_library_versions_that_shaped_them(workspace, tmp_path):
     import importlib.metadata
 
     from opengraspgen.shards import read_shard_meta
@@ -253,6 +255,6 @@ def test_artefacts_record_the_library_versions_that_shaped_them(workspace, tmp_p
     report = json.loads((workspace / "parts" / "report.json").read_text())
     assert report["libraries"]["coacd"] == importlib.metadata.version("coacd")
     out = tmp_path / "shards"
-    _run(workspace, out)
+    run_tiny_label(workspace, out)
     libs = read_shard_meta(list_shards(out)[0]).library_versions()
     assert libs["mujoco"] == importlib.metadata.version("mujoco") and "torch" not in libs

@@ -12,54 +12,19 @@ import trimesh
 import yaml
 from typer.testing import CliRunner
 
-from opengraspgen.align import DEFAULT as ALIGN
-from opengraspgen.align import align_grasps
-from opengraspgen.cloud_filter import DEFAULT, filter_grasps
-from opengraspgen.cloud_io import InputError, load_points
-from opengraspgen.config import from_dict
+from opengraspgen.deploy.align import DEFAULT as ALIGN
+from opengraspgen.deploy.align import align_grasps
+from opengraspgen.deploy.cloud_filter import DEFAULT, filter_grasps
+from opengraspgen.deploy.cloud_io import InputError, load_points
+from opengraspgen.deploy.infer import app
+from opengraspgen.deploy.predictor import GraspPredictor
+from opengraspgen.deploy.refine import DEFAULT as REFINE
+from opengraspgen.deploy.refine import refine_grasps
 from opengraspgen.grippers import load_description
-from opengraspgen.infer import app
-from opengraspgen.model.checkpoint import CheckpointInfo, save_checkpoint
-from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
-from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
+from opengraspgen.learning.views import cloud_example
 from opengraspgen.model.state import poses_to_state
 from opengraspgen.pointcloud import resample
-from opengraspgen.predictor import GraspPredictor
-from opengraspgen.refine import DEFAULT as REFINE
-from opengraspgen.refine import refine_grasps
-from opengraspgen.views import cloud_example
-from tests.test_generator import SCHED, SMALL_ENCODER
-
-
-def save_small_networks(d, **generator) -> GraspDiscriminator:
-    """Small untrained networks saved as real checkpoints d/gen and d/disc (seeded); `generator`
-    overrides entries of the generator config. Returns the discriminator."""
-    torch.manual_seed(0)
-    raw = {
-        "encoder": SMALL_ENCODER,
-        "hidden": 32,
-        "n_res_blocks": 1,
-        "time_embed_dim": 16,
-        "fourier_bands": 2,
-        "translation_schedule": SCHED,
-        "rotation_schedule": SCHED,
-        **generator,
-    }
-    gcfg = from_dict(GeneratorConfig, raw, "t")
-    g = GraspGenerator(gcfg)
-    disc = GraspDiscriminator(DiscriminatorConfig(gcfg.encoder, 32, 1, 2), encoder=g.encoder)
-    info = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
-    save_checkpoint(d / "gen", "generator", g, gcfg, info)
-    save_checkpoint(d / "disc", "discriminator", disc, disc.cfg, info)
-    return disc
-
-
-@pytest.fixture(scope="module")
-def ckpt(tmp_path_factory):
-    """Small untrained networks saved as real checkpoints (I/O and frames do not need training)."""
-    d = tmp_path_factory.mktemp("ckpt")
-    save_small_networks(d)
-    return d
+from tests.helpers import save_small_networks
 
 
 def test_reads_every_cloud_format(tmp_path):
@@ -257,8 +222,8 @@ def test_inference_samples_as_the_evaluation_does(ckpt):
     from pathlib import Path
 
     from opengraspgen.config import load_section
-    from opengraspgen.evaluate import EvaluateParams
-    from opengraspgen.predictor import NOISE_SCALE
+    from opengraspgen.deploy.predictor import NOISE_SCALE
+    from opengraspgen.evaluation.evaluate import EvaluateParams
 
     params = Path(__file__).resolve().parents[1] / "params.yaml"
     assert load_section(params, "evaluate", EvaluateParams).noise_scale == NOISE_SCALE < 1
@@ -278,7 +243,7 @@ def test_bench_infer_runs_without_checkpoints(tmp_path):
     networks of the params' size: the untrained predictor must be a working GraspPredictor."""
     from pathlib import Path
 
-    from opengraspgen.bench.infer import predictor, test_cloud
+    from experiments.infer import predictor, test_cloud
 
     params = Path(__file__).resolve().parents[1] / "params.yaml"
     pred, weights = predictor(params, tmp_path / "none", tmp_path / "none", "cpu")

@@ -12,14 +12,13 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from opengraspgen.cloud_io import InputError, load_points
 from opengraspgen.config import ParamsError, load_section
-from opengraspgen.evaluate import EvaluateParams
+from opengraspgen.deploy.cloud_io import InputError, load_points
+from opengraspgen.deploy.infer import app as infer_app
+from opengraspgen.evaluation.evaluate import EvaluateParams
 from opengraspgen.grippers import GripperError, GripperParams, load_description
-from opengraspgen.infer import app as infer_app
-from opengraspgen.label import LabelParams
-from opengraspgen.resimulate import ResimulateParams
-from tests.test_infer import ckpt  # noqa: F401 - the small-checkpoint fixture
+from opengraspgen.labels.label import LabelParams
+from opengraspgen.learning.resimulate import ResimulateParams
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -151,7 +150,7 @@ OUT_CLIS = [
     ("stages.train_generator", "--plots"),
     ("stages.evaluate", "--work"),
     ("stages.evaluate", "--curves"),
-    ("opengraspgen.infer", "--out"),
+    ("opengraspgen.deploy.infer", "--out"),
 ]
 
 
@@ -160,7 +159,7 @@ def test_output_folder_option_naming_a_file_is_refused(tmp_path, module, option)
     app = importlib.import_module(module).app
     f = tmp_path / "taken.txt"
     f.write_text("mine")
-    extra = [str(tmp_path / "in.npy")] if module == "opengraspgen.infer" else []
+    extra = [str(tmp_path / "in.npy")] if module == "opengraspgen.deploy.infer" else []
     res = CliRunner().invoke(app, [*extra, option, str(f)])
     _one_error_line(res, f"error: {option} {f} is a file, expected a folder")
     res = CliRunner().invoke(app, [*extra, option, str(f / "sub")])
@@ -208,7 +207,7 @@ def test_units_hint_of_a_mesh_in_centimetres(tmp_path):
 # 7. NaN points: refused by default, --drop-nan drops them with a warning
 
 
-def test_nan_points_refused_by_default_and_dropped_with_drop_nan(ckpt, tmp_path):  # noqa: F811
+def test_nan_points_refused_by_default_and_dropped_with_drop_nan(ckpt, tmp_path):
     pts = np.random.default_rng(2).uniform(-0.04, 0.04, (520, 3))
     pts[::26, 1] = np.nan  # 20 invalid depth pixels
     pts[5, 2] = np.inf

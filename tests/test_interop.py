@@ -21,8 +21,7 @@ from opengraspgen.interop.graspgen import (
     shards_to_graspgen,
     write_graspgen_object,
 )
-from opengraspgen.objects.build import load_object_mesh
-from opengraspgen.objects.manifest import read_manifest, to_source_frame
+from opengraspgen.objects.manifest import load_object_mesh, read_manifest, to_source_frame
 from opengraspgen.shards import MOTION_COLUMNS, list_shards, poses_of, read_shard
 
 REF = Path(__file__).resolve().parents[2] / "shared/reference/acronym"

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from opengraspgen.kappa import KappaError, kappa_from_translations
+from opengraspgen.labels.kappa import KappaError, kappa_from_translations
 
 
 def test_kappa_golden_value():

@@ -5,7 +5,6 @@ the sizes are small (few objects, few grasps)."""
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import signal
 import subprocess
@@ -18,39 +17,13 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from opengraspgen.config import load_section
-from opengraspgen.grippers import GripperParams
 from opengraspgen.io import OWNER_FILE
-from opengraspgen.label import LabelParams, run_label
-from opengraspgen.overrides import deep_merge
-from opengraspgen.sampler import SamplerParams
+from opengraspgen.pipeline.overrides import deep_merge
 from opengraspgen.shards import ShardError, list_shards, poses_of, read_shards
-from opengraspgen.sim import SimParams
-from tests.conftest import TINY_LABEL_OVERRIDES, prepare_workspace
+from tests.helpers import TINY_LABEL_OVERRIDES, prepare_workspace, run_tiny_label
 
 ROOT = Path(__file__).resolve().parents[1]
 N_GRASPS = TINY_LABEL_OVERRIDES["sampler"]["n_grasps"]
-
-
-@pytest.fixture(scope="module")
-def workspace(tiny_label_workspace):
-    """A params file + objects + parts (tests/conftest.py), read-only."""
-    return tiny_label_workspace
-
-
-def _run(ws: Path, out: Path, **label_overrides):
-    p = ws / "params.yaml"
-    lp = dataclasses.replace(load_section(p, "label", LabelParams), **label_overrides)
-    return run_label(
-        objects_dir=ws / "objects",
-        parts_dir=ws / "parts",
-        out_dir=out,
-        gripper=load_section(p, "gripper", GripperParams).load(),
-        sampler=load_section(p, "sampler", SamplerParams),
-        sim=load_section(p, "sim", SimParams),
-        params=lp,
-        progress=False,
-    )
 
 
 def _bytes(folder: Path) -> dict[str, bytes]:
@@ -60,7 +33,7 @@ def _bytes(folder: Path) -> dict[str, bytes]:
 @pytest.fixture(scope="module")
 def reference(workspace):
     out = workspace / "ref"
-    report, _timings = _run(workspace, out)
+    report, _timings = run_tiny_label(workspace, out)
     return out, report
 
 
@@ -76,7 +49,7 @@ def test_labels_every_object_with_the_schema(reference):
 def test_two_runs_are_byte_identical(workspace, reference):
     out, report = reference
     again = workspace / "again"
-    report2, _ = _run(workspace, again)
+    report2, _ = run_tiny_label(workspace, again)
     assert _bytes(again) == _bytes(out)
     assert report2 == report
 
@@ -84,14 +57,14 @@ def test_two_runs_are_byte_identical(workspace, reference):
 def test_resume_after_corruption_and_deletion(workspace, reference):
     out, _ = reference
     work = workspace / "resume"
-    _run(workspace, work)
+    run_tiny_label(workspace, work)
     shards = list_shards(work)
     shards[0].unlink()
     shards[1].write_bytes(
         shards[1].read_bytes()[:100]
     )  # truncated, as a killed writer would not leave
     (work / ".x.parquet.tmp").write_bytes(b"leftover")
-    _, timings = _run(workspace, work)
+    _, timings = run_tiny_label(workspace, work)
     assert timings["objects_resumed"] == 2 and timings["objects_run"] == 2
     assert _bytes(work) == _bytes(out)
     assert sorted(p.name for p in work.iterdir()) == sorted([OWNER_FILE, *_bytes(out)])
@@ -133,8 +106,8 @@ def test_resume_after_sigkill_equals_uninterrupted_run(workspace, reference):
 def test_changed_params_relabel_everything(workspace, reference):
     out, _ = reference
     work = workspace / "reseed"
-    _run(workspace, work)
-    _, timings = _run(workspace, work, seed=12345)
+    run_tiny_label(workspace, work)
+    _, timings = run_tiny_label(workspace, work, seed=12345)
     assert timings["objects_resumed"] == 0 and timings["objects_run"] == 4
     assert _bytes(work) != _bytes(out)
 
@@ -142,7 +115,7 @@ def test_changed_params_relabel_everything(workspace, reference):
 def test_two_local_processes_match_one(workspace, reference):
     out, _ = reference
     work = workspace / "two"
-    _run(workspace, work, workers=2)
+    run_tiny_label(workspace, work, workers=2)
     assert _bytes(work) == _bytes(out)
 
 
@@ -150,7 +123,7 @@ def test_two_local_processes_match_one(workspace, reference):
 def test_ray_executor_matches_local(workspace, reference):
     out, report = reference
     work = workspace / "ray"
-    report_ray, _ = _run(workspace, work, executor="ray", workers=2)
+    report_ray, _ = run_tiny_label(workspace, work, executor="ray", workers=2)
     assert _bytes(work) == _bytes(out)
     assert report_ray == report
 
@@ -249,7 +222,7 @@ def test_a_mesh_anywhere_in_its_file_gets_the_same_labels(tmp_path):
         (ws / "in" / "box.ply").write_bytes(ply_bytes(box.vertices + (d, -d / 2, d / 3), box.faces))
         params["objects"]["folder"] = {"path": str(ws / "in"), "scale": 1.0}
         prepare_workspace(ws, params)
-        _run(ws, ws / "shards", splits=("train", "test"))
+        run_tiny_label(ws, ws / "shards", splits=("train", "test"))
         (rec,) = read_manifest(ws / "objects")
         assert rec.origin == pytest.approx((d, -d / 2, d / 3), abs=1e-12)
         table, _ = read_shards(ws / "shards")

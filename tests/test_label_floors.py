@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from opengraspgen.label_floors import contact_pairs, leave_pair_out_closing, oracle_draw
+from opengraspgen.labels.floors import contact_pairs, leave_pair_out_closing, oracle_draw
 
 TCP = np.array([0.0, 0.0, 0.1])  # grasp centre 10 cm along the approach axis (z)
 
@@ -41,7 +41,7 @@ def test_a_lone_pair_has_no_floor_and_the_oracle_needs_two_halves():
 
 
 def test_summarise_without_near_grasps_is_none_not_a_warning():
-    from opengraspgen.label_floors import summarise
+    from opengraspgen.labels.floors import summarise
 
     assert set(summarise(np.zeros(0)).values()) == {None}
     assert summarise(np.array([5.0, 12.0, 20.0]))["closing_within10_share"] == pytest.approx(
@@ -53,7 +53,7 @@ def test_coverage_profile_counts_a_roll_off_the_labels_grid_only_at_the_tcp():
     """`bench.coverage`: a grasp closing on a positive's contacts but rolled 15° about its closing
     axis has its base 2.6 cm from the positive's: covered at the TCP, not at the base, while a
     3° roll (base 5 mm away) is covered at both."""
-    from opengraspgen.bench.coverage import coverage_profile
+    from experiments.coverage import coverage_profile
 
     positive = rolls(np.zeros(3), 0.0, 1)
     near, off = rolls(np.zeros(3), 0.0, 120)[[1]], rolls(np.zeros(3), 0.0, 24)[[1]]  # 3°, 15°
@@ -73,7 +73,7 @@ def test_coverage_profile_counts_a_roll_off_the_labels_grid_only_at_the_tcp():
 
 
 def test_the_coverage_oracle_scores_one_half_of_the_pairs_against_the_other():
-    from opengraspgen.bench.coverage import oracle_grasps
+    from experiments.coverage import oracle_grasps
 
     pairs = [rolls(np.array([0.002 * k, 0.0, 0.0]), 10.0 * k, 3) for k in range(8)]
     poses = np.concatenate(pairs)

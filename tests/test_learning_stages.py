@@ -16,7 +16,7 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
-from opengraspgen.overrides import deep_merge
+from opengraspgen.pipeline.overrides import deep_merge
 from opengraspgen.shards import NOT_SIMULATED, list_shards, read_shard, read_shard_meta
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -381,7 +381,8 @@ def test_evaluate_writes_the_metrics_and_curves(trained):
 def test_bench_sampling_noise_samples_as_the_evaluation_does(trained, tmp_path):
     """`make bench-sampling-noise` on the tiny pipeline: at the evaluation's noise scale it draws
     exactly the evaluation's grasps; at 1 (always added, the baseline) other ones."""
-    from opengraspgen.bench.sampling_noise import app
+    from experiments.sampling_noise import app
+
     from opengraspgen.shards import poses_of
 
     ws = trained
@@ -408,7 +409,7 @@ def test_bench_sampling_noise_samples_as_the_evaluation_does(trained, tmp_path):
 def test_bench_coverage_reports_the_generator_and_the_oracle(trained, tmp_path):
     """`make bench-coverage` on the tiny pipeline: coverage of nested draws, generator and oracle,
     for the test and fit objects, every number a share."""
-    from opengraspgen.bench.coverage import KEYS, app
+    from experiments.coverage import KEYS, app
 
     ws, out = trained, tmp_path / "coverage.json"
     args = ["--params", str(ws / "params.yaml"), "--objects", str(ws / "objects")]

@@ -357,7 +357,7 @@ def test_every_target_that_runs_python_is_found():
     found = {inv.where.removeprefix("Makefile: ") for inv in MAKE}
     assert with_module and with_module <= found, sorted(with_module - found)
     assert {"bench-label", "infer", "validate-labels", "serve"} <= found
-    assert {"opengraspgen.bench.serve", "opengraspgen.smoke", "opengraspgen.infer"} <= {
+    assert {"experiments.serve", "opengraspgen.pipeline.smoke", "opengraspgen.deploy.infer"} <= {
         i.module for i in CI
     }
     assert len(DVC) == len(yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"])

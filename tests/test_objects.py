@@ -17,16 +17,14 @@ from opengraspgen.grippers import GripperParams
 from opengraspgen.objects import procedural
 from opengraspgen.objects.build import (
     FolderParams,
-    ObjectMeshError,
     ObjectsParams,
     ProceduralParams,
     YcbParams,
     assign_splits,
     build_objects,
-    load_object_mesh,
     ply_bytes,
 )
-from opengraspgen.objects.manifest import read_manifest
+from opengraspgen.objects.manifest import ObjectMeshError, load_object_mesh, read_manifest
 from opengraspgen.objects.repair import mass_properties
 
 FRANKA = GripperParams("franka_panda").load()

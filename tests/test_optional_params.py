@@ -7,7 +7,7 @@ import pytest
 from opengraspgen.config import ParamsError, from_dict, read_params
 from opengraspgen.model.encoders import EncoderConfig
 from opengraspgen.model.schedule import ScheduleConfig
-from tests.test_label import ROOT
+from tests.helpers import ROOT
 
 MODEL = read_params(ROOT / "params.yaml")["train_generator"]["model"]
 

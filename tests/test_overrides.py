@@ -12,8 +12,8 @@ import yaml
 from dvc.utils.hydra import apply_overrides
 
 from opengraspgen.config import ParamsError, load_section, load_yaml
-from opengraspgen.decompose import DecomposeParams
-from opengraspgen.overrides import apply_text, check_file, merged
+from opengraspgen.parts.decompose import DecomposeParams
+from opengraspgen.pipeline.overrides import apply_text, check_file, merged
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMED = [["params-large.yaml"], ["smoke-params.yaml"], ["smoke-params.yaml", "smoke-suction.yaml"]]

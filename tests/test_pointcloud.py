@@ -6,6 +6,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from opengraspgen.config import from_dict, to_dict
+from opengraspgen.learning.views import COMPLETE_OVERSAMPLE, build_views, from_cloud, make_example
 from opengraspgen.model.state import state_to_poses
 from opengraspgen.pointcloud import (
     DEFAULT_CLOUD_PARAMS,
@@ -24,7 +25,6 @@ from opengraspgen.pointcloud import (
     visible_positive_mask,
 )
 from opengraspgen.se3 import invert_pose, make_pose, random_rotations
-from opengraspgen.views import COMPLETE_OVERSAMPLE, build_views, from_cloud, make_example
 
 P = DEFAULT_CLOUD_PARAMS
 BOX = (0.10, 0.06, 0.04)

@@ -1,4 +1,4 @@
-"""Refinement of generated grasps against the observed cloud (opengraspgen.refine)."""
+"""Refinement of generated grasps against the observed cloud (opengraspgen.deploy.refine)."""
 
 import dataclasses
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from opengraspgen.cloud_filter import CloudFilterParams, filter_grasps
+from opengraspgen.deploy.cloud_filter import CloudFilterParams, filter_grasps
+from opengraspgen.deploy.refine import DEFAULT, RefineParams, refine_grasps
 from opengraspgen.grippers import load_description
-from opengraspgen.refine import DEFAULT, RefineParams, refine_grasps
 from opengraspgen.se3 import make_pose, random_rotations
 
 PANDA = load_description("franka_panda")
@@ -85,7 +85,7 @@ def test_suction_grasps_and_bad_params():
 
 
 def test_offset_counts_match_a_brute_force_count():
-    from opengraspgen.refine import _counts_at_offsets
+    from opengraspgen.deploy.refine import _counts_at_offsets
 
     rng = np.random.default_rng(5)
     g = rng.uniform(-0.12, 0.15, (16, 60, 3))  # 60 points in each of 16 grasp frames
@@ -110,8 +110,8 @@ def test_offset_counts_match_a_brute_force_count():
 def test_filter_then_refine_keeps_the_refined_grasps_the_filter_kept_before_refinement():
     """evaluate's `filter_then_refine/` set: grasp i of a refined unit is grasp i of the raw one;
     the filter decides on the raw poses, the outcomes are those of the refined poses."""
-    from opengraspgen.evaluate import Unit, filter_then_refine
-    from opengraspgen.views import Example
+    from opengraspgen.evaluation.evaluate import Unit, filter_then_refine
+    from opengraspgen.learning.views import Example
 
     pts = cube_cloud()
     ex = Example(pts.astype(np.float32), np.eye(4), None)  # kappa 1, cloud frame = mesh frame

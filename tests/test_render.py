@@ -10,7 +10,8 @@ import pytest
 import trimesh
 from typer.testing import CliRunner
 
-from opengraspgen import render, render_cli
+from opengraspgen.deploy import figures as render
+from opengraspgen.deploy import render as render_cli
 from opengraspgen.grippers import GripperParams
 from opengraspgen.outcomes import OUTCOME_NAMES
 from opengraspgen.shards import MOTION_COLUMNS, ShardMeta, make_table, write_shard
@@ -413,7 +414,7 @@ def test_python_m_render_runs_the_cli() -> None:
     import subprocess
     import sys
 
-    cmd = [sys.executable, "-m", "opengraspgen.render", "--help"]
+    cmd = [sys.executable, "-m", "opengraspgen.deploy.render", "--help"]
     r = subprocess.run(cmd, check=False, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "shard" in r.stdout and "decomposition" in r.stdout
@@ -455,7 +456,7 @@ def _objects_dir(tmp_path: Path, object_id: str) -> Path:
 
 
 def test_cli_shard_and_decomposition(tmp_path: Path) -> None:
-    from opengraspgen.parts import PARTS_DIRNAME, parts_path, write_parts
+    from opengraspgen.parts.format import PARTS_DIRNAME, parts_path, write_parts
 
     objects = _objects_dir(tmp_path, "box-001")
     shard, _ = _write_test_shard(tmp_path / "box-001.parquet")

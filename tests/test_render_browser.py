@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from opengraspgen import render
+from opengraspgen.deploy import figures as render
 from opengraspgen.grippers import GripperParams
 
 CHROMIUM = Path("/usr/bin/chromium")

@@ -6,9 +6,9 @@ import pytest
 import trimesh
 
 from opengraspgen.config import ParamsError, from_dict
-from opengraspgen.gripper_geometry import open_gripper_clearance
 from opengraspgen.grippers import load_description
-from opengraspgen.sampler import SamplerParams, grasp_poses, sample_antipodal
+from opengraspgen.grippers.geometry import open_gripper_clearance
+from opengraspgen.labels.sampler import SamplerParams, grasp_poses, sample_antipodal
 
 PANDA = load_description("franka_panda")
 CENTER = np.array(PANDA.grasp_center)

@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from opengraspgen.config import load_section
+from opengraspgen.learning.train_generator import TrainGeneratorParams
 from opengraspgen.model.schedule import NoiseSchedule, ScheduleConfig
-from opengraspgen.train_generator import TrainGeneratorParams
 
 OFFICIAL = ScheduleConfig("scaled_linear", 10, 1e-4, 0.02, 0.008, 0.999)
 COSINE = ScheduleConfig("cosine", 10, 1e-4, 0.02, 0.008, 0.999)

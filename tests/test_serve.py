@@ -1,6 +1,6 @@
-"""The grasp server (opengraspgen.serve) against a GraspGen-protocol client written here from the
+"""The grasp server (opengraspgen.deploy.serve) against a GraspGen-protocol client written here from the
 protocol description alone (a plain zmq REQ socket, msgpack, the msgpack-numpy array layout; not
-opengraspgen.client or opengraspgen.wire), plus our torch-free client and the server's defences.
+opengraspgen.deploy.client or opengraspgen.deploy.wire), plus our torch-free client and the server's defences.
 The models are the small untrained checkpoints of tests/test_infer.py; the server is a real
 process on 127.0.0.1; every socket wait is bounded."""
 
@@ -19,94 +19,25 @@ import numpy as np
 import pytest
 import trimesh
 import zmq
+from experiments.serve import ServerProcess
 from typer.testing import CliRunner
 
-from opengraspgen.bench.serve import ServerProcess
-from opengraspgen.predictor import GraspPredictor
-from opengraspgen.serve import app as serve_app
-from tests.test_infer import ckpt  # noqa: F401 - the fixture: small checkpoints saved for real
-
-WAIT_MS = 60_000
-
+from opengraspgen.deploy.predictor import GraspPredictor
+from opengraspgen.deploy.serve import app as serve_app
+from tests.helpers import (
+    ProtocolClient,
+    box_cloud,
+    graspgen_infer,
+    nd_decode,
+    nd_encode,
+    server_args,
+)
 
 # -- a GraspGen client from the protocol description only -------------------------------------
-def nd_encode(obj):
-    if isinstance(obj, np.ndarray):
-        return {
-            b"nd": True,
-            b"type": obj.dtype.str,
-            b"kind": b"",
-            b"shape": obj.shape,
-            b"data": obj.tobytes(),
-        }
-    raise TypeError(type(obj))
-
-
-def nd_decode(obj):  # msgpack-numpy's rule: bin keys, nd is True
-    if b"nd" in obj and obj[b"nd"] is True:
-        return np.ndarray(buffer=obj[b"data"], dtype=np.dtype(obj[b"type"]), shape=obj[b"shape"])
-    return obj
-
-
-class ProtocolClient:
-    def __init__(self, endpoint: str, timeout_ms: int = WAIT_MS, kind: int = zmq.REQ):
-        self.ctx = zmq.Context()
-        self.sock = self.ctx.socket(kind)
-        for opt, v in ((zmq.LINGER, 0), (zmq.RCVTIMEO, timeout_ms), (zmq.SNDTIMEO, timeout_ms)):
-            self.sock.setsockopt(opt, v)
-        self.sock.connect(endpoint)
-
-    def send_raw(self, raw: bytes) -> dict:
-        self.sock.send(raw)
-        return msgpack.unpackb(self.sock.recv(), raw=False, object_hook=nd_decode)
-
-    def call(self, payload: dict) -> dict:
-        return self.send_raw(msgpack.packb(payload, use_bin_type=True, default=nd_encode))
-
-    def close(self) -> None:
-        self.ctx.destroy(linger=0)
-
-
-def graspgen_infer(point_cloud, **kw) -> dict:
-    """The payload GraspGen's GraspGenClient.infer sends (its defaults)."""
-    return {
-        "action": "infer",
-        "point_cloud": np.asarray(point_cloud, np.float32),
-        "grasp_threshold": -1.0,
-        "num_grasps": 200,
-        "topk_num_grasps": -1,
-        "min_grasps": 40,
-        "max_tries": 6,
-        "remove_outliers": True,
-        **kw,
-    }
-
-
-def box_cloud(n: int = 1000, seed: int = 0) -> np.ndarray:
-    return trimesh.sample.sample_surface(trimesh.creation.box((0.05, 0.04, 0.12)), n, seed=seed)[
-        0
-    ].astype(np.float32)
-
-
-def server_args(ckpt, *extra: str) -> list[str]:  # noqa: F811
-    return [
-        "--generator",
-        str(ckpt / "gen"),
-        "--discriminator",
-        str(ckpt / "disc"),
-        "--no-cloud-filter",
-        "--max-points",
-        "20000",
-        "--max-bytes",
-        "1000000",
-        "--workers",
-        "2",
-        *extra,
-    ]
 
 
 @pytest.fixture(scope="module")
-def server(ckpt, tmp_path_factory):  # noqa: F811
+def server(ckpt, tmp_path_factory):
     srv = ServerProcess(server_args(ckpt), tmp_path_factory.mktemp("serve") / "server.log")
     yield srv
     assert srv.stop() == 0, srv.log.read_text()[-2000:]
@@ -181,7 +112,7 @@ def test_graspgen_try_loop_and_threshold(client):
     assert th["num_grasps"] >= 1 and np.all(th["confidences"] >= t)
 
 
-def test_serves_what_the_predictor_predicts(ckpt, client):  # noqa: F811
+def test_serves_what_the_predictor_predicts(ckpt, client):
     pts = box_cloud(600, seed=3)
     want = GraspPredictor.load(ckpt / "gen", ckpt / "disc").predict(
         pts, n_samples=32, top_k=10, remove_outliers=False, seed=5
@@ -201,7 +132,7 @@ def test_a_big_list_cloud_is_decoded_off_the_broker_and_answered_the_same(server
     """A list-of-lists cloud of 20 000 points (a 560 kB message: the decoder thread's path, over
     serve.INLINE_BYTES) gets the reply its ndarray form (240 kB: decoded in the broker) gets;
     both are down-sampled to the predictor's max_points (16 x 256) first, seeded by `seed`."""
-    from opengraspgen.serve import INLINE_BYTES
+    from opengraspgen.deploy.serve import INLINE_BYTES
 
     pts = np.resize(box_cloud(5000, seed=6), (20000, 3))
     kw = {"num_grasps": 16, "max_tries": 1, "seed": 4}
@@ -426,9 +357,9 @@ class Block(importlib.abc.MetaPathFinder):
             raise ImportError(f"{name} is blocked in this test")
 sys.meta_path.insert(0, Block())
 import runpy
-sys.argv = ["opengraspgen.client", *sys.argv[1:]]
+sys.argv = ["opengraspgen.deploy.client", *sys.argv[1:]]
 try:
-    runpy.run_module("opengraspgen.client", run_name="__main__")
+    runpy.run_module("opengraspgen.deploy.client", run_name="__main__")
 finally:
     assert not {"torch", "mujoco"} & set(sys.modules), "heavy import"
 """
@@ -475,9 +406,9 @@ def test_client_needs_neither_torch_nor_mujoco(server, tmp_path):
     assert len(down.stderr.strip().splitlines()) == 1
 
 
-def test_client_writes_what_make_infer_writes(ckpt, server, tmp_path):  # noqa: F811
-    from opengraspgen.client import app as client_app
-    from opengraspgen.infer import app as infer_app
+def test_client_writes_what_make_infer_writes(ckpt, server, tmp_path):
+    from opengraspgen.deploy.client import app as client_app
+    from opengraspgen.deploy.infer import app as infer_app
 
     np.save(tmp_path / "obj.npy", box_cloud(500, seed=4))
     opts = [
@@ -535,7 +466,7 @@ def test_client_on_a_full_disk_keeps_the_old_set(server, tmp_path, monkeypatch):
     """As `make infer`: the client's files are written whole or not at all."""
     import errno
 
-    from opengraspgen import client as client_mod
+    from opengraspgen.deploy import client as client_mod
 
     np.save(tmp_path / "obj.npy", box_cloud(500, seed=4))
     args = [
@@ -577,7 +508,7 @@ def test_serve_cli_help_and_one_line_errors(tmp_path):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
-def test_busy_then_signal_finishes_running_requests_and_exits_0(ckpt, tmp_path, sig):  # noqa: F811
+def test_busy_then_signal_finishes_running_requests_and_exits_0(ckpt, tmp_path, sig):
     srv = ServerProcess(
         server_args(ckpt, "--grace", "30", "--workers", "1", "--max-queue", "0"),
         tmp_path / "server.log",
@@ -615,7 +546,7 @@ def test_busy_then_signal_finishes_running_requests_and_exits_0(ckpt, tmp_path, 
 
 # -- the bench's probes, on the small server (the whole `bench.serve --smoke` run is slow) ------
 def test_bench_probes_pass_on_the_small_server(server):
-    from opengraspgen.bench import serve as bench
+    from experiments import serve as bench
 
     request = {
         "action": "infer",
@@ -646,7 +577,7 @@ def test_bench_serve_smoke(tmp_path):
         [
             sys.executable,
             "-m",
-            "opengraspgen.bench.serve",
+            "experiments.serve",
             "--smoke",
             "--out",
             str(out),

@@ -3,43 +3,22 @@
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
 
-from opengraspgen.config import ParamsError, from_dict, read_params
+from opengraspgen.config import ParamsError, from_dict
 from opengraspgen.grippers import GripperParams
 from opengraspgen.outcomes import Outcome
-from opengraspgen.sim import ShakeSimulator, SimObject, SimParams, sim_params_hash
+from opengraspgen.sim import ShakeSimulator, SimParams, sim_params_hash
+from tests.helpers import SIM, box_object, centred_at_pads, params
 
 # The shipped protocol: params.yaml's `sim:` section (docs/calibration.md, round 4).
-SIM = read_params(Path(__file__).resolve().parents[1] / "params.yaml")["sim"]
-
-
-def params(**over) -> SimParams:
-    return from_dict(SimParams, {**SIM, **over}, "test.sim")
 
 
 @pytest.fixture(scope="module")
 def gripper():
     return GripperParams("franka_panda").load()
-
-
-def box_object(size: float = 0.04, density: float = 500.0, mass: float | None = None) -> SimObject:
-    b = trimesh.creation.box([size] * 3)
-    b.density = density
-    m = b.mass if mass is None else mass
-    inertia = b.moment_inertia * (m / b.mass)
-    return SimObject("box", [(b.vertices, b.faces.astype(np.int32))], m, b.center_mass, inertia)
-
-
-def centred_at_pads(gripper, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """Gripper base pose (object frame) putting the object origin at the pad centre + offset."""
-    T = np.eye(4)
-    T[:3, 3] = -(np.array([0.0, 0.0, gripper.depth]) + np.asarray(offset))
-    return T
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ import yaml
 from opengraspgen.grippers import GripperError, GripperParams
 from opengraspgen.outcomes import Outcome
 from opengraspgen.sim import ShakeSimulator
-from tests.test_sim import box_object, centred_at_pads, params
+from tests.helpers import box_object, centred_at_pads, params
 
 ROOT = Path(__file__).resolve().parents[1]
 

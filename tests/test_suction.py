@@ -1,4 +1,4 @@
-"""The suction cup: description, candidate sampler and the analytic seal test (opengraspgen.suction).
+"""The suction cup: description, candidate sampler and the analytic seal test (opengraspgen.labels.suction).
 
 Hand cases with known answers: a flat face seals when approached square and not past the
 springs' tilt limit; an edge, a hole, a thin cylinder do not; a post inside the cup, a pose
@@ -15,11 +15,11 @@ import trimesh
 
 from opengraspgen.grippers import GripperError, load_description
 from opengraspgen.grippers.description import parse_description
-from opengraspgen.label import sample_grasps, simulate_poses
+from opengraspgen.labels.sampler import SamplerParams
+from opengraspgen.labels.simulate import sample_grasps, simulate_poses
+from opengraspgen.labels.suction import SealTester, sample_suction, seal_test, suction_poses
 from opengraspgen.objects.manifest import ObjectRecord
 from opengraspgen.outcomes import Outcome
-from opengraspgen.sampler import SamplerParams
-from opengraspgen.suction import SealTester, sample_suction, seal_test, suction_poses
 
 CUP = load_description("suction_30mm")
 R = CUP.cup.radius
@@ -191,7 +191,7 @@ def test_dispatch_through_the_labelling_path():
 
 
 def test_picture_draws_the_cup():
-    from opengraspgen.render import gripper_segments
+    from opengraspgen.deploy.figures import gripper_segments
 
     seg = gripper_segments(CUP)
     lip = seg[3:]  # the lip 12-gon after the 3 stem/outline segments

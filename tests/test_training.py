@@ -1,4 +1,4 @@
-"""The training utilities (opengraspgen.training): the weights' EMA and the loss's precision."""
+"""The training utilities (opengraspgen.learning.training): the weights' EMA and the loss's precision."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from opengraspgen.training import EMA, autocast
+from opengraspgen.learning.training import EMA, autocast
 
 from .test_generator import _poses, small_config
 

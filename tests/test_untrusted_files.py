@@ -19,17 +19,17 @@ import pytest
 import trimesh
 from typer.testing import CliRunner
 
-from opengraspgen import validate_labels
-from opengraspgen.acronym import AcronymError, resolve_mesh
 from opengraspgen.config import load_section
-from opengraspgen.decompose import DecomposeParams
 from opengraspgen.interop import acronym_import, cli
 from opengraspgen.interop import graspgen as graspgen_mod
+from opengraspgen.interop.acronym import AcronymError, resolve_mesh
 from opengraspgen.interop.acronym_import import import_acronym
 from opengraspgen.interop.graspgen import graspgen_to_shards, write_graspgen_object
-from opengraspgen.parts import read_parts
+from opengraspgen.labels import validation as validate_labels
+from opengraspgen.labels.validate import app as validate_app
+from opengraspgen.parts.decompose import DecomposeParams
+from opengraspgen.parts.format import read_parts
 from opengraspgen.shards import list_shards
-from opengraspgen.validate_labels_cli import app as validate_app
 
 ROOT = Path(__file__).resolve().parents[1]
 _FLEX = "grasps/qualities/flex/"

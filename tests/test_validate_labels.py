@@ -10,10 +10,10 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from opengraspgen.acronym import AcronymError, read_acronym, resolve_mesh
-from opengraspgen.validate_labels import cohen_kappa
-from opengraspgen.validate_labels_cli import app
-from tests.test_sim import SIM
+from opengraspgen.interop.acronym import AcronymError, read_acronym, resolve_mesh
+from opengraspgen.labels.validate import app
+from opengraspgen.labels.validation import cohen_kappa
+from tests.helpers import SIM
 
 REF = Path(__file__).resolve().parents[2] / "shared/reference/acronym"
 H5 = REF / "grasps/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5"
@@ -157,7 +157,7 @@ def test_cohen_kappa_golden():
 
 def test_sim_overrides_are_strict(tmp_path):
     from opengraspgen.config import ParamsError
-    from opengraspgen.validate_labels import sim_with_overrides
+    from opengraspgen.labels.validation import sim_with_overrides
 
     root = Path(__file__).resolve().parents[1]
     p = sim_with_overrides(
@@ -172,7 +172,7 @@ def test_sim_overrides_are_strict(tmp_path):
 
 def test_jitter_moves_each_grasp_by_exactly_the_asked_amount():
     from opengraspgen import se3
-    from opengraspgen.validate_labels import jitter_poses
+    from opengraspgen.labels.validation import jitter_poses
 
     rng = np.random.default_rng(0)
     poses = np.tile(np.eye(4), (50, 1, 1))

@@ -9,7 +9,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from opengraspgen.wire import WireError, packb, unpackb
+from opengraspgen.deploy.wire import WireError, packb, unpackb
 
 # {"x": np.arange(6, dtype="<f4").reshape(2, 3)} as msgpack_numpy.patch() + msgpack.packb writes it
 ARRAY_BYTES = bytes.fromhex(

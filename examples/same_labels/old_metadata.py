@@ -26,8 +26,8 @@ import pyarrow.parquet as pq
 
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
-from opengraspgen.label import LabelParams, plan_tasks
-from opengraspgen.sampler import SamplerParams
+from opengraspgen.labels.label import LabelParams, plan_tasks
+from opengraspgen.labels.sampler import SamplerParams
 from opengraspgen.shards import SCHEMA, write_shard
 from opengraspgen.sim import SimParams
 

@@ -7,7 +7,7 @@ set -euo pipefail
 PY=${PY:-$PWD/.venv/bin/python}
 WS=$(mktemp -d -t opengraspgen-sweep-XXXX)
 trap 'rm -rf "$WS"' EXIT
-$PY -c "import sys; from pathlib import Path; from opengraspgen.smoke import make_workspace; \
+$PY -c "import sys; from pathlib import Path; from opengraspgen.pipeline.smoke import make_workspace; \
 make_workspace(Path('.').resolve(), [Path('smoke-params.yaml').resolve()], Path(sys.argv[1]), scm=True)" "$WS"
 cd "$WS"
 export PATH="$(dirname "$PY"):$PATH" PYTHONPATH="$WS" DVC_NO_ANALYTICS=1

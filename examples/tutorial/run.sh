@@ -16,12 +16,12 @@ sed -e "s#@MESHES@#$WORK/my_meshes#" -e "s#@GRIPPER@#$WORK/my_gripper.yaml#" \
 
 # 3. the whole DAG (objects -> decompose -> label -> kappa -> generator -> on-generator loop ->
 #    discriminators -> evaluate) with DVC, in a workspace kept for step 4
-$PY -m opengraspgen.smoke --repo . --overrides "$WORK/overrides.yaml" --keep | tee "$WORK/run.log"
+$PY -m opengraspgen.pipeline.smoke --repo . --overrides "$WORK/overrides.yaml" --keep | tee "$WORK/run.log"
 WS=$(sed -n 's/^workspace: //p' "$WORK/run.log" | tail -1)
 trap 'rm -rf "$WORK" "$WS"' EXIT
 
 # 4. grasps for one of your meshes with the model you just trained (input in mm: --scale 0.001)
-$PY -m opengraspgen.infer "$WORK/my_meshes/can.obj" --scale 0.001 --out "$WORK/infer" \
+$PY -m opengraspgen.deploy.infer "$WORK/my_meshes/can.obj" --scale 0.001 --out "$WORK/infer" \
     --generator "$WS/data/train_generator" --discriminator "$WS/data/train_discriminator/on_generator" \
     --gripper "$WORK/my_gripper.yaml" --samples 64 --top-k 10
 test -s "$WORK/infer/grasps.json" && test -s "$WORK/infer/grasps.png"

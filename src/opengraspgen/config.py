@@ -167,7 +167,7 @@ def from_dict(cls: type[T], raw: Any, where: str) -> T:
 
 
 # Every top-level section a params file may have, in params.yaml order: one per stage's typed
-# dataclass (`opengraspgen.params.SECTIONS` maps these names to the classes) plus `data`, the paths
+# dataclass (`opengraspgen.pipeline.params.SECTIONS` maps these names to the classes) plus `data`, the paths
 # dvc.yaml interpolates. A params file with any other top-level key is refused.
 KNOWN_SECTIONS: tuple[str, ...] = (
     "gripper",

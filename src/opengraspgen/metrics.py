@@ -652,6 +652,25 @@ def bootstrap_auc_difference(
     }
 
 
+def paired_rate_difference(
+    success_a: Sequence[np.ndarray], success_b: Sequence[np.ndarray], n_boot: int, seed: int
+) -> dict[str, float]:
+    """Success rate of variant a minus variant b, over units matched by position (one boolean
+    array per unit, the same length in a and b): the pooled estimate and a 95 % bootstrap
+    interval over units (each resample draws units, with their grasps)."""
+    sa = np.array([s.sum() for s in success_a], float)
+    sb = np.array([s.sum() for s in success_b], float)
+    g = np.array([len(s) for s in success_a], float)
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(g), (n_boot, len(g)))
+    d = (sa[idx].sum(1) - sb[idx].sum(1)) / g[idx].sum(1)
+    return {
+        "estimate": round(float((sa.sum() - sb.sum()) / g.sum()), 4),
+        "low": round(float(np.quantile(d, 0.025)), 4),
+        "high": round(float(np.quantile(d, 0.975)), 4),
+    }
+
+
 # ---------------------------------------------------------------------------------------------
 # Reports
 # ---------------------------------------------------------------------------------------------

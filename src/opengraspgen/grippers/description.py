@@ -50,7 +50,7 @@ class Box:
 
 @dataclass(frozen=True)
 class SuctionCup:
-    """A suction cup for the analytic seal test (`opengraspgen.suction`, docs/design.md §6).
+    """A suction cup for the analytic seal test (`opengraspgen.labels.suction`, docs/design.md §6).
 
     The cup's lip is a ring of `radius` in the plane z = `depth` of the gripper base frame; the
     cup is a hollow cylinder (`wall` thick, `height` tall) on a shaft of `shaft_radius` that

@@ -1,6 +1,6 @@
 """Import ACRONYM grasp files (.h5) as objects + shards, keeping the FleX labels and metrics.
 
-Per .h5 (read with `opengraspgen.acronym.read_acronym`): the mesh it names is found under the
+Per .h5 (read with `opengraspgen.interop.acronym.read_acronym`): the mesh it names is found under the
 ACRONYM mesh root (`resolve_mesh`), scaled by `object/scale`, repaired like every other object
 (duplicate vertices merged, winding fixed), recentred on its bounding box like every object (the
 grasps are moved with it, the shift is the record's `origin`) and written as `meshes/<id>.ply` in
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from opengraspgen.acronym import read_acronym, resolve_mesh
+from opengraspgen.interop.acronym import read_acronym, resolve_mesh
 from opengraspgen.interop.graspgen import (
     MAX_SIZE,
     MIN_SIZE,

@@ -67,7 +67,7 @@ from pathlib import Path
 import numpy as np
 import trimesh.transformations as tra
 
-from opengraspgen.acronym import path_escape, refused_path
+from opengraspgen.interop.acronym import path_escape, refused_path
 from opengraspgen.io import atomic_path, is_environment_error, replace_dir, write_bytes
 from opengraspgen.objects.build import MESH_DIR, OBJECTS_FILES, assign_splits, ply_bytes
 from opengraspgen.objects.folder import safe_name

@@ -50,7 +50,7 @@ class CheckpointInfo:
     `model` config. Written by `save_checkpoint` and read by `load_generator` /
     `load_discriminator` only: every other module gets this object, never the raw keys."""
 
-    kappa: float  # the translation scale of its training data (opengraspgen.kappa)
+    kappa: float  # the translation scale of its training data (opengraspgen.labels.kappa)
     num_points: int  # points per input cloud
     gripper: str  # the gripper description's name
     clouds: dict = field(default_factory=dict)  # the `clouds:` section it was trained with

@@ -132,10 +132,6 @@ class _Result:
     faces: np.ndarray | None  # (F, 3) int
 
 
-class ObjectMeshError(ValueError):
-    """A written object mesh is missing, unreadable or no longer matches the manifest."""
-
-
 def plan_jobs(params: ObjectsParams) -> list[_Job]:
     """Every candidate object of every enabled source, sorted by id. Raises ParamsError early for
     configuration mistakes (unknown YCB name, missing folder) before anything is written."""
@@ -327,36 +323,6 @@ def build_objects(
                 records.append(r.record)
         write_manifest(staging, records)
     return records
-
-
-def load_object_mesh(objects_dir: str | Path, record: ObjectRecord) -> trimesh.Trimesh:
-    """The watertight mesh of an accepted object, checked against its manifest record."""
-    path = Path(objects_dir) / record.file
-    if not record.ok:
-        manifest = Path(objects_dir) / "manifest.json"
-        raise ObjectMeshError(
-            f"{manifest}: object {record.id} was rejected ({record.reason}); it has no mesh"
-        )
-    if not path.is_file():
-        raise ObjectMeshError(f"{path}: mesh file missing; rerun the objects stage")
-    try:
-        mesh = trimesh.load(path, file_type="ply", force="mesh", process=False)
-    except Exception as e:  # noqa: BLE001 - any reader failure is a bad file
-        raise ObjectMeshError(
-            f"{path}: unreadable mesh ({type(e).__name__}: {e}); rerun the objects stage"
-        ) from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise ObjectMeshError(f"{path}: no triangles in the mesh; rerun the objects stage")
-    if not (np.isfinite(mesh.vertices).all() and mesh.is_watertight):
-        raise ObjectMeshError(
-            f"{path}: mesh is not a finite watertight solid; rerun the objects stage"
-        )
-    if not np.isclose(mesh.volume, record.volume, rtol=1e-6, atol=0.0):
-        raise ObjectMeshError(
-            f"{path}: volume {mesh.volume:.6g} m^3 does not match the manifest "
-            f"({record.volume:.6g} m^3); the file is stale, rerun the objects stage"
-        )
-    return mesh
 
 
 def summary(records: list[ObjectRecord]) -> str:

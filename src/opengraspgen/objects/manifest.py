@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path, PurePosixPath
 
 import numpy as np
+import trimesh
 
 from opengraspgen.io import write_json
 from opengraspgen.provenance import OBJECT_LIBRARIES, library_versions
@@ -110,3 +111,37 @@ def _inside(file: str) -> bool:
     return (
         isinstance(file, str) and not p.is_absolute() and ".." not in p.parts and "\\" not in file
     )
+
+
+class ObjectMeshError(ValueError):
+    """A written object mesh is missing, unreadable or no longer matches the manifest."""
+
+
+def load_object_mesh(objects_dir: str | Path, record: ObjectRecord) -> trimesh.Trimesh:
+    """The watertight mesh of an accepted object, checked against its manifest record."""
+    path = Path(objects_dir) / record.file
+    if not record.ok:
+        manifest = Path(objects_dir) / "manifest.json"
+        raise ObjectMeshError(
+            f"{manifest}: object {record.id} was rejected ({record.reason}); it has no mesh"
+        )
+    if not path.is_file():
+        raise ObjectMeshError(f"{path}: mesh file missing; rerun the objects stage")
+    try:
+        mesh = trimesh.load(path, file_type="ply", force="mesh", process=False)
+    except Exception as e:  # noqa: BLE001 - any reader failure is a bad file
+        raise ObjectMeshError(
+            f"{path}: unreadable mesh ({type(e).__name__}: {e}); rerun the objects stage"
+        ) from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ObjectMeshError(f"{path}: no triangles in the mesh; rerun the objects stage")
+    if not (np.isfinite(mesh.vertices).all() and mesh.is_watertight):
+        raise ObjectMeshError(
+            f"{path}: mesh is not a finite watertight solid; rerun the objects stage"
+        )
+    if not np.isclose(mesh.volume, record.volume, rtol=1e-6, atol=0.0):
+        raise ObjectMeshError(
+            f"{path}: volume {mesh.volume:.6g} m^3 does not match the manifest "
+            f"({record.volume:.6g} m^3); the file is stale, rerun the objects stage"
+        )
+    return mesh

@@ -19,9 +19,9 @@ import mujoco
 import numpy as np
 
 from opengraspgen.grippers.description import Box, GripperDescription
+from opengraspgen.grippers.user_hand import attach_user_fingers
 from opengraspgen.grippers.user_mjcf import load_user_mjcf
 from opengraspgen.sim.params import SimParams
-from opengraspgen.sim.user_hand import attach_user_fingers
 
 # contype/conaffinity bits: gripper geoms only collide with object geoms (never with each other).
 _GRIPPER_BITS = (1, 2)

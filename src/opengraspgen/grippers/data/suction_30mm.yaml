@@ -1,5 +1,5 @@
 # A 30 mm single suction cup (docs/design.md §6; GraspGen's "single_suction_cup_30mm": radius 0.015,
-# depth 0.069). Labelled analytically, not by shaking: `opengraspgen.suction` (docs/grippers.md).
+# depth 0.069). Labelled analytically, not by shaking: `opengraspgen.labels.suction` (docs/grippers.md).
 # Frame: origin at the tool flange, +z approach; the cup's lip is the ring of radius 0.015 in the
 # plane z = depth; TCP = lip centre.
 name: suction_30mm

@@ -1,0 +1,202 @@
+"""`make bench-infer`: inference latency and discriminator memory -> reports/bench/infer.json.
+
+- infer_ms_median (and p90): one object, a 2048-point cloud, 200 grasps, 10 diffusion steps, plus
+  discriminator scoring - `GraspPredictor.predict` end to end without outlier removal - wall
+  milliseconds over `--repeats` runs after warm-up, in this process with torch's default threads.
+- infer_refined_ms_median (and p90): the same with every grasp refined against the cloud before
+  scoring (`opengraspgen.deploy.refine`, `make infer --refine`).
+- infer_aligned_ms_median, infer_aligned_refined_ms_median (and p90): with every grasp first
+  turned onto the cloud's normals (`opengraspgen.deploy.align`, `make infer --align`), then refined.
+- disc_peak_mb_2000: peak resident-memory growth (MiB) while scoring 2000 grasps on one cloud, in
+  a fresh subprocess (ru_maxrss after warm-up vs after scoring). `disc_memory` lists the same for
+  other grasp and point counts, which shows the growth is in grasps only (no grasps x points term).
+- Uses the trained checkpoints when they exist (`weights: trained`), else freshly initialised
+  networks of the params' architecture (latency and memory do not depend on the weights).
+- With a GPU (`--device cuda`), the same on the GPU, with the card's name.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import torch
+import trimesh
+import typer
+
+from opengraspgen.config import load_section, to_dict
+from opengraspgen.deploy.align import DEFAULT as ALIGN_DEFAULT
+from opengraspgen.deploy.predictor import GraspPredictor
+from opengraspgen.deploy.refine import DEFAULT as REFINE_DEFAULT
+from opengraspgen.grippers import GripperParams
+from opengraspgen.io import write_json
+from opengraspgen.learning.train_discriminator import TrainDiscriminatorParams
+from opengraspgen.learning.train_generator import TrainGeneratorParams
+from opengraspgen.model.checkpoint import CheckpointInfo
+from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
+from opengraspgen.model.generator import GraspGenerator
+from opengraspgen.pointcloud import complete_cloud
+
+app = typer.Typer(add_completion=False, help=__doc__)
+
+
+def predictor(
+    params: Path, gen_dir: Path, disc_dir: Path, device: str
+) -> tuple[GraspPredictor, str]:
+    if (gen_dir / "weights.pt").is_file() and (disc_dir / "weights.pt").is_file():
+        return GraspPredictor.load(gen_dir, disc_dir, device), "trained"
+    tg = load_section(params, "train_generator", TrainGeneratorParams)
+    td = load_section(params, "train_discriminator", TrainDiscriminatorParams)
+    torch.manual_seed(0)
+    g = GraspGenerator(tg.model)
+    d = GraspDiscriminator(
+        DiscriminatorConfig(tg.model.encoder, td.hidden, td.n_res_blocks, td.fourier_bands),
+        encoder=g.encoder,
+    )
+    info = CheckpointInfo(kappa=4.0, num_points=2048, gripper="franka_panda")
+    return GraspPredictor(g.to(device), info, d.to(device), info, device), "untrained (random init)"
+
+
+def test_cloud(n: int) -> np.ndarray:
+    mesh = trimesh.creation.capsule(height=0.12, radius=0.03)  # a bottle-sized object
+    return complete_cloud(mesh, n, np.random.default_rng(0))
+
+
+def latency(
+    pred: GraspPredictor,
+    points: np.ndarray,
+    grasps: int,
+    repeats: int,
+    device: str,
+    refine: tuple | None = None,
+    align: tuple | None = None,
+) -> list[float]:
+    """Wall milliseconds of `repeats` predictions (after 3 warm-up runs); `refine`, `align` as
+    predict's."""
+    out = []
+    for i in range(repeats + 3):
+        if device == "cuda":
+            torch.cuda.synchronize()
+        t0 = time.perf_counter()
+        pred.predict(
+            points, n_samples=grasps, remove_outliers=False, seed=i, refine=refine, align=align
+        )
+        if device == "cuda":
+            torch.cuda.synchronize()
+        if i >= 3:
+            out.append((time.perf_counter() - t0) * 1000)
+    return out
+
+
+@app.command("memory", hidden=True)
+def memory(params: Path, gen_dir: Path, disc_dir: Path, grasps: int, points: int) -> None:
+    """(subprocess) peak RSS growth of scoring `grasps` grasps on a `points`-point cloud."""
+    torch.set_num_threads(1)
+    pred, _ = predictor(params, gen_dir, disc_dir, "cpu")
+    pred.num_points = points
+    cloud = test_cloud(points)
+    pred.predict(cloud, n_samples=8, remove_outliers=False)  # warm-up: libraries, kernels
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with torch.no_grad():
+        emb = pred.generator.encoder(torch.from_numpy(cloud * pred.kappa)[None])
+        x = torch.randn(grasps, 6).clamp(-1, 1)
+        pred.disc.logits(emb, torch.zeros(grasps, dtype=torch.long), x)
+    after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({"peak_mb": (after - before) / 1024}))
+
+
+def measure_memory(params: Path, gen_dir: Path, disc_dir: Path, grasps: int, points: int) -> float:
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "experiments.infer",
+            "memory",
+            str(params),
+            str(gen_dir),
+            str(disc_dir),
+            str(grasps),
+            str(points),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return round(json.loads(r.stdout.strip().splitlines()[-1])["peak_mb"], 2)
+
+
+@app.command("run")
+def main(
+    params: Annotated[
+        Path, typer.Option(help="params.yaml (architecture if no checkpoint).")
+    ] = Path("params.yaml"),
+    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
+        "data/train_generator"
+    ),
+    discriminator: Annotated[Path, typer.Option(help="Discriminator checkpoint.")] = Path(
+        "data/train_discriminator/on_generator"
+    ),
+    out: Annotated[Path, typer.Option(help="Benchmark JSON.")] = Path("reports/bench/infer.json"),
+    repeats: Annotated[int, typer.Option(help="Timed runs (after 3 warm-up runs).")] = 30,
+    device: Annotated[str, typer.Option(help="cpu | cuda")] = "cpu",
+) -> None:
+    """Time one inference (2048 points, 200 grasps, 10 steps, scoring) and measure scoring memory."""
+    pred, weights = predictor(params, generator, discriminator, device)
+    points = test_cloud(2048)
+    pred.num_points = 2048
+    gripper = GripperParams(pred.gripper).load()
+    refine, align = (gripper, REFINE_DEFAULT), (gripper, ALIGN_DEFAULT)
+    corrections = {  # name -> (refine, align) as predict's
+        "infer": (None, None),
+        "infer_refined": (refine, None),
+        "infer_aligned": (None, align),
+        "infer_aligned_refined": (refine, align),
+    }
+    result = {}
+    for name, (r, a) in corrections.items():
+        ms = latency(pred, points, 200, repeats, device, r, a)
+        result[f"{name}_ms_median"] = round(statistics.median(ms), 2)
+        result[f"{name}_ms_p90"] = round(float(np.percentile(ms, 90)), 2)
+    result |= {
+        "points": 2048,
+        "grasps": 200,
+        "diffusion_steps": pred.generator.num_steps,
+        "repeats": repeats,
+        "weights": weights,
+        "encoder": pred.generator.cfg.encoder.kind,
+        "device": device if device == "cpu" else torch.cuda.get_device_name(0),
+        "torch_threads": torch.get_num_threads(),
+        "cpu": platform.processor() or platform.machine(),
+        "shared_encoder_pass": pred.shared_encoder,
+    }
+    if device == "cpu":
+        mem = [
+            {
+                "grasps": g,
+                "points": n,
+                "peak_mb": measure_memory(params, generator, discriminator, g, n),
+            }
+            for g, n in ((500, 2048), (2000, 2048), (8000, 2048), (2000, 4096))
+        ]
+        result["disc_peak_mb_2000"] = next(
+            m["peak_mb"] for m in mem if m["grasps"] == 2000 and m["points"] == 2048
+        )
+        result["disc_memory"] = mem
+    result["model"] = {
+        "generator": to_dict(pred.generator.cfg)["hidden"],
+        "encoder": pred.generator.cfg.encoder.kind,
+    }
+    write_json(out, result)
+    typer.echo(json.dumps({k: v for k, v in result.items() if k != "disc_memory"}, indent=1))
+
+
+if __name__ == "__main__":
+    app()
