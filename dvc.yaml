@@ -143,7 +143,7 @@ stages:
       - src/opengraspgen/learning/train_generator.py
       - src/opengraspgen/learning/training.py
       - src/opengraspgen/learning/views.py
-      - src/opengraspgen/metrics.py
+      - src/opengraspgen/metrics
       - src/opengraspgen/model
       - src/opengraspgen/objects/__init__.py
       - src/opengraspgen/objects/manifest.py
@@ -378,7 +378,7 @@ stages:
       - src/opengraspgen/learning/sample_on_generator.py
       - src/opengraspgen/learning/sampling.py
       - src/opengraspgen/learning/views.py
-      - src/opengraspgen/metrics.py
+      - src/opengraspgen/metrics
       - src/opengraspgen/model
       - src/opengraspgen/objects/__init__.py
       - src/opengraspgen/objects/manifest.py

@@ -31,31 +31,22 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from experiments import DiscOnGeneratorOpt, GeneratorOpt, OfflineOpt, PartsOpt
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
-from opengraspgen.config import load_section, to_dict
+from experiments.common import evaluation_setup
+from opengraspgen.cli import dag_paths, user_errors
+from opengraspgen.config import to_dict
 from opengraspgen.deploy.align import DEFAULT as ALIGN_DEFAULT
 from opengraspgen.deploy.align import AlignParams, align_grasps
 from opengraspgen.deploy.refine import refine_grasps
-from opengraspgen.distributed import resolve_device
 from opengraspgen.evaluation.evaluate import (
-    EvaluateParams,
     cloud_points,
     filter_then_refine,
-    fit_sample,
     load_units,
     set_metrics,
     unit_cloud,
 )
-from opengraspgen.grippers import GripperParams
 from opengraspgen.io import derive_seed, reset_dir, write_json
-from opengraspgen.labels.sampler import SamplerParams
-from opengraspgen.learning.dataset import load_objects
-from opengraspgen.learning.resimulate import run_resimulate
 from opengraspgen.learning.sample_on_generator import cloud_layout, unsimulated_table
 from opengraspgen.metrics import paired_rate_difference
-from opengraspgen.model.checkpoint import load_discriminator
-from opengraspgen.pointcloud import CloudParams
 from opengraspgen.shards import (
     SHARD_FILES,
     list_shards,
@@ -64,7 +55,6 @@ from opengraspgen.shards import (
     read_shard,
     write_shard,
 )
-from opengraspgen.sim import SimParams
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
@@ -151,13 +141,14 @@ def pick_keys(m: dict) -> dict:
 
 
 @app.command()
+@dag_paths()
 def main(
-    params: ParamsOpt = Path("params.yaml"),
-    objects: ObjectsOpt = Path("data/objects"),
-    parts: PartsOpt = Path("data/decompose"),
-    offline: OfflineOpt = Path("data/label/shards"),
-    generator: GeneratorOpt = Path("data/train_generator"),
-    disc_on_generator: DiscOnGeneratorOpt = Path("data/train_discriminator/on_generator"),
+    params: Path,
+    objects: Path,
+    parts: Path,
+    offline: Path,
+    generator: Path,
+    disc_on_generator: Path,
     evaluation: Annotated[
         Path, typer.Option(help="The evaluate stage's folder (its generated and simulated shards).")
     ] = Path("data/evaluate"),
@@ -178,11 +169,6 @@ def main(
 ) -> None:
     """Simulate the evaluation's generated grasps turned onto the cloud's normals."""
     with user_errors():
-        ep = load_section(params, "evaluate", EvaluateParams)
-        clouds = load_section(params, "clouds", CloudParams)
-        gripper = load_section(params, "gripper", GripperParams).load()
-        sim = load_section(params, "sim", SimParams)
-        spacing = load_section(params, "sampler", SamplerParams).surface_spacing
         ap = AlignParams(
             max_yaw=float(np.deg2rad(max_yaw_deg)),
             yaw_step=float(np.deg2rad(yaw_step_deg)),
@@ -191,13 +177,9 @@ def main(
             min_points_between=ALIGN_DEFAULT.min_points_between,
         )
         ap.validate()
-        device = resolve_device(ep.device)
-        disc = load_discriminator(disc_on_generator, device)
-        kappa = disc[1].kappa
-        # the offline ranking is not compared here; set_metrics wants both names
-        discs = {"on_generator": disc, "offline": disc}
-        test = {o.id: o for o in load_objects(objects, {"offline": offline}, ("test",))}
-        fit = {o.id: o for o in fit_sample(objects, offline, generator, ep.fit_objects, ep.seed)}
+        S = evaluation_setup(params, objects, parts, offline, generator, disc_on_generator)
+        ep, clouds, gripper, kappa, discs = S.ep, S.clouds, S.gripper, S.kappa, S.discs
+        device, simulation, test, fit = S.device, S.simulation, S.groups["test"], S.groups["fit"]
         report: dict = {"align": {k: float(v) for k, v in to_dict(ap).items()}, "groups": {}}
         for group, objs in (("test", test), ("fit", fit)):
             if not objs:
@@ -219,17 +201,8 @@ def main(
                     ap,
                     refine=variant == "aligned_refined",
                 )
-                run_resimulate(
-                    in_dir=vdir / "generated",
-                    out_dir=vdir / "simulated",
-                    objects_dir=objects,
-                    parts_dir=parts,
-                    offline_dir=offline,
-                    gripper=gripper,
-                    sim=sim,
-                    spacing=spacing,
-                    workers=ep.workers,
-                    desc=f"simulate {group} grasps ({variant})",
+                simulation.run(
+                    vdir / "generated", vdir / "simulated", f"simulate {group} grasps ({variant})"
                 )
             dirs = {
                 "raw": base / "simulated",

@@ -24,8 +24,8 @@ import numpy as np
 import typer
 from tqdm import tqdm
 
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
-from opengraspgen.config import load_section, to_dict
+from opengraspgen.cli import dag_paths, user_errors
+from opengraspgen.config import load_sections, to_dict
 from opengraspgen.deploy.cloud_filter import CloudFilterParams, keep_mask, points_in_boxes
 from opengraspgen.evaluation.evaluate import EvaluateParams, cloud_points
 from opengraspgen.grippers import GripperParams
@@ -53,15 +53,16 @@ def _row(keep: np.ndarray, success: np.ndarray, collision: np.ndarray) -> dict:
 
 
 @app.command()
+@dag_paths()
 def main(
-    params: ParamsOpt = Path("params.yaml"),
+    params: Path,
+    objects: Path,
     shards: Annotated[Path, typer.Option(help="Simulated shards of generated grasps.")] = Path(
         "data/resimulate/shards"
     ),
     split: Annotated[
         str, typer.Option(help="Object split those shards are of: train | test.")
     ] = "train",
-    objects: ObjectsOpt = Path("data/objects"),
     offline: Annotated[
         Path, typer.Option(help="Offline label shards (to load the objects).")
     ] = Path("data/label/shards"),
@@ -74,9 +75,10 @@ def main(
 ) -> None:
     """Sweep the cloud filter's settings over simulated generator grasps."""
     with user_errors():
-        clouds = load_section(params, "clouds", CloudParams)
-        gripper = load_section(params, "gripper", GripperParams).load()
-        chosen = load_section(params, "evaluate", EvaluateParams).cloud_filter
+        P = load_sections(
+            params, clouds=CloudParams, gripper=GripperParams, evaluate=EvaluateParams
+        )
+        clouds, gripper, chosen = P.clouds, P.gripper.load(), P.evaluate.cloud_filter
         kappa = float(json.loads((generator / "config.json").read_text())["kappa"])
         objs = {o.id: o for o in load_objects(objects, {"offline": offline}, (split,))}
         paths = [p for p in list_shards(shards) if p.name[: -len(".parquet")] in objs]

@@ -40,10 +40,9 @@ import torch
 import typer
 from tqdm import tqdm
 
-from experiments import GeneratorOpt, OfflineOpt
 from opengraspgen import metrics
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
-from opengraspgen.config import load_section
+from opengraspgen.cli import dag_paths, user_errors
+from opengraspgen.config import load_sections
 from opengraspgen.distributed import resolve_device
 from opengraspgen.evaluation.evaluate import EvaluateParams, fit_sample
 from opengraspgen.grippers import GripperParams
@@ -114,11 +113,12 @@ def mean_profiles(profiles: list[dict[int, dict[str, float]]]) -> dict[str, dict
 
 
 @app.command()
+@dag_paths()
 def main(
-    params: ParamsOpt = Path("params.yaml"),
-    objects: ObjectsOpt = Path("data/objects"),
-    offline: OfflineOpt = Path("data/label/shards"),
-    generator: GeneratorOpt = Path("data/train_generator"),
+    params: Path,
+    objects: Path,
+    offline: Path,
+    generator: Path,
     grasps: Annotated[int, typer.Option(help="Grasps drawn per cloud.")] = 800,
     counts: Annotated[
         str, typer.Option(help="Comma-separated numbers of grasps to score (first n of a draw).")
@@ -127,10 +127,14 @@ def main(
 ) -> None:
     """Score coverage against the number of grasps, at the base and at the TCP, with the oracle."""
     with user_errors():
-        ep = load_section(params, "evaluate", EvaluateParams)
-        clouds = load_section(params, "clouds", CloudParams)
-        gripper = load_section(params, "gripper", GripperParams).load()
-        n_rolls = load_section(params, "sampler", SamplerParams).n_rolls
+        P = load_sections(
+            params,
+            evaluate=EvaluateParams,
+            clouds=CloudParams,
+            gripper=GripperParams,
+            sampler=SamplerParams,
+        )
+        ep, clouds, gripper, n_rolls = P.evaluate, P.clouds, P.gripper.load(), P.sampler.n_rolls
         ns = sorted({int(c) for c in counts.split(",") if c.strip()})
         if not ns or ns[0] < 1 or ns[-1] > grasps:
             raise ValueError(f"--counts must lie in [1, --grasps = {grasps}], got {counts!r}")

@@ -32,8 +32,10 @@ import torch
 import trimesh
 import typer
 
-from opengraspgen.config import load_section, to_dict
+from opengraspgen.cli import dag_paths
+from opengraspgen.config import load_sections, to_dict
 from opengraspgen.deploy.align import DEFAULT as ALIGN_DEFAULT
+from opengraspgen.deploy.options import DISCRIMINATOR, GENERATOR, DiscriminatorOpt, GeneratorOpt
 from opengraspgen.deploy.predictor import GraspPredictor
 from opengraspgen.deploy.refine import DEFAULT as REFINE_DEFAULT
 from opengraspgen.grippers import GripperParams
@@ -53,8 +55,10 @@ def predictor(
 ) -> tuple[GraspPredictor, str]:
     if (gen_dir / "weights.pt").is_file() and (disc_dir / "weights.pt").is_file():
         return GraspPredictor.load(gen_dir, disc_dir, device), "trained"
-    tg = load_section(params, "train_generator", TrainGeneratorParams)
-    td = load_section(params, "train_discriminator", TrainDiscriminatorParams)
+    P = load_sections(
+        params, train_generator=TrainGeneratorParams, train_discriminator=TrainDiscriminatorParams
+    )
+    tg, td = P.train_generator, P.train_discriminator
     torch.manual_seed(0)
     g = GraspGenerator(tg.model)
     d = GraspDiscriminator(
@@ -134,16 +138,11 @@ def measure_memory(params: Path, gen_dir: Path, disc_dir: Path, grasps: int, poi
 
 
 @app.command("run")
+@dag_paths()
 def main(
-    params: Annotated[
-        Path, typer.Option(help="params.yaml (architecture if no checkpoint).")
-    ] = Path("params.yaml"),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
-        "data/train_generator"
-    ),
-    discriminator: Annotated[Path, typer.Option(help="Discriminator checkpoint.")] = Path(
-        "data/train_discriminator/on_generator"
-    ),
+    params: Path,
+    generator: GeneratorOpt = GENERATOR,
+    discriminator: DiscriminatorOpt = DISCRIMINATOR,
     out: Annotated[Path, typer.Option(help="Benchmark JSON.")] = Path("reports/bench/infer.json"),
     repeats: Annotated[int, typer.Option(help="Timed runs (after 3 warm-up runs).")] = 30,
     device: Annotated[str, typer.Option(help="cpu | cuda")] = "cpu",

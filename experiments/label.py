@@ -26,7 +26,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from opengraspgen.config import load_section
+from opengraspgen.config import load_section, load_sections
 from opengraspgen.executors import run_tasks
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import derive_seed, write_json
@@ -164,8 +164,8 @@ def main(
     """Measure labelling throughput and CoACD time; write reports/bench/label.json."""
     gripper = load_section(params, "gripper", GripperParams).load()
     sampler = dataclasses.replace(load_section(params, "sampler", SamplerParams), n_grasps=grasps)
-    sim = load_section(params, "sim", SimParams)
-    dec = load_section(params, "decompose", DecomposeParams)
+    P = load_sections(params, sim=SimParams, decompose=DecomposeParams)
+    sim, dec = P.sim, P.decompose
     recs = [r for r in read_manifest(objects) if r.ok and r.source == "ycb"]
     if not recs:
         raise typer.BadParameter(

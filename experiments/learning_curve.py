@@ -34,8 +34,8 @@ import typer
 
 from experiments.train_step import train_in_scratch
 from opengraspgen import metrics
-from opengraspgen.cli import KappaOpt, ObjectsOpt, ShardsOpt, read_kappa
-from opengraspgen.config import load_section
+from opengraspgen.cli import dag_paths, read_kappa
+from opengraspgen.config import load_section, load_sections
 from opengraspgen.grippers import GripperParams
 from opengraspgen.grippers.description import GripperDescription
 from opengraspgen.io import write_json
@@ -95,13 +95,12 @@ def measure(
 
 
 @app.command()
+@dag_paths()
 def main(
-    params: Annotated[Path, typer.Option(help="params.yaml (its train_generator section).")] = Path(
-        "params.yaml"
-    ),
-    objects: ObjectsOpt = Path("data/objects"),
-    shards: ShardsOpt = Path("data/label/shards"),
-    kappa: KappaOpt = Path("reports/kappa/kappa.json"),
+    params: Path,
+    objects: Path,
+    shards: Path,
+    kappa: Path,
     counts: Annotated[str, typer.Option(help="Comma-separated training-object counts.")] = (
         "6,12,24,37"
     ),
@@ -121,8 +120,8 @@ def main(
     k = read_kappa(kappa)
     p = load_section(params, "train_generator", tg.TrainGeneratorParams)
     p = dataclasses.replace(p, steps=steps, val_every=steps, val_fraction=val_fraction)
-    clouds = load_section(params, "clouds", CloudParams)
-    gripper = load_section(params, "gripper", GripperParams).load()
+    P = load_sections(params, clouds=CloudParams, gripper=GripperParams)
+    clouds, gripper = P.clouds, P.gripper.load()
     objs = load_objects(objects, {"offline": shards}, ("train",))
     held = [o for o in objs if is_validation(o.id, val_fraction)]
     pool = object_order([o.id for o in objs if not is_validation(o.id, val_fraction)], p.seed)

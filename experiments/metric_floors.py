@@ -14,7 +14,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from opengraspgen.cli import ObjectsOpt, ShardsOpt
+from opengraspgen.cli import dag_paths
 from opengraspgen.config import load_section
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
@@ -25,12 +25,13 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 
 @app.command()
+@dag_paths()
 def main(
+    objects: Path,
+    shards: Path,
     params: Annotated[Path, typer.Option(help="params.yaml (its gripper section).")] = Path(
         "params.yaml"
     ),
-    objects: ObjectsOpt = Path("data/objects"),
-    shards: ShardsOpt = Path("data/label/shards"),
     grasps: Annotated[int, typer.Option(help="Grasps the oracle sampler draws per object.")] = 200,
     seed: Annotated[int, typer.Option(help="Seed of the halves and the draws.")] = 0,
     out: Annotated[Path, typer.Option(help="Report JSON.")] = Path(

@@ -27,34 +27,26 @@ from typing import Annotated
 
 import typer
 
-from experiments import DiscOnGeneratorOpt, GeneratorOpt, OfflineOpt, PartsOpt
 from experiments.align import variant_metrics
-from opengraspgen.cli import ObjectsOpt, ParamsOpt, user_errors
-from opengraspgen.config import load_section
-from opengraspgen.distributed import resolve_device
-from opengraspgen.evaluation.evaluate import EvaluateParams, fit_sample, load_units
-from opengraspgen.grippers import GripperParams
+from experiments.common import evaluation_setup
+from opengraspgen.cli import dag_paths, user_errors
+from opengraspgen.evaluation.evaluate import load_units
 from opengraspgen.io import derive_seed, write_json
-from opengraspgen.labels.sampler import SamplerParams
-from opengraspgen.learning.dataset import load_objects
-from opengraspgen.learning.resimulate import run_resimulate
 from opengraspgen.learning.sample_on_generator import SampleParams, run_sampling
 from opengraspgen.metrics import paired_rate_difference
-from opengraspgen.model.checkpoint import load_discriminator
-from opengraspgen.pointcloud import CloudParams
-from opengraspgen.sim import SimParams
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
 
 @app.command()
+@dag_paths()
 def main(
-    params: ParamsOpt = Path("params.yaml"),
-    objects: ObjectsOpt = Path("data/objects"),
-    parts: PartsOpt = Path("data/decompose"),
-    offline: OfflineOpt = Path("data/label/shards"),
-    generator: GeneratorOpt = Path("data/train_generator"),
-    disc_on_generator: DiscOnGeneratorOpt = Path("data/train_discriminator/on_generator"),
+    params: Path,
+    objects: Path,
+    parts: Path,
+    offline: Path,
+    generator: Path,
+    disc_on_generator: Path,
     work: Annotated[Path, typer.Option(help="Scratch folder this bench owns.")] = Path(
         "data/bench/sampling_noise"
     ),
@@ -72,23 +64,15 @@ def main(
 ) -> None:
     """Sample the evaluation's grasps at each noise scale and simulate them."""
     with user_errors():
-        ep = load_section(params, "evaluate", EvaluateParams)
-        clouds = load_section(params, "clouds", CloudParams)
-        gripper = load_section(params, "gripper", GripperParams).load()
-        sim = load_section(params, "sim", SimParams)
-        spacing = load_section(params, "sampler", SamplerParams).surface_spacing
+        S = evaluation_setup(params, objects, parts, offline, generator, disc_on_generator)
+        ep, clouds, gripper, sim, kappa, discs = S.ep, S.clouds, S.gripper, S.sim, S.kappa, S.discs
+        device, simulation, test, fit = S.device, S.simulation, S.groups["test"], S.groups["fit"]
         values = sorted({1.0, *(float(s) for s in scales.split(",") if s.strip())}, reverse=True)
         sample = SampleParams(
             ep.seed, ep.grasps_per_cloud, ep.cloud_kinds, ep.score_draws, ep.threads, ep.device
         )
         for v in values:
             replace(sample, noise_scale=v).validate()
-        device = resolve_device(ep.device)
-        disc = load_discriminator(disc_on_generator, device)
-        kappa = disc[1].kappa
-        discs = {"on_generator": disc, "offline": disc}
-        test = {o.id: o for o in load_objects(objects, {"offline": offline}, ("test",))}
-        fit = {o.id: o for o in fit_sample(objects, offline, generator, ep.fit_objects, ep.seed)}
         report: dict = {"scales": values, "groups": {}}
         for group, objs in (("test", test), ("fit", fit)):
             dirs = {}
@@ -104,17 +88,8 @@ def main(
                     sim=sim,
                     p=replace(sample, noise_scale=v),
                 )
-                run_resimulate(
-                    in_dir=vdir / "generated",
-                    out_dir=vdir / "simulated",
-                    objects_dir=objects,
-                    parts_dir=parts,
-                    offline_dir=offline,
-                    gripper=gripper,
-                    sim=sim,
-                    spacing=spacing,
-                    workers=ep.workers,
-                    desc=f"simulate {group} grasps (noise {v:g})",
+                simulation.run(
+                    vdir / "generated", vdir / "simulated", f"simulate {group} grasps (noise {v:g})"
                 )
                 dirs[f"{v:g}"] = vdir / "simulated"
             units = {v: load_units(d, objs, clouds, kappa, ep.seed) for v, d in dirs.items()}

@@ -39,7 +39,9 @@ import numpy as np
 import typer
 import zmq
 
+from opengraspgen.cli import dag_paths
 from opengraspgen.deploy.client import GraspClient, ServerError
+from opengraspgen.deploy.options import DISCRIMINATOR, GENERATOR, DiscriminatorOpt, GeneratorOpt
 from opengraspgen.deploy.wire import packb, unpackb
 from opengraspgen.io import write_json
 
@@ -408,16 +410,11 @@ def shutdown(srv: ServerProcess, request: dict) -> dict:
 
 
 @app.command()
+@dag_paths()
 def main(
-    params: Annotated[
-        Path, typer.Option(help="params.yaml (architecture if no checkpoint).")
-    ] = Path("params.yaml"),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
-        "data/train_generator"
-    ),
-    discriminator: Annotated[Path, typer.Option(help="Discriminator checkpoint.")] = Path(
-        "data/train_discriminator/on_generator"
-    ),
+    params: Path,
+    generator: GeneratorOpt = GENERATOR,
+    discriminator: DiscriminatorOpt = DISCRIMINATOR,
     out: Annotated[Path, typer.Option(help="Benchmark JSON.")] = Path("reports/bench/serve.json"),
     smoke: Annotated[bool, typer.Option(help="A few requests of each (CI-sized).")] = False,
     workers: Annotated[int, typer.Option(help="Server --workers.")] = 2,

@@ -25,7 +25,7 @@ import trimesh
 import typer
 
 from opengraspgen import se3
-from opengraspgen.config import load_section
+from opengraspgen.config import load_sections
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
 from opengraspgen.sim import ShakeSimulator, SimObject, SimParams
@@ -79,8 +79,8 @@ def main(
     out: Annotated[Path, typer.Option(help="report JSON")] = Path("reports/bench/torsion.json"),
 ) -> None:
     """Torsional capacity of the simulated grasp with and without torsional friction."""
-    gripper = load_section(params, "gripper", GripperParams).load()
-    sim = load_section(params, "sim", SimParams)
+    P = load_sections(params, gripper=GripperParams, sim=SimParams)
+    gripper, sim = P.gripper.load(), P.sim
     rows = []
     for kind in ("cylinder", "sphere", "box"):
         for condim in (3, 4):

@@ -20,8 +20,8 @@ from typing import Annotated
 import typer
 
 from experiments.train_step import train_in_scratch
-from opengraspgen.cli import KappaOpt, ObjectsOpt, ShardsOpt, read_kappa
-from opengraspgen.config import load_section
+from opengraspgen.cli import dag_paths, read_kappa
+from opengraspgen.config import load_section, load_sections
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
 from opengraspgen.learning import train_generator as tg
@@ -35,20 +35,19 @@ def train(params: Path, objects: Path, shards: Path, kappa: float, steps: int, b
     p = dataclasses.replace(
         p, steps=steps, val_every=max(1, steps // 3), precision="bf16" if bf16 else "float32"
     )
-    clouds = load_section(params, "clouds", CloudParams)
-    gripper = load_section(params, "gripper", GripperParams).load()
+    P = load_sections(params, clouds=CloudParams, gripper=GripperParams)
+    clouds, gripper = P.clouds, P.gripper.load()
     result, timings, val, _ = train_in_scratch(p, objects, shards, kappa, gripper, clouds)
     return {"steps": steps, "bf16": bf16, "result": result, "timings": timings, "val": val}
 
 
 @app.command()
+@dag_paths()
 def main(
-    params: Annotated[Path, typer.Option(help="params.yaml (its train_generator section).")] = Path(
-        "params.yaml"
-    ),
-    objects: ObjectsOpt = Path("data/objects"),
-    shards: ShardsOpt = Path("data/label/shards"),
-    kappa: KappaOpt = Path("reports/kappa/kappa.json"),
+    params: Path,
+    objects: Path,
+    shards: Path,
+    kappa: Path,
     steps: Annotated[int, typer.Option(help="float32 steps; bf16 gets the same wall time.")] = 1500,
     out: Annotated[Path, typer.Option(help="Report JSON.")] = Path(
         "reports/bench/train_precision.json"

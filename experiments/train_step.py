@@ -29,8 +29,8 @@ from typing import Annotated
 import torch
 import typer
 
-from opengraspgen.cli import KappaOpt, ObjectsOpt, ShardsOpt, read_kappa
-from opengraspgen.config import load_section
+from opengraspgen.cli import dag_paths, read_kappa
+from opengraspgen.config import load_sections
 from opengraspgen.grippers import GripperParams
 from opengraspgen.grippers.description import GripperDescription
 from opengraspgen.io import write_json
@@ -134,13 +134,12 @@ def top_operators(model, tobjs, clouds, kappa: float, p: TrainGeneratorParams) -
 
 
 @app.command()
+@dag_paths()
 def main(
-    params: Annotated[Path, typer.Option(help="params.yaml of the run to profile.")] = Path(
-        "params.yaml"
-    ),
-    objects: ObjectsOpt = Path("data/objects"),
-    shards: ShardsOpt = Path("data/label/shards"),
-    kappa: KappaOpt = Path("reports/kappa/kappa.json"),
+    params: Path,
+    objects: Path,
+    shards: Path,
+    kappa: Path,
     steps: Annotated[int, typer.Option(help="Timed steps per thread count.")] = 30,
     threads: Annotated[str, typer.Option(help="Comma-separated torch thread counts.")] = "0,1",
     grasps: Annotated[
@@ -153,9 +152,10 @@ def main(
     out: Annotated[Path, typer.Option(help="Report JSON.")] = Path("reports/bench/train_step.json"),
 ) -> None:
     """Profile generator training steps phase by phase and write the report."""
-    p = load_section(params, "train_generator", TrainGeneratorParams)
-    clouds = load_section(params, "clouds", CloudParams)
-    gripper = load_section(params, "gripper", GripperParams).load()
+    P = load_sections(
+        params, train_generator=TrainGeneratorParams, clouds=CloudParams, gripper=GripperParams
+    )
+    p, clouds, gripper = P.train_generator, P.clouds, P.gripper.load()
     k = read_kappa(kappa)
     train, _val = split_validation(
         load_objects(objects, {"offline": shards}, ("train",)), p.val_fraction

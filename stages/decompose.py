@@ -12,14 +12,7 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import (
-    ParamsOpt,
-    check_inputs,
-    check_out_dir,
-    check_out_file,
-    exit_if_all_failed,
-    user_errors,
-)
+from opengraspgen.cli import check_inputs, check_outputs, dag_paths, exit_if_all_failed, user_errors
 from opengraspgen.config import load_section
 from opengraspgen.io import write_json
 from opengraspgen.parts.decompose import DecomposeParams, run_decompose
@@ -28,27 +21,18 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 
 @app.command()
+@dag_paths("decompose")
 def main(
-    params: ParamsOpt = Path("params.yaml"),
-    objects: Annotated[
-        Path, typer.Option(help="Output folder of the `objects` stage (holds manifest.json).")
-    ] = Path("data/objects"),
-    out: Annotated[
-        Path, typer.Option(help="Output folder this stage owns: parts/ and report.json.")
-    ] = Path("data/decompose"),
-    timings: Annotated[
-        Path, typer.Option(help="Wall seconds and cache hits per object (varies run to run).")
-    ] = Path("reports/decompose/timings.json"),
-    cache_dir: Annotated[
-        Path, typer.Option(help="Decomposition cache (mesh hash + params); delete it to recompute.")
-    ] = Path(".cache/decompose"),
+    params: Path,
+    objects: Path,
+    out: Path,
+    timings: Path,
+    cache_dir: Path,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Decompose every object mesh into convex parts for MuJoCo."""
     with user_errors():
-        check_out_dir(out)
-        check_out_dir(cache_dir, "--cache-dir")
-        check_out_file(timings, "--timings")
+        check_outputs(folders={"out": out, "cache_dir": cache_dir}, files={"timings": timings})
         p = load_section(params, "decompose", DecomposeParams)
         check_inputs(objects=objects)
         report, tim = run_decompose(

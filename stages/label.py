@@ -14,16 +14,8 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import (
-    ObjectsOpt,
-    ParamsOpt,
-    check_inputs,
-    check_out_dir,
-    check_out_file,
-    exit_if_all_failed,
-    user_errors,
-)
-from opengraspgen.config import load_section
+from opengraspgen.cli import check_inputs, check_outputs, dag_paths, exit_if_all_failed, user_errors
+from opengraspgen.config import load_sections
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
 from opengraspgen.labels.label import LabelParams, run_label
@@ -34,21 +26,14 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 
 @app.command()
+@dag_paths("label")
 def main(
-    params: ParamsOpt = Path("params.yaml"),
-    objects: ObjectsOpt = Path("data/objects"),
-    parts: Annotated[Path, typer.Option(help="Output folder of the `decompose` stage.")] = Path(
-        "data/decompose"
-    ),
-    out: Annotated[
-        Path, typer.Option(help="Shard folder this stage owns (data/label/shards).")
-    ] = Path("data/label/shards"),
-    report: Annotated[Path, typer.Option(help="Deterministic label report JSON.")] = Path(
-        "data/label/report.json"
-    ),
-    timings: Annotated[
-        Path, typer.Option(help="Throughput metrics JSON (varies run to run).")
-    ] = Path("reports/label/timings.json"),
+    params: Path,
+    objects: Path,
+    parts: Path,
+    out: Path,
+    report: Path,
+    timings: Path,
     workers: Annotated[
         int | None, typer.Option(help="Override label.workers (0 = all cores).")
     ] = None,
@@ -65,13 +50,11 @@ def main(
     Example: python -m stages.label --workers 2 --executor ray
     """
     with user_errors():
-        check_out_dir(out)
-        check_out_file(report, "--report")
-        check_out_file(timings, "--timings")
-        gripper = load_section(params, "gripper", GripperParams).load()
-        sampler = load_section(params, "sampler", SamplerParams)
-        sim = load_section(params, "sim", SimParams)
-        lp = load_section(params, "label", LabelParams)
+        check_outputs(folders={"out": out}, files={"report": report, "timings": timings})
+        P = load_sections(
+            params, gripper=GripperParams, sampler=SamplerParams, sim=SimParams, label=LabelParams
+        )
+        lp = P.label
         if workers is not None or executor is not None:
             lp = LabelParams(
                 lp.seed,
@@ -89,9 +72,9 @@ def main(
             objects_dir=objects,
             parts_dir=parts,
             out_dir=out,
-            gripper=gripper,
-            sampler=sampler,
-            sim=sim,
+            gripper=P.gripper.load(),
+            sampler=P.sampler,
+            sim=P.sim,
             params=lp,
         )
         write_json(report, rep)

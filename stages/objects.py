@@ -11,8 +11,8 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import check_out_dir, exit_if_all_failed, user_errors
-from opengraspgen.config import load_section
+from opengraspgen.cli import check_outputs, dag_paths, exit_if_all_failed, user_errors
+from opengraspgen.config import load_sections
 from opengraspgen.grippers import GripperParams
 from opengraspgen.objects.build import ObjectsParams, build_objects, summary
 
@@ -22,16 +22,10 @@ app = typer.Typer(
 
 
 @app.command()
+@dag_paths("objects")
 def main(
-    out: Annotated[
-        Path,
-        typer.Option(
-            help="Output folder (e.g. data/objects); owned by this stage, the stage's own: anything else there is refused."
-        ),
-    ],
-    params: Annotated[
-        Path, typer.Option(help="Params YAML with an `objects:` and a `gripper:` section.")
-    ] = Path("params.yaml"),
+    params: Path,
+    out: Path,
     progress: Annotated[bool, typer.Option(help="Show a progress bar over objects.")] = True,
 ) -> None:
     """Build the object set from the `objects:` section of the params file.
@@ -47,10 +41,9 @@ def main(
     `python -m stages.objects --params params.yaml --out data/objects`
     """
     with user_errors():
-        check_out_dir(out)
-        objects = load_section(params, "objects", ObjectsParams)
-        gripper = load_section(params, "gripper", GripperParams).load()
-        records = build_objects(objects, gripper, out, progress=progress)
+        check_outputs(folders={"out": out})
+        P = load_sections(params, objects=ObjectsParams, gripper=GripperParams)
+        records = build_objects(P.objects, P.gripper.load(), out, progress=progress)
     exit_if_all_failed(
         "objects",
         sum(r.ok for r in records),

@@ -11,15 +11,8 @@ from typing import Annotated
 
 import typer
 
-from opengraspgen.cli import (
-    ObjectsOpt,
-    ParamsOpt,
-    check_inputs,
-    check_out_dir,
-    check_out_file,
-    user_errors,
-)
-from opengraspgen.config import load_section
+from opengraspgen.cli import check_inputs, check_outputs, dag_paths, user_errors
+from opengraspgen.config import load_sections
 from opengraspgen.io import check_dir, write_json
 from opengraspgen.learning.train_discriminator import TrainDiscriminatorParams, train_discriminator
 from opengraspgen.model.checkpoint import CHECKPOINT_FILES, checkpoint_owner
@@ -29,33 +22,33 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 
 @app.command()
+@dag_paths("train_discriminator")
 def main(
+    params: Path,
+    objects: Path,
+    offline: Path,
+    on_generator: Path,
+    generator: Path,
     variant: Annotated[str, typer.Option(help="on_generator | offline")] = "on_generator",
-    params: ParamsOpt = Path("params.yaml"),
-    objects: ObjectsOpt = Path("data/objects"),
-    offline: Annotated[Path, typer.Option(help="Offline label shards.")] = Path(
-        "data/label/shards"
-    ),
-    on_generator: Annotated[Path, typer.Option(help="Re-simulated on-generator shards.")] = Path(
-        "data/resimulate/shards"
-    ),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint folder.")] = Path(
-        "data/train_generator"
-    ),
     out: Annotated[
-        Path | None, typer.Option(help="Checkpoint folder [data/train_discriminator/<variant>].")
+        Path | None,
+        typer.Option(help="Checkpoint folder (default: data/train_discriminator/VARIANT)."),
     ] = None,
     plots: Annotated[
         Path | None,
-        typer.Option(help="Curves folder [reports/train_discriminator/<variant>/plots]."),
+        typer.Option(help="Curves folder (default: reports/train_discriminator/VARIANT/plots)."),
     ] = None,
     metrics: Annotated[
         Path | None,
-        typer.Option(help="Metrics JSON [reports/train_discriminator/<variant>/metrics.json]."),
+        typer.Option(
+            help="Metrics JSON (default: reports/train_discriminator/VARIANT/metrics.json)."
+        ),
     ] = None,
     timings: Annotated[
         Path | None,
-        typer.Option(help="Timings JSON [reports/train_discriminator/<variant>/timings.json]."),
+        typer.Option(
+            help="Timings JSON (default: reports/train_discriminator/VARIANT/timings.json)."
+        ),
     ] = None,
 ) -> None:
     """Train a discriminator and write its checkpoint, curves and metrics."""
@@ -66,12 +59,10 @@ def main(
         reports = Path("reports/train_discriminator") / variant
         plots, metrics = plots or reports / "plots", metrics or reports / "metrics.json"
         timings = timings or reports / "timings.json"
-        check_out_dir(out)
-        check_out_dir(plots, "--plots")
-        check_out_file(metrics, "--metrics")
-        check_out_file(timings, "--timings")
-        tp = load_section(params, "train_discriminator", TrainDiscriminatorParams)
-        clouds = load_section(params, "clouds", CloudParams)
+        check_outputs(
+            folders={"out": out, "plots": plots}, files={"metrics": metrics, "timings": timings}
+        )
+        P = load_sections(params, train_discriminator=TrainDiscriminatorParams, clouds=CloudParams)
         check_inputs(
             objects=objects,
             offline=offline,
@@ -86,8 +77,8 @@ def main(
             offline_dir=offline,
             on_generator_dir=on_generator if variant == "on_generator" else None,
             generator_dir=generator,
-            clouds=clouds,
-            p=tp,
+            clouds=P.clouds,
+            p=P.train_discriminator,
             out_dir=out,
             plots_dir=plots,
         )

@@ -217,3 +217,12 @@ def run_tiny_label(ws: Path, out: Path, **label_overrides):
         params=lp,
         progress=False,
     )
+
+
+def cli_args(**options) -> list[str]:
+    """Command-line options from keywords: cli_args(out=p, cache_dir=d) -> ["--out", "p",
+    "--cache-dir", "d"] (values through str)."""
+    out = []
+    for name, value in options.items():
+        out += ["--" + name.replace("_", "-"), str(value)]
+    return out

@@ -30,7 +30,7 @@ from opengraspgen.model.checkpoint import (
 )
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
-from tests.helpers import SCHED, SMALL_ENCODER
+from tests.helpers import SCHED, SMALL_ENCODER, cli_args
 
 INFO = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
 
@@ -282,20 +282,14 @@ def test_evaluate_stage_checks_its_checkpoints_before_any_work(broken, tmp_path)
     _flip_two(broken / "disc")
     res = CliRunner().invoke(
         app,
-        [
-            "--generator",
-            str(broken / "gen"),
-            "--disc-on-generator",
-            str(broken / "disc"),
-            "--disc-offline",
-            str(broken / "disc"),
-            "--work",
-            str(tmp_path / "w"),
-            "--metrics",
-            str(tmp_path / "m.json"),
-            "--curves",
-            str(tmp_path / "c"),
-        ],
+        cli_args(
+            generator=broken / "gen",
+            disc_on_generator=broken / "disc",
+            disc_offline=broken / "disc",
+            work=tmp_path / "w",
+            metrics=tmp_path / "m.json",
+            curves=tmp_path / "c",
+        ),
     )
     assert res.exit_code == 2, res.output
     assert res.output.count("\n") == 1

@@ -130,17 +130,22 @@ def test_deps_cover_the_stage_import_closure(name):
 
 def _sections_read(module: str) -> set[str]:
     """Params sections a stage loads: the string literals passed to load_section(path, NAME, ...)
-    anywhere in the stage's import closure."""
+    and the keywords of load_sections(path, NAME=Cls, ...), anywhere in the stage's import
+    closure."""
     found = set()
     for m in import_closure(module):
         for node in ast.walk(ast.parse(module_file(m).read_text())):
+            if not isinstance(node, ast.Call):
+                continue
+            called = getattr(node.func, "id", getattr(node.func, "attr", ""))
             if (
-                isinstance(node, ast.Call)
-                and getattr(node.func, "id", getattr(node.func, "attr", "")) == "load_section"
+                called == "load_section"
                 and len(node.args) >= 2
                 and isinstance(node.args[1], ast.Constant)
             ):
                 found.add(node.args[1].value)
+            elif called == "load_sections":
+                found |= {k.arg for k in node.keywords if k.arg}
     return found
 
 
@@ -171,3 +176,19 @@ def test_closure_scan_finds_known_imports():
     )
     assert Path("src/opengraspgen/model/generator.py") in closure_files("stages.evaluate")
     assert Path("src/opengraspgen/model/generator.py") not in label
+
+
+@pytest.mark.parametrize("name", sorted(STAGES))
+def test_the_stage_cli_defaults_are_the_paths_dvc_yaml_passes(name):
+    """`cli.DAG_PATHS` declares each path once; a stage run by hand (`python -m stages.X`) reads
+    and writes what `dvc repro` does."""
+    from opengraspgen.cli import DAG_PATHS
+
+    cmd = STAGES[name]["cmd"]
+    stage = re.search(r"-m stages\.(\w+)", cmd).group(1)
+    for option, value in re.findall(r"--([\w-]+) (\S+)", cmd):
+        key = option.replace("-", "_")
+        own = f"{stage}.{key}"
+        if own in DAG_PATHS or (key in DAG_PATHS and key != "out"):
+            default = DAG_PATHS[own if own in DAG_PATHS else key][0]
+            assert value == default, f"{name}: --{option} {value} in dvc.yaml, default {default}"

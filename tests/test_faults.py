@@ -38,6 +38,7 @@ from opengraspgen.shards import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import cli_args
 
 
 @pytest.fixture(scope="module")
@@ -56,20 +57,14 @@ def _one_line(res, *needles: str) -> None:
 
 
 def _label_args(ws: Path, out: Path, report: Path, params: Path | None = None) -> list[str]:
-    return [
-        "--params",
-        str(params or ws / "params.yaml"),
-        "--objects",
-        str(ws / "objects"),
-        "--parts",
-        str(ws / "parts"),
-        "--out",
-        str(out),
-        "--report",
-        str(report),
-        "--timings",
-        str(report.with_name("timings.json")),
-    ]
+    return cli_args(
+        params=params or ws / "params.yaml",
+        objects=ws / "objects",
+        parts=ws / "parts",
+        out=out,
+        report=report,
+        timings=report.with_name("timings.json"),
+    )
 
 
 # --- a user's files in an output folder -------------------------------------------------------
@@ -177,24 +172,16 @@ def test_train_generator_keeps_the_model_on_a_bad_param_or_input(tmp_path, fault
     (tmp_path / "kappa.json").write_text(json.dumps({"kappa": 5.0}))
     res = CliRunner().invoke(
         stage.app,
-        [
-            "--params",
-            str(tmp_path / "params.yaml"),
-            "--objects",
-            str(tmp_path),
-            "--shards",
-            str(tmp_path / "missing"),
-            "--kappa",
-            str(tmp_path / "kappa.json"),
-            "--out",
-            str(out),
-            "--plots",
-            str(tmp_path / "plots"),
-            "--metrics",
-            str(tmp_path / "m.json"),
-            "--timings",
-            str(tmp_path / "t.json"),
-        ],
+        cli_args(
+            params=tmp_path / "params.yaml",
+            objects=tmp_path,
+            shards=tmp_path / "missing",
+            kappa=tmp_path / "kappa.json",
+            out=out,
+            plots=tmp_path / "plots",
+            metrics=tmp_path / "m.json",
+            timings=tmp_path / "t.json",
+        ),
     )
     assert res.exit_code == 2
     _one_line(res, "train_generator.lr" if fault == "lr" else f"--shards {tmp_path / 'missing'}")

@@ -36,6 +36,7 @@ from opengraspgen.model.checkpoint import CheckpointError, load_discriminator, l
 from tests.helpers import (
     ProtocolClient,
     box_cloud,
+    cli_args,
     graspgen_infer,
     nd_encode,
     save_small_networks,
@@ -266,8 +267,7 @@ def test_peak_rss_of_a_4m_point_infer(tmp_path):
     np.save(tmp_path / "big.npy", cloud.astype(np.float32))
     del cloud
     rss_mb, wall = peak_rss_mb(
-        [sys.executable, "-m", "opengraspgen.deploy.infer", str(tmp_path / "big.npy"), "--out",
-         str(tmp_path / "o"), "--generator", str(gen), "--discriminator", str(disc)]
+        [sys.executable, "-m", "opengraspgen.deploy.infer", str(tmp_path / "big.npy"), *cli_args(out=tmp_path / "o", generator=gen, discriminator=disc)]
     )  # fmt: skip
     print(f"\npeak RSS of a 4 M-point infer: {rss_mb:.0f} MiB in {wall:.0f} s")
     assert rss_mb < 2000 and (tmp_path / "o" / "grasps.png").is_file()
@@ -396,7 +396,7 @@ def test_server_numbers_on_networks_of_params_size(tmp_path):
     from opengraspgen.deploy.wire import packb
 
     gen, disc, _ = checkpoints(ROOT / "params.yaml", tmp_path / "none", tmp_path / "none", tmp_path)
-    args = ["--generator", str(gen), "--discriminator", str(disc), "--workers", "1"]
+    args = cli_args(generator=gen, discriminator=disc, workers="1")
     pts = surface(1_000_000).astype(np.float32)
     defaults = graspgen_infer(pts)  # 200 grasps, min_grasps 40, max_tries 6, outliers removed
     with ServerProcess(args, tmp_path / "server.log") as srv:

@@ -22,20 +22,11 @@ from typer.testing import CliRunner
 
 from opengraspgen.io import OWNER_FILE, OutputDirError, claim_dir, reset_dir
 from opengraspgen.shards import ShardError, list_shards, read_shard
-from tests.helpers import ROOT, run_tiny_label
+from tests.helpers import ROOT, cli_args, run_tiny_label
 
-LABEL_ARGS = [
-    "--objects",
-    "objects",
-    "--parts",
-    "parts",
-    "--out",
-    "shards",
-    "--report",
-    "report.json",
-    "--timings",
-    "timings.json",
-]
+LABEL_ARGS = cli_args(
+    objects="objects", parts="parts", out="shards", report="report.json", timings="timings.json"
+)
 
 
 def _label_in_copy(code: Path, ws: Path) -> dict:
@@ -170,20 +161,14 @@ def test_an_unknown_split_is_an_error_and_deletes_nothing(workspace, tmp_path):
     p = _params_with(tmp_path, splits=["trian"])
     res = CliRunner().invoke(
         app,
-        [
-            "--params",
-            str(p),
-            "--objects",
-            str(workspace / "objects"),
-            "--parts",
-            str(workspace / "parts"),
-            "--out",
-            str(out),
-            "--report",
-            str(tmp_path / "r.json"),
-            "--timings",
-            str(tmp_path / "t.json"),
-        ],
+        cli_args(
+            params=p,
+            objects=workspace / "objects",
+            parts=workspace / "parts",
+            out=out,
+            report=tmp_path / "r.json",
+            timings=tmp_path / "t.json",
+        ),
     )
     assert res.exit_code == 2 and "label: splits: unknown split 'trian'" in res.output
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
@@ -196,20 +181,14 @@ def test_a_run_where_every_object_fails_exits_non_zero(workspace, tmp_path):
     empty_parts.mkdir()
     res = CliRunner().invoke(
         app,
-        [
-            "--params",
-            str(workspace / "params.yaml"),
-            "--objects",
-            str(workspace / "objects"),
-            "--parts",
-            str(empty_parts),
-            "--out",
-            str(tmp_path / "shards"),
-            "--report",
-            str(tmp_path / "r.json"),
-            "--timings",
-            str(tmp_path / "t.json"),
-        ],
+        cli_args(
+            params=workspace / "params.yaml",
+            objects=workspace / "objects",
+            parts=empty_parts,
+            out=tmp_path / "shards",
+            report=tmp_path / "r.json",
+            timings=tmp_path / "t.json",
+        ),
     )
     assert res.exit_code == 1, res.output
     assert "label: every one of 4 units failed" in res.output and "no convex parts" in res.output

@@ -24,7 +24,7 @@ from opengraspgen.grippers import load_description
 from opengraspgen.learning.views import cloud_example
 from opengraspgen.model.state import poses_to_state
 from opengraspgen.pointcloud import resample
-from tests.helpers import save_small_networks
+from tests.helpers import cli_args, save_small_networks
 
 
 def test_reads_every_cloud_format(tmp_path):
@@ -134,14 +134,12 @@ def test_cli_writes_every_format(ckpt, tmp_path):
         app,
         [
             str(tmp_path / "surf.npy"),
-            "--out",
-            str(tmp_path / "p"),
-            "--generator",
-            str(ckpt / "gen"),
-            "--discriminator",
-            str(ckpt / "disc"),
-            "--samples",
-            "20",
+            *cli_args(
+                out=tmp_path / "p",
+                generator=ckpt / "gen",
+                discriminator=ckpt / "disc",
+                samples="20",
+            ),
         ],
     )
     assert pic.exit_code == 0, pic.output

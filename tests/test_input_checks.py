@@ -23,6 +23,7 @@ from opengraspgen.learning.resimulate import ResimulateParams
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 FRANKA = yaml.safe_load((ROOT / "src/opengraspgen/grippers/data/franka_panda.yaml").read_text())
+from tests.helpers import cli_args
 
 
 def _one_error_line(res, needle: str) -> None:
@@ -55,7 +56,7 @@ def test_label_stage_refuses_negative_workers_override(tmp_path):
 
     res = CliRunner().invoke(
         app,
-        ["--workers", "-3", "--out", str(tmp_path / "shards"), "--objects", str(tmp_path / "none")],
+        cli_args(workers="-3", out=tmp_path / "shards", objects=tmp_path / "none"),
     )
     _one_error_line(res, "--workers must be >= 0 (0 = all cores), got -3")
 

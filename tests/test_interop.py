@@ -30,6 +30,7 @@ needs_ref = pytest.mark.skipif(
     not MUG_H5.is_file(), reason=f"ACRONYM reference sample not at {REF}"
 )
 _FLEX = "grasps/qualities/flex/"
+from tests.helpers import cli_args
 
 
 def bits(a: np.ndarray) -> np.ndarray:
@@ -259,12 +260,7 @@ def test_cli_error_is_one_line_exit_2(tmp_path):
         [
             "from-graspgen",
             str(tmp_path / "nope"),
-            "--meshes",
-            str(tmp_path),
-            "--objects-out",
-            str(tmp_path / "o"),
-            "--shards-out",
-            str(tmp_path / "s"),
+            *cli_args(meshes=tmp_path, objects_out=tmp_path / "o", shards_out=tmp_path / "s"),
         ],
     )
     assert result.exit_code == 2
@@ -280,12 +276,7 @@ def test_cli_acronym_then_to_graspgen(tmp_path):
         [
             "acronym",
             str(MUG_H5),
-            "--meshes",
-            str(REF / "meshes"),
-            "--objects-out",
-            str(tmp_path / "o"),
-            "--shards-out",
-            str(tmp_path / "s"),
+            *cli_args(meshes=REF / "meshes", objects_out=tmp_path / "o", shards_out=tmp_path / "s"),
         ],
     )
     assert result.exit_code == 0, result.output
@@ -294,12 +285,7 @@ def test_cli_acronym_then_to_graspgen(tmp_path):
         cli.app,
         [
             "to-graspgen",
-            "--shards",
-            str(tmp_path / "s"),
-            "--objects",
-            str(tmp_path / "o"),
-            "--out",
-            str(tmp_path / "gg"),
+            *cli_args(shards=tmp_path / "s", objects=tmp_path / "o", out=tmp_path / "gg"),
         ],
     )
     assert result.exit_code == 0, result.output
@@ -308,12 +294,7 @@ def test_cli_acronym_then_to_graspgen(tmp_path):
         cli.app,
         [
             "to-graspgen",
-            "--shards",
-            str(tmp_path / "s"),
-            "--objects",
-            str(tmp_path / "o"),
-            "--out",
-            str(tmp_path / "s"),
+            *cli_args(shards=tmp_path / "s", objects=tmp_path / "o", out=tmp_path / "s"),
         ],
     )
     assert result.exit_code == 2 and "would be erased" in result.output

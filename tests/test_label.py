@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 from opengraspgen.io import OWNER_FILE
 from opengraspgen.pipeline.overrides import deep_merge
 from opengraspgen.shards import ShardError, list_shards, poses_of, read_shards
-from tests.helpers import TINY_LABEL_OVERRIDES, prepare_workspace, run_tiny_label
+from tests.helpers import TINY_LABEL_OVERRIDES, cli_args, prepare_workspace, run_tiny_label
 
 ROOT = Path(__file__).resolve().parents[1]
 N_GRASPS = TINY_LABEL_OVERRIDES["sampler"]["n_grasps"]
@@ -77,18 +77,14 @@ def test_resume_after_sigkill_equals_uninterrupted_run(workspace, reference):
         sys.executable,
         "-m",
         "stages.label",
-        "--params",
-        str(workspace / "params.yaml"),
-        "--objects",
-        str(workspace / "objects"),
-        "--parts",
-        str(workspace / "parts"),
-        "--out",
-        str(work),
-        "--report",
-        str(workspace / "killed-report.json"),
-        "--timings",
-        str(workspace / "killed-t.json"),
+        *cli_args(
+            params=workspace / "params.yaml",
+            objects=workspace / "objects",
+            parts=workspace / "parts",
+            out=work,
+            report=workspace / "killed-report.json",
+            timings=workspace / "killed-t.json",
+        ),
     ]
     proc = subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
@@ -135,35 +131,25 @@ def test_stage_cli_and_kappa_cli(workspace, tmp_path):
     shards = tmp_path / "shards"
     res = CliRunner().invoke(
         label_stage.app,
-        [
-            "--params",
-            str(workspace / "params.yaml"),
-            "--objects",
-            str(workspace / "objects"),
-            "--parts",
-            str(workspace / "parts"),
-            "--out",
-            str(shards),
-            "--report",
-            str(tmp_path / "report.json"),
-            "--timings",
-            str(tmp_path / "timings.json"),
-        ],
+        cli_args(
+            params=workspace / "params.yaml",
+            objects=workspace / "objects",
+            parts=workspace / "parts",
+            out=shards,
+            report=tmp_path / "report.json",
+            timings=tmp_path / "timings.json",
+        ),
     )
     assert res.exit_code == 0, res.output
     assert "label: 4 objects" in res.output
     res = CliRunner().invoke(
         kappa_stage.app,
-        [
-            "--params",
-            str(workspace / "params.yaml"),
-            "--objects",
-            str(workspace / "objects"),
-            "--shards",
-            str(shards),
-            "--out",
-            str(tmp_path / "kappa.json"),
-        ],
+        cli_args(
+            params=workspace / "params.yaml",
+            objects=workspace / "objects",
+            shards=shards,
+            out=tmp_path / "kappa.json",
+        ),
     )
     if res.exit_code != 0:  # only possible when no train object got a positive: say so
         assert "no objects with positive grasps" in res.output
@@ -250,18 +236,14 @@ def _slow_label_cmd(workspace, tmp_path):
         sys.executable,
         "-m",
         "stages.label",
-        "--params",
-        str(tmp_path / "params.yaml"),
-        "--objects",
-        str(workspace / "objects"),
-        "--parts",
-        str(workspace / "parts"),
-        "--out",
-        str(out),
-        "--report",
-        str(tmp_path / "report.json"),
-        "--timings",
-        str(tmp_path / "t.json"),
+        *cli_args(
+            params=tmp_path / "params.yaml",
+            objects=workspace / "objects",
+            parts=workspace / "parts",
+            out=out,
+            report=tmp_path / "report.json",
+            timings=tmp_path / "t.json",
+        ),
     ]
     return cmd, out
 

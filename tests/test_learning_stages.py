@@ -18,19 +18,9 @@ from typer.testing import CliRunner
 
 from opengraspgen.pipeline.overrides import deep_merge
 from opengraspgen.shards import NOT_SIMULATED, list_shards, read_shard, read_shard_meta
+from tests.helpers import SMALL_ENCODER, cli_args
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL_ENCODER = {
-    "kind": "pointnet2",
-    "pointnet2": {
-        "npoints": [64, 16],
-        "radii": [0.15, 0.3],
-        "nsamples": [16, 16],
-        "mlps": [[32, 32], [32, 64]],
-        "global_mlp": [64, 128],
-        "out_dim": 64,
-    },
-}
 OVERRIDES = {
     "objects": {
         "procedural": {
@@ -101,66 +91,45 @@ def ws(tmp_path_factory):
         "decompose",
         [
             *p,
-            "--objects",
-            str(w / "objects"),
-            "--out",
-            str(w / "parts"),
-            "--cache-dir",
-            str(w / "cache"),
-            "--timings",
-            str(w / "t_dec.json"),
+            *cli_args(
+                objects=w / "objects",
+                out=w / "parts",
+                cache_dir=w / "cache",
+                timings=w / "t_dec.json",
+            ),
         ],
     )
     invoke(
         "label",
         [
             *p,
-            "--objects",
-            str(w / "objects"),
-            "--parts",
-            str(w / "parts"),
-            "--out",
-            str(w / "label"),
-            "--report",
-            str(w / "label.json"),
-            "--timings",
-            str(w / "t_label.json"),
+            *cli_args(
+                objects=w / "objects",
+                parts=w / "parts",
+                out=w / "label",
+                report=w / "label.json",
+                timings=w / "t_label.json",
+            ),
         ],
     )
     invoke(
         "kappa",
-        [
-            *p,
-            "--objects",
-            str(w / "objects"),
-            "--shards",
-            str(w / "label"),
-            "--out",
-            str(w / "kappa.json"),
-        ],
+        [*p, *cli_args(objects=w / "objects", shards=w / "label", out=w / "kappa.json")],
     )
     return w
 
 
 def gen_args(w: Path, out: Path) -> list[str]:
-    return [
-        "--params",
-        str(w / "params.yaml"),
-        "--objects",
-        str(w / "objects"),
-        "--shards",
-        str(w / "label"),
-        "--kappa",
-        str(w / "kappa.json"),
-        "--out",
-        str(out),
-        "--plots",
-        str(out.parent / (out.name + "_plots")),
-        "--metrics",
-        str(out.parent / (out.name + "_metrics.json")),
-        "--timings",
-        str(out.parent / (out.name + "_timings.json")),
-    ]
+    return cli_args(
+        params=w / "params.yaml",
+        objects=w / "objects",
+        shards=w / "label",
+        kappa=w / "kappa.json",
+        out=out,
+        plots=out.parent / (out.name + "_plots"),
+        metrics=out.parent / (out.name + "_metrics.json"),
+        timings=out.parent / (out.name + "_timings.json"),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -169,32 +138,20 @@ def trained(ws):
     p = ["--params", str(ws / "params.yaml"), "--objects", str(ws / "objects")]
     invoke(
         "sample_on_generator",
-        [
-            *p,
-            "--generator",
-            str(ws / "gen"),
-            "--out",
-            str(ws / "sampled"),
-            "--report",
-            str(ws / "sampled.json"),
-        ],
+        [*p, *cli_args(generator=ws / "gen", out=ws / "sampled", report=ws / "sampled.json")],
     )
     invoke(
         "resimulate",
         [
             *p,
-            "--parts",
-            str(ws / "parts"),
-            "--grasps",
-            str(ws / "sampled"),
-            "--offline",
-            str(ws / "label"),
-            "--out",
-            str(ws / "resim"),
-            "--report",
-            str(ws / "resim.json"),
-            "--timings",
-            str(ws / "t_resim.json"),
+            *cli_args(
+                parts=ws / "parts",
+                grasps=ws / "sampled",
+                offline=ws / "label",
+                out=ws / "resim",
+                report=ws / "resim.json",
+                timings=ws / "t_resim.json",
+            ),
         ],
     )
     for v in ("on_generator", "offline"):
@@ -202,44 +159,32 @@ def trained(ws):
             "train_discriminator",
             [
                 *p,
-                "--variant",
-                v,
-                "--offline",
-                str(ws / "label"),
-                "--on-generator",
-                str(ws / "resim"),
-                "--generator",
-                str(ws / "gen"),
-                "--out",
-                str(ws / f"disc_{v}"),
-                "--plots",
-                str(ws / f"disc_{v}_plots"),
-                "--metrics",
-                str(ws / f"disc_{v}.json"),
-                "--timings",
-                str(ws / f"t_disc_{v}.json"),
+                *cli_args(
+                    variant=v,
+                    offline=ws / "label",
+                    on_generator=ws / "resim",
+                    generator=ws / "gen",
+                    out=ws / f"disc_{v}",
+                    plots=ws / f"disc_{v}_plots",
+                    metrics=ws / f"disc_{v}.json",
+                    timings=ws / f"t_disc_{v}.json",
+                ),
             ],
         )
     invoke(
         "evaluate",
         [
             *p,
-            "--parts",
-            str(ws / "parts"),
-            "--offline",
-            str(ws / "label"),
-            "--generator",
-            str(ws / "gen"),
-            "--disc-on-generator",
-            str(ws / "disc_on_generator"),
-            "--disc-offline",
-            str(ws / "disc_offline"),
-            "--work",
-            str(ws / "eval"),
-            "--metrics",
-            str(ws / "eval.json"),
-            "--curves",
-            str(ws / "curves"),
+            *cli_args(
+                parts=ws / "parts",
+                offline=ws / "label",
+                generator=ws / "gen",
+                disc_on_generator=ws / "disc_on_generator",
+                disc_offline=ws / "disc_offline",
+                work=ws / "eval",
+                metrics=ws / "eval.json",
+                curves=ws / "curves",
+            ),
         ],
     )
     return ws
@@ -297,24 +242,16 @@ def test_resimulate_refuses_a_different_simulator(trained, tmp_path):
     app = importlib.import_module("stages.resimulate").app
     res = CliRunner().invoke(
         app,
-        [
-            "--params",
-            str(tmp_path / "params.yaml"),
-            "--objects",
-            str(trained / "objects"),
-            "--parts",
-            str(trained / "parts"),
-            "--grasps",
-            str(trained / "sampled"),
-            "--offline",
-            str(trained / "label"),
-            "--out",
-            str(tmp_path / "r"),
-            "--report",
-            str(tmp_path / "r.json"),
-            "--timings",
-            str(tmp_path / "t.json"),
-        ],
+        cli_args(
+            params=tmp_path / "params.yaml",
+            objects=trained / "objects",
+            parts=trained / "parts",
+            grasps=trained / "sampled",
+            offline=trained / "label",
+            out=tmp_path / "r",
+            report=tmp_path / "r.json",
+            timings=tmp_path / "t.json",
+        ),
     )
     assert res.exit_code == 2 and "differ from those of the offline labels" in res.output
 
@@ -391,7 +328,7 @@ def test_bench_sampling_noise_samples_as_the_evaluation_does(trained, tmp_path):
     args = ["--params", str(ws / "params.yaml"), "--objects", str(ws / "objects")]
     args += ["--parts", str(ws / "parts"), "--offline", str(ws / "label")]
     args += ["--generator", str(ws / "gen"), "--disc-on-generator", str(ws / "disc_on_generator")]
-    args += ["--work", str(work), "--out", str(out), "--scales", str(scale), "--bootstrap", "20"]
+    args += cli_args(work=work, out=out, scales=scale, bootstrap="20")
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     report = json.loads(out.read_text())
@@ -414,7 +351,7 @@ def test_bench_coverage_reports_the_generator_and_the_oracle(trained, tmp_path):
     ws, out = trained, tmp_path / "coverage.json"
     args = ["--params", str(ws / "params.yaml"), "--objects", str(ws / "objects")]
     args += ["--offline", str(ws / "label"), "--generator", str(ws / "gen")]
-    res = CliRunner().invoke(app, [*args, "--grasps", "8", "--counts", "4,8", "--out", str(out)])
+    res = CliRunner().invoke(app, [*args, *cli_args(grasps="8", counts="4,8", out=out)])
     assert res.exit_code == 0, res.output
     report = json.loads(out.read_text())
     assert set(report["groups"]) == {"test", "fit"} and report["roll_spacing_deg"] > 0
@@ -424,7 +361,7 @@ def test_bench_coverage_reports_the_generator_and_the_oracle(trained, tmp_path):
             assert set(m) == set(KEYS)
             assert all(0 <= v <= 1 for v in m.values() if v is not None)  # None: nothing near
         assert g["generator"]["8"]["coverage"] >= g["generator"]["4"]["coverage"]
-    bad = CliRunner().invoke(app, [*args, "--grasps", "8", "--counts", "16", "--out", str(out)])
+    bad = CliRunner().invoke(app, [*args, *cli_args(grasps="8", counts="16", out=out)])
     assert bad.exit_code != 0 and "--counts" in bad.output
 
 

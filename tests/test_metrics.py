@@ -6,6 +6,7 @@ import pytest
 
 from opengraspgen import metrics as M
 from opengraspgen import se3
+from opengraspgen.metrics import coverage as coverage_module
 
 RZ_PI = np.diag([-1.0, -1.0, 1.0])
 
@@ -70,7 +71,7 @@ def test_coverage_rotation_aware_and_symmetry():
 def test_coverage_matrix_matches_brute_force_across_chunks(monkeypatch):
     rng = np.random.default_rng(3)
     gen, gt = random_poses(57, rng, 0.02), random_poses(41, rng, 0.02)
-    monkeypatch.setattr(M, "_CHUNK_PAIRS", 100)  # force many chunks
+    monkeypatch.setattr(coverage_module, "_CHUNK_PAIRS", 100)  # force many chunks
     C = M.coverage_matrix(gen, gt, trans_radius=0.01, rot_radius=1.0, symmetric=True)
     rel = np.swapaxes(gen[:, None, :3, :3], -1, -2) @ gt[None, :, :3, :3]
     ang = np.minimum(se3.rotation_angle(rel), se3.rotation_angle(rel @ RZ_PI))

@@ -17,6 +17,7 @@ from opengraspgen.outcomes import OUTCOME_NAMES
 from opengraspgen.shards import MOTION_COLUMNS, ShardMeta, make_table, write_shard
 
 FRANKA = GripperParams("franka_panda").load()
+from tests.helpers import cli_args
 
 
 def _rot_z(deg: float) -> np.ndarray:
@@ -481,7 +482,7 @@ def test_cli_shard_and_decomposition(tmp_path: Path) -> None:
     dec = tmp_path / "decompose"
     write_parts(parts_path(dec / PARTS_DIRNAME, "box-001"), _two_boxes(), {"method": "test"})
     out = tmp_path / "figs" / "dec"
-    args = ["decomposition", "box-001", "--objects", objects, "--parts", dec, "--out", out]
+    args = ["decomposition", "box-001", *cli_args(objects=objects, parts=dec, out=out)]
     args = [str(a) for a in args]
     r = runner.invoke(render_cli.app, args)
     assert r.exit_code == 0, _output(r)

@@ -33,7 +33,7 @@ from opengraspgen.shards import list_shards
 
 ROOT = Path(__file__).resolve().parents[1]
 _FLEX = "grasps/qualities/flex/"
-
+from tests.helpers import cli_args
 
 # ------------------------------------------------------------------------------ parts cache
 
@@ -255,7 +255,7 @@ def test_cli_exits_1_when_every_object_is_refused(tree):
 
 def test_validate_labels_refuses_a_path_out_of_the_mesh_root(tree):
     h5 = _write_acronym(tree.tmp / "dotdot.h5", "../outside/secret.obj")
-    args = ["--params", str(ROOT / "params.yaml"), "--h5", str(h5), "--meshes", str(tree.root)]
+    args = cli_args(params=ROOT / "params.yaml", h5=h5, meshes=tree.root)
     res = CliRunner().invoke(validate_app, [*args, "--out", str(tree.tmp / "r.json")])
     assert res.exit_code == 2, res.output
     lines = [s for s in res.output.splitlines() if s.strip()]

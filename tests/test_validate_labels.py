@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from opengraspgen.interop.acronym import AcronymError, read_acronym, resolve_mesh
 from opengraspgen.labels.validate import app
 from opengraspgen.labels.validation import cohen_kappa
-from tests.helpers import SIM
+from tests.helpers import SIM, cli_args
 
 REF = Path(__file__).resolve().parents[2] / "shared/reference/acronym"
 H5 = REF / "grasps/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5"
@@ -87,22 +87,15 @@ def report(tmp_path_factory) -> dict:
         yaml.safe_dump({"gripper": {"name": "franka_panda"}, "sim": SIM, "decompose": DECOMPOSE})
     )
     out = tmp / "report.json"
-    args = [
-        "--params",
-        str(params),
-        "--h5",
-        str(H5),
-        "--meshes",
-        str(REF),
-        "--out",
-        str(out),
-        "--limit",
-        "120",
-        "--subset-seed",
-        "3",
-        "--parts-cache",
-        str(tmp / "parts"),
-    ]
+    args = cli_args(
+        params=params,
+        h5=H5,
+        meshes=REF,
+        out=out,
+        limit="120",
+        subset_seed="3",
+        parts_cache=tmp / "parts",
+    )
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     first = out.read_bytes()

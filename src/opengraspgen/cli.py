@@ -1,31 +1,131 @@
-"""Shared pieces of the stage CLIs: the --params option, output-folder checks and clean one-line
-errors."""
+"""The wiring of the stage CLIs (and of the experiments): the DAG's paths, each declared once,
+output checks before any work, and clean one-line errors.
+
+A stage command names its path parameters and `dag_paths` gives each its option: the path
+`dvc.yaml` passes (the default) and the help text, from `DAG_PATHS`:
+
+    @app.command()
+    @dag_paths("resimulate")
+    def main(params: Path, objects: Path, parts: Path, out: Path, ...) -> None:
+"""
 
 from __future__ import annotations
 
 import contextlib
+import inspect
 import json
 import os
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, TypeVar
 
 import typer
 
-ParamsOpt = Annotated[
-    Path,
-    typer.Option(
-        "--params", "-p", help="params.yaml to read (one section per stage).", dir_okay=False
+# --- the DAG's paths, each declared once ------------------------------------------------------
+# Every folder and file the stage CLIs read or write: option name ("stage.option" for a stage's own
+# outputs) -> (the path dvc.yaml passes, which is the default; the help text). Inputs are shared by
+# every command that reads them. tests/test_dvc_consistency.py holds the defaults to dvc.yaml.
+_OFFLINE = ("data/label/shards", "Offline label shards (`label` stage).")
+DAG_PATHS: dict[str, tuple[str, str]] = {
+    "params": ("params.yaml", "params.yaml to read (one section per stage)."),
+    # the stages' inputs
+    "objects": ("data/objects", "Output folder of the `objects` stage."),
+    "parts": ("data/decompose", "Output folder of the `decompose` stage."),
+    "offline": _OFFLINE,
+    "shards": _OFFLINE,
+    "kappa": ("reports/kappa/kappa.json", "kappa JSON of the `kappa` stage."),
+    "generator": ("data/train_generator", "Generator checkpoint (`train_generator` stage)."),
+    "grasps": ("data/sample_on_generator/shards", "Unlabelled shards (`sample_on_generator`)."),
+    "on_generator": ("data/resimulate/shards", "Re-simulated on-generator shards (`resimulate`)."),
+    "disc_on_generator": (
+        "data/train_discriminator/on_generator",
+        "On-generator discriminator checkpoint.",
     ),
-]
+    "disc_offline": ("data/train_discriminator/offline", "Offline-only discriminator checkpoint."),
+    # each stage's outputs (the folder it owns; reports; timings, which vary run to run)
+    "objects.out": ("data/objects", "Output folder this stage owns: meshes/ and manifest.json."),
+    "decompose.out": ("data/decompose", "Output folder this stage owns: parts/ and report.json."),
+    "decompose.timings": (
+        "reports/decompose/timings.json",
+        "Wall seconds and cache hits per object (varies run to run).",
+    ),
+    "decompose.cache_dir": (
+        ".cache/decompose",
+        "Decomposition cache (mesh hash + params); delete it to recompute.",
+    ),
+    "label.out": ("data/label/shards", "Shard folder this stage owns."),
+    "label.report": ("data/label/report.json", "Deterministic label report JSON."),
+    "label.timings": ("reports/label/timings.json", "Throughput JSON (varies run to run)."),
+    "kappa.out": ("reports/kappa/kappa.json", "kappa metrics JSON this stage writes."),
+    "train_generator.out": ("data/train_generator", "Checkpoint folder this stage owns."),
+    "train_generator.plots": (
+        "reports/train_generator/plots",
+        "Folder of the loss/validation curves (CSV).",
+    ),
+    "train_generator.metrics": (
+        "reports/train_generator/metrics.json",
+        "Final training/validation metrics JSON.",
+    ),
+    "train_generator.timings": (
+        "reports/train_generator/timings.json",
+        "Wall-clock timings JSON (varies run to run).",
+    ),
+    "sample_on_generator.out": ("data/sample_on_generator/shards", "Shard folder this stage owns."),
+    "sample_on_generator.report": ("data/sample_on_generator/report.json", "Report JSON."),
+    "resimulate.out": ("data/resimulate/shards", "Shard folder this stage owns."),
+    "resimulate.report": ("data/resimulate/report.json", "Report JSON."),
+    "resimulate.timings": (
+        "reports/resimulate/timings.json",
+        "Throughput JSON (varies run to run).",
+    ),
+    "evaluate.work": ("data/evaluate", "Folder this stage owns (generated + simulated shards)."),
+    "evaluate.metrics": ("reports/evaluate/metrics.json", "Metrics JSON."),
+    "evaluate.curves": (
+        "reports/evaluate/curves",
+        "Folder of precision-coverage curves, one JSON per ranking.",
+    ),
+}
+
+F = TypeVar("F", bound=Callable)
 
 
-# The inputs most stages and benches read, with the paths dvc.yaml gives them as defaults.
-ObjectsOpt = Annotated[Path, typer.Option(help="Output folder of the `objects` stage.")]
-ShardsOpt = Annotated[Path, typer.Option(help="Offline label shards (`label` stage).")]
-KappaOpt = Annotated[Path, typer.Option(help="kappa JSON of the `kappa` stage.")]
+def dag_option(name: str, stage: str | None = None) -> tuple[object, Path]:
+    """(annotation, default) of the path option `name` (of `stage`'s own outputs first)."""
+    key = f"{stage}.{name}" if stage and f"{stage}.{name}" in DAG_PATHS else name
+    default, help_text = DAG_PATHS[key]
+    if name == "params":
+        option = typer.Option("--params", "-p", help=help_text, dir_okay=False)
+    else:
+        option = typer.Option(help=help_text)
+    return Annotated[Path, option], Path(default)
+
+
+def dag_paths(stage: str | None = None) -> Callable[[F], F]:
+    """Give a command's path parameters (those named in `DAG_PATHS`, declared without a default)
+    their typer options: default and help from the table. Put it under `@app.command()`."""
+
+    def wrap(fn: F) -> F:
+        sig = inspect.signature(fn, eval_str=True)  # annotations as objects, as typer reads them
+        params = []
+        for p in sig.parameters.values():
+            known = p.name in DAG_PATHS or (stage and f"{stage}.{p.name}" in DAG_PATHS)
+            if known and p.default is inspect.Parameter.empty:
+                annotation, default = dag_option(p.name, stage)
+                p = p.replace(annotation=annotation, default=default)
+            params.append(p)
+        fn.__signature__ = sig.replace(parameters=params)
+        return fn
+
+    return wrap
+
+
+# The same options as types, for commands outside the DAG (infer, the experiments).
+ParamsOpt = dag_option("params")[0]
+ObjectsOpt = dag_option("objects")[0]
+ShardsOpt = dag_option("shards")[0]
+KappaOpt = dag_option("kappa")[0]
 
 
 def read_kappa(path: Path) -> float:
@@ -56,6 +156,17 @@ def check_out_dir(path: Path | None, option: str = "--out") -> Path | None:
         raise OptionError(f"{option} {path} is a file, expected a folder")
     _check_writable(path, option, path)
     return path
+
+
+def check_outputs(
+    folders: dict[str, Path | None] | None = None, files: dict[str, Path | None] | None = None
+) -> None:
+    """`check_out_dir` for each output folder and `check_out_file` for each output file, keyed by
+    option name (`on_generator` -> --on-generator), before any work is done."""
+    for name, path in (folders or {}).items():
+        check_out_dir(path, "--" + name.replace("_", "-"))
+    for name, path in (files or {}).items():
+        check_out_file(path, "--" + name.replace("_", "-"))
 
 
 def check_out_file(path: Path | None, option: str) -> Path | None:

@@ -17,6 +17,7 @@ import re
 import types
 import typing
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
 import yaml
@@ -218,6 +219,19 @@ def load_section(path: str | Path, section: str, cls: type[T]) -> T:
     if section not in raw:
         raise ParamsError(f"{path}: missing section {section!r}")
     return from_dict(cls, raw[section], f"{Path(path).name}: {section}")
+
+
+def load_sections(path: str | Path, **sections: type) -> SimpleNamespace:
+    """The sections a command reads, each a typed, frozen dataclass, from one read of the file:
+    `P = load_sections(params, sim=SimParams, label=LabelParams)`, then `P.sim`, `P.label`. Every
+    section is checked before any is used, so a bad key anywhere stops the command at once."""
+    raw = read_params(path)
+    loaded = {}
+    for section, cls in sections.items():
+        if section not in raw:
+            raise ParamsError(f"{path}: missing section {section!r}")
+        loaded[section] = from_dict(cls, raw[section], f"{Path(path).name}: {section}")
+    return SimpleNamespace(**loaded)
 
 
 def to_dict(obj: Any) -> Any:

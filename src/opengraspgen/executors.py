@@ -14,6 +14,7 @@ import signal
 import sys
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
 from typing import Any, Literal
 
 from tqdm import tqdm
@@ -126,3 +127,32 @@ def run_tasks(
     else:
         raise ValueError(f"unknown executor {executor!r}: use 'local' or 'ray'")
     yield from tqdm(it, total=len(tasks), desc=desc, unit="obj", disable=not progress or not tasks)
+
+
+def run_shard_tasks(
+    fn: Callable,
+    tasks: list,
+    done: list[str],
+    out_dir: Path,
+    desc: str,
+    executor: ExecutorName = "local",
+    workers: int = 0,
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """`run_tasks` for a stage that writes one shard per object and resumes (`label`,
+    `resimulate`): each task has a `.record.id`, each result an `.error`; returns the results by
+    object id. Ctrl-C stops the workers and says how many objects have their shard (`done`, kept
+    from an earlier run, plus the ones finished now) and how many are left for the next run."""
+    results: dict[str, Any] = {}
+    try:
+        for task, res in run_tasks(fn, tasks, executor, workers, desc, ray_address, progress):
+            results[task.record.id] = res
+    except KeyboardInterrupt:
+        kept = len(done) + sum(not r.error for r in results.values())
+        total = len(done) + len(tasks)
+        raise Interrupted(
+            f"{desc}: interrupted; {kept} of {total} objects have their shard in {out_dir} "
+            f"(kept), {total - kept} left: run the stage again to resume"
+        ) from None
+    return results

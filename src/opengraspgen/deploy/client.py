@@ -34,6 +34,17 @@ import zmq
 
 from opengraspgen.cli import OptionError, check_out_dir, user_errors
 from opengraspgen.deploy.cloud_io import check_output_dir, load_points, output_set
+from opengraspgen.deploy.options import (
+    CloudFilterOpt,
+    DropNanOpt,
+    InputArg,
+    OutOpt,
+    PicturesOpt,
+    RemoveOutliersOpt,
+    SamplesOpt,
+    ScaleOpt,
+    SeedOpt,
+)
 from opengraspgen.deploy.wire import packb, unpackb
 from opengraspgen.io import atomic_path, write_json
 
@@ -200,13 +211,11 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 @app.command()
 def main(
-    input: Annotated[
-        Path, typer.Argument(help="Point cloud (.ply .pcd .npy .xyz) or mesh (.obj .stl .ply ...).")
-    ],
-    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("infer_out"),
+    input: InputArg,
+    out: OutOpt = Path("infer_out"),
     host: Annotated[str, typer.Option(help="Server host.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Server port.")] = DEFAULT_PORT,
-    samples: Annotated[int, typer.Option(help="num_grasps: grasps sampled per try.")] = 200,
+    samples: SamplesOpt = 200,
     top_k: Annotated[
         int, typer.Option(help="topk_num_grasps: keep at most this many per try (-1: no cap).")
     ] = 100,
@@ -220,25 +229,13 @@ def main(
         ),
     ] = 0,
     max_tries: Annotated[int, typer.Option(help="Most tries.")] = 6,
-    scale: Annotated[
-        float, typer.Option(help="Multiplies the file's coordinates to give metres (0.001 for mm).")
-    ] = 1.0,
-    remove_outliers: Annotated[
-        bool, typer.Option(help="Server drops points far from their 20 neighbours.")
-    ] = True,
-    cloud_filter: Annotated[
-        bool, typer.Option(help="Server drops grasps the cloud shows colliding or empty.")
-    ] = True,
-    seed: Annotated[
-        int, typer.Option(help="Seed of the mesh sampling and of the server's sampling.")
-    ] = 0,
-    drop_nan: Annotated[
-        bool, typer.Option(help="Drop points with NaN / infinite coordinates instead of refusing.")
-    ] = False,
+    scale: ScaleOpt = 1.0,
+    remove_outliers: RemoveOutliersOpt = True,
+    cloud_filter: CloudFilterOpt = True,
+    seed: SeedOpt = 0,
+    drop_nan: DropNanOpt = False,
     timeout: Annotated[float, typer.Option(help="s to wait for the reply.")] = 60.0,
-    pictures: Annotated[
-        bool, typer.Option(help="Also write grasps.png and grasps.html (matplotlib, plotly).")
-    ] = False,
+    pictures: PicturesOpt = False,
 ) -> None:
     """Send one object to the grasp server and write its grasps in the input frame."""
     with user_errors():

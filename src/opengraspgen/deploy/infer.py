@@ -39,6 +39,23 @@ from opengraspgen.cli import OptionError, check_out_dir, user_errors
 from opengraspgen.deploy.align import DEFAULT as ALIGN_DEFAULT
 from opengraspgen.deploy.cloud_filter import DEFAULT
 from opengraspgen.deploy.cloud_io import check_output_dir, load_points, output_set
+from opengraspgen.deploy.options import (
+    DISCRIMINATOR,
+    GENERATOR,
+    CloudFilterOpt,
+    DiscriminatorOpt,
+    DropNanOpt,
+    FilterMarginOpt,
+    GeneratorOpt,
+    GripperOpt,
+    InputArg,
+    OutOpt,
+    PicturesOpt,
+    RemoveOutliersOpt,
+    SamplesOpt,
+    ScaleOpt,
+    SeedOpt,
+)
 from opengraspgen.deploy.predictor import MAX_POINTS_FACTOR, NOISE_SCALE, GraspPredictor, Prediction
 from opengraspgen.deploy.refine import DEFAULT as REFINE_DEFAULT
 from opengraspgen.grippers import GripperParams
@@ -161,46 +178,23 @@ def check_options(
 
 @app.command()
 def main(
-    input: Annotated[
-        Path, typer.Argument(help="Point cloud (.ply .pcd .npy .xyz) or mesh (.obj .stl .ply ...).")
-    ],
-    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("infer_out"),
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
-        "data/train_generator"
-    ),
-    discriminator: Annotated[Path, typer.Option(help="Discriminator checkpoint.")] = Path(
-        "data/train_discriminator/on_generator"
-    ),
-    samples: Annotated[
-        int, typer.Option(help="Grasps sampled from the generator (official: 200).")
-    ] = 200,
+    input: InputArg,
+    out: OutOpt = Path("infer_out"),
+    generator: GeneratorOpt = GENERATOR,
+    discriminator: DiscriminatorOpt = DISCRIMINATOR,
+    samples: SamplesOpt = 200,
     top_k: Annotated[
         int, typer.Option(help="Keep at most this many, best first (official: 100).")
     ] = 100,
     threshold: Annotated[
         float | None, typer.Option(help="Keep only scores >= this (default: no threshold).")
     ] = None,
-    scale: Annotated[
-        float, typer.Option(help="Multiplies the file's coordinates to give metres (0.001 for mm).")
-    ] = 1.0,
-    remove_outliers: Annotated[
-        bool, typer.Option(help="Drop points whose mean distance to 20 neighbours >= 1.4 cm.")
-    ] = True,
-    seed: Annotated[
-        int, typer.Option(help="Seed of the point resampling and the diffusion noise.")
-    ] = 0,
-    pictures: Annotated[bool, typer.Option(help="Write grasps.png and grasps.html.")] = True,
-    gripper: Annotated[
-        str | None,
-        typer.Option(help="Gripper name or description YAML [the checkpoint's gripper]."),
-    ] = None,
-    cloud_filter: Annotated[
-        bool,
-        typer.Option(
-            help="Drop grasps the input cloud shows colliding with the open gripper or with nothing between the pads "
-            "(before --top-k; opengraspgen.deploy.cloud_filter)."
-        ),
-    ] = True,
+    scale: ScaleOpt = 1.0,
+    remove_outliers: RemoveOutliersOpt = True,
+    seed: SeedOpt = 0,
+    pictures: PicturesOpt = True,
+    gripper: GripperOpt = None,
+    cloud_filter: CloudFilterOpt = True,
     refine: Annotated[
         bool,
         typer.Option(
@@ -215,12 +209,7 @@ def main(
             "along the input cloud's surface normals (opengraspgen.deploy.align; `make bench-align` measures it)."
         ),
     ] = ALIGN_BY_DEFAULT,
-    filter_margin: Annotated[
-        float,
-        typer.Option(
-            help="m; a cloud point collides only if this deep inside a gripper box (about 2x your depth noise)."
-        ),
-    ] = DEFAULT.margin,
+    filter_margin: FilterMarginOpt = DEFAULT.margin,
     noise_scale: Annotated[
         float,
         typer.Option(
@@ -228,13 +217,7 @@ def main(
             "'colder' grasps nearer the learnt modes (0.5 held best on the training objects: make bench-sampling-noise)."
         ),
     ] = NOISE_SCALE,
-    drop_nan: Annotated[
-        bool,
-        typer.Option(
-            help="Drop points with NaN / infinite coordinates (invalid depth pixels), with a warning; "
-            "by default such a cloud is refused."
-        ),
-    ] = False,
+    drop_nan: DropNanOpt = False,
 ) -> None:
     """Predict grasps for one object and write them in the input frame."""
     with user_errors():

@@ -50,7 +50,6 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Annotated
 
 import msgpack
@@ -68,6 +67,15 @@ from opengraspgen.deploy.grasp_service import (
     Stopped,
     as_request,
     short,
+)
+from opengraspgen.deploy.options import (
+    DISCRIMINATOR,
+    GENERATOR,
+    CloudFilterOpt,
+    DiscriminatorOpt,
+    FilterMarginOpt,
+    GeneratorOpt,
+    GripperOpt,
 )
 from opengraspgen.deploy.wire import WireError, packb, unpackb
 
@@ -530,12 +538,8 @@ def check_options(
 
 @app.command()
 def main(
-    generator: Annotated[Path, typer.Option(help="Generator checkpoint.")] = Path(
-        "data/train_generator"
-    ),
-    discriminator: Annotated[Path, typer.Option(help="Discriminator checkpoint.")] = Path(
-        "data/train_discriminator/on_generator"
-    ),
+    generator: GeneratorOpt = GENERATOR,
+    discriminator: DiscriminatorOpt = DISCRIMINATOR,
     host: Annotated[
         str,
         typer.Option(
@@ -574,19 +578,9 @@ def main(
     max_grasps: Annotated[
         int, typer.Option(help="Largest num_grasps / topk_num_grasps accepted.")
     ] = 4000,
-    cloud_filter: Annotated[
-        bool,
-        typer.Option(
-            help="Default of the request key cloud_filter: drop grasps the "
-            "cloud shows colliding or empty (as make infer)."
-        ),
-    ] = True,
-    filter_margin: Annotated[
-        float, typer.Option(help="Default of the request key filter_margin (m).")
-    ] = FILTER_DEFAULT.margin,
-    gripper: Annotated[
-        str | None, typer.Option(help="Gripper name or description YAML [the checkpoint's].")
-    ] = None,
+    cloud_filter: CloudFilterOpt = True,
+    filter_margin: FilterMarginOpt = FILTER_DEFAULT.margin,
+    gripper: GripperOpt = None,
     grace: Annotated[
         float, typer.Option(help="s; on SIGTERM / SIGINT, how long running requests may finish.")
     ] = 10.0,

@@ -49,19 +49,22 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import torch
 
 from opengraspgen import metrics
+from opengraspgen.config import load_sections
 from opengraspgen.deploy.cloud_filter import CloudFilterParams, filter_grasps
 from opengraspgen.deploy.refine import RefineParams, refine_grasps
 from opengraspgen.distributed import Device, resolve_device
-from opengraspgen.grippers import GripperDescription
+from opengraspgen.grippers import GripperDescription, GripperParams
 from opengraspgen.io import derive_seed, replace_dir
 from opengraspgen.labels.floors import floors
+from opengraspgen.labels.sampler import SamplerParams
 from opengraspgen.learning.dataset import load_objects
-from opengraspgen.learning.resimulate import run_resimulate
+from opengraspgen.learning.resimulate import Simulation
 from opengraspgen.learning.sample_on_generator import (
     CloudKind,
     SampleParams,
@@ -164,6 +167,18 @@ class Unit:
     @property
     def success(self) -> np.ndarray:
         return self.outcome == int(Outcome.HELD)
+
+
+def load_evaluation_params(params: Path) -> SimpleNamespace:
+    """The params sections the evaluation reads, loaded together (`config.load_sections`)."""
+    return load_sections(
+        params,
+        evaluate=EvaluateParams,
+        clouds=CloudParams,
+        gripper=GripperParams,
+        sim=SimParams,
+        sampler=SamplerParams,
+    )
 
 
 def fit_sample(objects_dir: Path, offline_dir: Path, generator_dir: Path, n: int, seed: int):
@@ -434,20 +449,14 @@ def simulate_group(
         ),
         "simulation": {},
     }
+    simulation = Simulation(objects_dir, parts_dir, offline_dir, gripper, sim, spacing, p.workers)
     for variant, _ in VARIANTS:
         vdir = base if variant == "raw" else base / "refined"
-        report["simulation"][variant], _timings = run_resimulate(
-            in_dir=vdir / "generated",
-            out_dir=vdir / "simulated",
-            objects_dir=objects_dir,
-            parts_dir=parts_dir,
-            offline_dir=offline_dir,
-            gripper=gripper,
-            sim=sim,
-            spacing=spacing,
-            workers=p.workers,
-            progress=progress,
+        report["simulation"][variant], _timings = simulation.run(
+            vdir / "generated",
+            vdir / "simulated",
             desc=f"simulate {base.name} grasps ({variant})",
+            progress=progress,
         )
     return report
 

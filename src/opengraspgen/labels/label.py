@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 
 from opengraspgen.config import stable_hash
-from opengraspgen.executors import Interrupted, run_tasks
+from opengraspgen.executors import run_shard_tasks
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import OWNER_FILE, claim_dir, derive_seed, file_sha256, is_environment_error
 from opengraspgen.labels.sampler import SamplerParams
@@ -230,25 +230,17 @@ def run_label(
     tasks, done, skipped = plan_tasks(
         objects_dir, parts_dir, out_dir, gripper, sampler, sim, params
     )
-    results: dict[str, LabelResult] = {}
-    try:
-        for task, res in run_tasks(
-            label_object,
-            tasks,
-            params.executor,
-            params.workers,
-            "label",
-            params.ray_address or None,
-            progress,
-        ):
-            results[task.record.id] = res
-    except KeyboardInterrupt:
-        kept = len(done) + sum(not r.error for r in results.values())
-        total = len(done) + len(tasks)
-        raise Interrupted(
-            f"label: interrupted; {kept} of {total} objects have their shard in {out_dir} "
-            f"(kept), {total - kept} left: run the stage again to resume"
-        ) from None
+    results: dict[str, LabelResult] = run_shard_tasks(
+        label_object,
+        tasks,
+        done,
+        out_dir,
+        "label",
+        params.executor,
+        params.workers,
+        params.ray_address or None,
+        progress,
+    )
     errors = {k: r.error for k, r in results.items() if r.error}
     report = {
         "sim_params_hash": sim_params_hash(gripper, sim),

@@ -23,7 +23,7 @@ import numpy as np
 import typer
 
 from opengraspgen.cli import user_errors
-from opengraspgen.config import load_section, to_dict
+from opengraspgen.config import load_sections, to_dict
 from opengraspgen.grippers import GripperDescription, GripperParams
 from opengraspgen.io import derive_seed, write_json
 from opengraspgen.labels.label import LabelParams
@@ -236,13 +236,13 @@ def run_label_sanity(
     workers: int = 2,
     only: str = "",
 ) -> dict:
-    gripper = load_section(params_path, "gripper", GripperParams).load()
-    sim = load_section(params_path, "sim", SimParams)
+    P = load_sections(params_path, gripper=GripperParams, sim=SimParams)
+    gripper, sim = P.gripper.load(), P.sim
     sim_hash = sim_params_hash(gripper, sim)
     records = {r.id: r for r in read_manifest(objects_dir) if r.ok and (not only or only in r.id)}
     if simulate:
-        sampler = load_section(params_path, "sampler", SamplerParams)
-        seed = load_section(params_path, "label", LabelParams).seed
+        P = load_sections(params_path, sampler=SamplerParams, label=LabelParams)
+        sampler, seed = P.sampler, P.label.seed
         jobs = [
             _Job(
                 r,

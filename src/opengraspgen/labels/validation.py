@@ -28,7 +28,13 @@ import numpy as np
 import trimesh
 
 from opengraspgen import se3
-from opengraspgen.config import ParamsError, from_dict, load_section, load_yaml, read_params
+from opengraspgen.config import (
+    ParamsError,
+    from_dict,
+    load_sections,
+    load_yaml,
+    read_params,
+)
 from opengraspgen.grippers import GripperDescription, GripperParams
 from opengraspgen.interop.acronym import AcronymError, AcronymGrasps, read_acronym, resolve_mesh
 from opengraspgen.io import file_sha256
@@ -301,8 +307,8 @@ def validate(
     from opengraspgen.grippers.geometry import open_gripper_clearance
 
     sim_p = sim_with_overrides(params_path, overrides or [])
-    gripper = load_section(params_path, "gripper", GripperParams).load()
-    dec_p = load_section(params_path, "decompose", DecomposeParams)
+    P = load_sections(params_path, gripper=GripperParams, decompose=DecomposeParams)
+    gripper, dec_p = P.gripper.load(), P.decompose
     grasps = read_acronym(h5)
     if grasps.gripper != "panda" or gripper.name != "franka_panda":
         raise AcronymError(

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from opengraspgen.config import stable_hash
-from opengraspgen.executors import Interrupted, run_tasks
+from opengraspgen.executors import run_shard_tasks
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.grippers.geometry import MeshGeometry
 from opengraspgen.io import OWNER_FILE, claim_dir, file_sha256, is_environment_error
@@ -215,17 +215,9 @@ def run_resimulate(
     )
     out_dir.mkdir(parents=True, exist_ok=True)
     tasks, done = plan(in_dir, out_dir, objects_dir, parts_dir, gripper, sim, spacing)
-    results: dict[str, ResimResult] = {}
-    try:
-        for t, r in run_tasks(resimulate_object, tasks, "local", workers, desc, None, progress):
-            results[t.record.id] = r
-    except KeyboardInterrupt:
-        kept = len(done) + sum(not r.error for r in results.values())
-        total = len(done) + len(tasks)
-        raise Interrupted(
-            f"{desc}: interrupted; {kept} of {total} objects have their shard in {out_dir} "
-            f"(kept), {total - kept} left: run the stage again to resume"
-        ) from None
+    results: dict[str, ResimResult] = run_shard_tasks(
+        resimulate_object, tasks, done, out_dir, desc, workers=workers, progress=progress
+    )
     errors = {k: r.error for k, r in sorted(results.items()) if r.error}
     n_pos = n = 0
     for p in list_shards(out_dir):
@@ -249,6 +241,39 @@ def run_resimulate(
         "grasps_per_cpu_second": round(sum(r.n for r in ran) / secs, 2) if secs else None,
     }
     return report, timings
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Everything re-simulating a folder of generated grasps needs besides the folder: the objects
+    and their parts, the offline labels (whose simulator hash must be ours), the gripper and the
+    simulator. The evaluation and the experiments simulate several folders with one of these."""
+
+    objects_dir: Path
+    parts_dir: Path
+    offline_dir: Path | None
+    gripper: GripperDescription
+    sim: SimParams
+    spacing: float
+    workers: int = 0
+
+    def run(
+        self, in_dir: Path, out_dir: Path, desc: str = "resimulate", progress: bool = True
+    ) -> tuple[dict, dict]:
+        """`run_resimulate` of in_dir into out_dir: (deterministic report, timings)."""
+        return run_resimulate(
+            in_dir=in_dir,
+            out_dir=out_dir,
+            objects_dir=self.objects_dir,
+            parts_dir=self.parts_dir,
+            offline_dir=self.offline_dir,
+            gripper=self.gripper,
+            sim=self.sim,
+            spacing=self.spacing,
+            workers=self.workers,
+            progress=progress,
+            desc=desc,
+        )
 
 
 @dataclass(frozen=True)

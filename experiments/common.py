@@ -1,0 +1,54 @@
+"""What several experiments share: the evaluation's set-up on the default DAG's folders."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from opengraspgen.distributed import resolve_device
+from opengraspgen.evaluation.evaluate import EvaluateParams, fit_sample, load_evaluation_params
+from opengraspgen.grippers import GripperDescription
+from opengraspgen.learning.dataset import load_objects
+from opengraspgen.learning.resimulate import Simulation
+from opengraspgen.model.checkpoint import load_discriminator
+from opengraspgen.pointcloud import CloudParams
+from opengraspgen.sim import SimParams
+
+
+@dataclass
+class EvaluationSetup:
+    """The evaluation's params, its test objects and training sample, and one discriminator (the
+    on-generator one, standing in for both rankings where only it is compared)."""
+
+    ep: EvaluateParams
+    clouds: CloudParams
+    gripper: GripperDescription
+    sim: SimParams
+    simulation: Simulation
+    device: object
+    discs: dict
+    kappa: float
+    groups: dict[str, dict]  # "test" and "fit": {object id: object}
+
+
+def evaluation_setup(
+    params: Path, objects: Path, parts: Path, offline: Path, generator: Path, disc: Path
+) -> EvaluationSetup:
+    P = load_evaluation_params(params)
+    ep, gripper = P.evaluate, P.gripper.load()
+    device = resolve_device(ep.device)
+    model = load_discriminator(disc, device)
+    test = {o.id: o for o in load_objects(objects, {"offline": offline}, ("test",))}
+    fit = {o.id: o for o in fit_sample(objects, offline, generator, ep.fit_objects, ep.seed)}
+    spacing = P.sampler.surface_spacing
+    return EvaluationSetup(
+        ep=ep,
+        clouds=P.clouds,
+        gripper=gripper,
+        sim=P.sim,
+        simulation=Simulation(objects, parts, offline, gripper, P.sim, spacing, ep.workers),
+        device=device,
+        discs={"on_generator": model, "offline": model},
+        kappa=model[1].kappa,
+        groups={"test": test, "fit": fit},
+    )

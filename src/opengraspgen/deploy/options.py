@@ -1,0 +1,63 @@
+"""The options `infer`, the grasp server and its client share, declared once.
+
+Each is an `Annotated` type for a typer command parameter; the command gives the default (they
+differ where the commands do: `infer` draws pictures by default, the client does not). No torch
+here: the client imports this module and stays torch-free.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from opengraspgen.cli import dag_option
+
+# what to read and where to write
+InputArg = Annotated[
+    Path, typer.Argument(help="Point cloud (.ply .pcd .npy .xyz) or mesh (.obj .stl .ply ...).")
+]
+OutOpt = Annotated[Path, typer.Option(help="Output folder.")]
+GeneratorOpt, GENERATOR = dag_option("generator")
+DiscriminatorOpt = Annotated[Path, typer.Option(help="Discriminator checkpoint.")]
+DISCRIMINATOR = dag_option("disc_on_generator")[1]
+GripperOpt = Annotated[
+    str | None, typer.Option(help="Gripper name or description YAML [the checkpoint's gripper].")
+]
+
+# the cloud
+ScaleOpt = Annotated[
+    float, typer.Option(help="Multiplies the file's coordinates to give metres (0.001 for mm).")
+]
+RemoveOutliersOpt = Annotated[
+    bool, typer.Option(help="Drop points whose mean distance to 20 neighbours >= 1.4 cm.")
+]
+DropNanOpt = Annotated[
+    bool,
+    typer.Option(
+        help="Drop points with NaN / infinite coordinates (invalid depth pixels), with a warning; "
+        "by default such a cloud is refused."
+    ),
+]
+SeedOpt = Annotated[int, typer.Option(help="Seed of the point sampling and the diffusion noise.")]
+
+# the grasps
+SamplesOpt = Annotated[int, typer.Option(help="Grasps sampled from the generator (official: 200).")]
+CloudFilterOpt = Annotated[
+    bool,
+    typer.Option(
+        help="Drop grasps the cloud shows colliding with the open gripper or with nothing between "
+        "the pads (before the top-k cut; opengraspgen.deploy.cloud_filter)."
+    ),
+]
+FilterMarginOpt = Annotated[
+    float,
+    typer.Option(
+        help="m; a cloud point collides only if this deep inside a gripper box (about 2x your "
+        "depth noise)."
+    ),
+]
+PicturesOpt = Annotated[
+    bool, typer.Option(help="Write grasps.png and grasps.html (matplotlib, plotly).")
+]
