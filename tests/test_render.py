@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 
 from opengraspgen.deploy import figures as render
 from opengraspgen.deploy import render as render_cli
+from opengraspgen.deploy.figures import compose as figures_compose
 from opengraspgen.grippers import GripperParams
 from opengraspgen.outcomes import OUTCOME_NAMES
 from opengraspgen.shards import MOTION_COLUMNS, ShardMeta, make_table, write_shard
@@ -174,7 +175,7 @@ def test_html_self_contained_with_labels_and_deterministic(tmp_path: Path) -> No
         assert lab in text
     assert f'id="{render.HTML_DIV_ID}"' in text
     for rgba in kw["colors"]:  # each grasp drawn in its own colour
-        assert render._hex(rgba) in _traces(text)
+        assert render.hex_colour(rgba) in _traces(text)
     assert '"aspectmode":"data"' in text
     assert a.read_bytes() == b.read_bytes()  # byte-identical for the same input
     kw["labels"] = ["other"] * 4
@@ -209,7 +210,7 @@ def _capture_png(monkeypatch: pytest.MonkeyPatch) -> list[dict]:
         calls.append(kw)
         return real(path, **kw)
 
-    monkeypatch.setattr(render, "render_png", spy)
+    monkeypatch.setattr(figures_compose, "render_png", spy)
     return calls
 
 
@@ -398,7 +399,7 @@ def test_decomposition_figure(tmp_path: Path) -> None:
         assert close.sum() > 1000
     text = html.read_text()
     assert _traces(text).count('"type":"mesh3d"') == 3  # the object mesh + one per part
-    assert render._hex(c0) in text and render._hex(c1) in text
+    assert render.hex_colour(c0) in text and render.hex_colour(c1) in text
 
 
 # --------------------------------------------------------------------------- CLI

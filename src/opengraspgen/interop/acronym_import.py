@@ -29,9 +29,9 @@ from opengraspgen.interop.acronym import read_acronym, resolve_mesh
 from opengraspgen.interop.graspgen import (
     MAX_SIZE,
     MIN_SIZE,
-    _check_outputs,
-    _empty_record,
-    _reason,
+    check_outputs_apart,
+    empty_record,
+    rejection_reason,
     write_object_mesh,
 )
 from opengraspgen.io import is_environment_error, replace_dir
@@ -76,7 +76,7 @@ def import_acronym(
     dup = sorted({i for i in ids if ids.count(i) > 1})
     if dup:
         raise ValueError(f"two .h5 files give the object id {dup[0]!r}; list each file once")
-    _check_outputs([*paths, Path(mesh_root)], [Path(objects_out), Path(shards_out)])
+    check_outputs_apart([*paths, Path(mesh_root)], [Path(objects_out), Path(shards_out)])
     # Both folders are replaced whole at the end, or kept as they were on a failure.
     with (
         replace_dir(objects_out, "import_acronym", OBJECTS_FILES) as objects_stage,
@@ -98,7 +98,7 @@ def import_acronym(
             except Exception as e:
                 if is_environment_error(e):  # a full disk is not a bad object: stop the import
                     raise
-                records.append(_empty_record(oid, "acronym", name, 0.0, _reason(e)))
+                records.append(empty_record(oid, "acronym", name, 0.0, rejection_reason(e)))
                 continue
             # ACRONYM's meshes sit metres from their origin: recentre as the objects stage does, and
             # move the file's COM and grasps into that frame (record.origin maps them back).
