@@ -34,8 +34,8 @@ import typer
 
 from opengraspgen.cli import dag_paths
 from opengraspgen.config import load_sections, to_dict
+from opengraspgen.deploy import options as opt
 from opengraspgen.deploy.align import DEFAULT as ALIGN_DEFAULT
-from opengraspgen.deploy.options import DISCRIMINATOR, GENERATOR, DiscriminatorOpt, GeneratorOpt
 from opengraspgen.deploy.predictor import GraspPredictor
 from opengraspgen.deploy.refine import DEFAULT as REFINE_DEFAULT
 from opengraspgen.grippers import GripperParams
@@ -141,8 +141,8 @@ def measure_memory(params: Path, gen_dir: Path, disc_dir: Path, grasps: int, poi
 @dag_paths()
 def main(
     params: Path,
-    generator: GeneratorOpt = GENERATOR,
-    discriminator: DiscriminatorOpt = DISCRIMINATOR,
+    generator: opt.GeneratorOpt = opt.GENERATOR,
+    discriminator: opt.DiscriminatorOpt = opt.DISCRIMINATOR,
     out: Annotated[Path, typer.Option(help="Benchmark JSON.")] = Path("reports/bench/infer.json"),
     repeats: Annotated[int, typer.Option(help="Timed runs (after 3 warm-up runs).")] = 30,
     device: Annotated[str, typer.Option(help="cpu | cuda")] = "cpu",

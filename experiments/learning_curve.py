@@ -15,7 +15,7 @@ For each set: the mean translation / rotation error to the nearest positive and 
 the stage's validation), and the median closing-axis error to the positives whose TCP lies
 within 1 cm (`metrics.axis_errors`, the issue's 10° bar). Nothing of the default DAG is changed:
 a run trains on a temporary folder of links to the chosen objects' shards (objects without a
-shard are left out by `graspdata.load_objects`).
+shard are left out by `learning.dataset.load_objects`).
 
     python -m experiments.learning_curve --counts 6,12,24,37 --steps 2000
 """

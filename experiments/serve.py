@@ -40,8 +40,8 @@ import typer
 import zmq
 
 from opengraspgen.cli import dag_paths
+from opengraspgen.deploy import options as opt
 from opengraspgen.deploy.client import GraspClient, ServerError
-from opengraspgen.deploy.options import DISCRIMINATOR, GENERATOR, DiscriminatorOpt, GeneratorOpt
 from opengraspgen.deploy.wire import packb, unpackb
 from opengraspgen.io import write_json
 
@@ -413,8 +413,8 @@ def shutdown(srv: ServerProcess, request: dict) -> dict:
 @dag_paths()
 def main(
     params: Path,
-    generator: GeneratorOpt = GENERATOR,
-    discriminator: DiscriminatorOpt = DISCRIMINATOR,
+    generator: opt.GeneratorOpt = opt.GENERATOR,
+    discriminator: opt.DiscriminatorOpt = opt.DISCRIMINATOR,
     out: Annotated[Path, typer.Option(help="Benchmark JSON.")] = Path("reports/bench/serve.json"),
     smoke: Annotated[bool, typer.Option(help="A few requests of each (CI-sized).")] = False,
     workers: Annotated[int, typer.Option(help="Server --workers.")] = 2,

@@ -1,4 +1,4 @@
-"""The labels' floors (`label_floors`, reported by evaluate and `bench.metric_floors`): contact pairs found from the rolls, and a pair never scored against
+"""The labels' floors (`labels.floors`, reported by evaluate and `experiments.metric_floors`): contact pairs found from the rolls, and a pair never scored against
 its own rolls."""
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def test_summarise_without_near_grasps_is_none_not_a_warning():
 
 
 def test_coverage_profile_counts_a_roll_off_the_labels_grid_only_at_the_tcp():
-    """`bench.coverage`: a grasp closing on a positive's contacts but rolled 15° about its closing
+    """`experiments.coverage`: a grasp closing on a positive's contacts but rolled 15° about its closing
     axis has its base 2.6 cm from the positive's: covered at the TCP, not at the base, while a
     3° roll (base 5 mm away) is covered at both."""
     from experiments.coverage import coverage_profile

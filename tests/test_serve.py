@@ -545,7 +545,7 @@ def test_busy_then_signal_finishes_running_requests_and_exits_0(ckpt, tmp_path, 
         srv.stop(signal.SIGKILL)
 
 
-# -- the bench's probes, on the small server (the whole `bench.serve --smoke` run is slow) ------
+# -- the bench's probes, on the small server (the whole `experiments.serve --smoke` run is slow) ------
 def test_bench_probes_pass_on_the_small_server(server):
     from experiments import serve as bench
 

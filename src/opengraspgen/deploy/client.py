@@ -33,18 +33,8 @@ import typer
 import zmq
 
 from opengraspgen.cli import OptionError, check_out_dir, user_errors
+from opengraspgen.deploy import options as opt
 from opengraspgen.deploy.cloud_io import check_output_dir, load_points, output_set
-from opengraspgen.deploy.options import (
-    CloudFilterOpt,
-    DropNanOpt,
-    InputArg,
-    OutOpt,
-    PicturesOpt,
-    RemoveOutliersOpt,
-    SamplesOpt,
-    ScaleOpt,
-    SeedOpt,
-)
 from opengraspgen.deploy.wire import packb, unpackb
 from opengraspgen.io import atomic_path, write_json
 
@@ -78,12 +68,12 @@ class GraspClient:
     def _socket(self) -> zmq.Socket:
         if self._sock is None:
             s = self._ctx.socket(zmq.REQ)
-            for opt, v in (
+            for option, v in (
                 (zmq.LINGER, 0),
                 (zmq.RCVTIMEO, self.timeout_ms),
                 (zmq.SNDTIMEO, self.timeout_ms),
             ):
-                s.setsockopt(opt, v)
+                s.setsockopt(option, v)
             s.connect(self.address)
             self._sock = s
         return self._sock
@@ -211,11 +201,11 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 @app.command()
 def main(
-    input: InputArg,
-    out: OutOpt = Path("infer_out"),
+    input: opt.InputArg,
+    out: opt.OutOpt = Path("infer_out"),
     host: Annotated[str, typer.Option(help="Server host.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Server port.")] = DEFAULT_PORT,
-    samples: SamplesOpt = 200,
+    samples: opt.SamplesOpt = 200,
     top_k: Annotated[
         int, typer.Option(help="topk_num_grasps: keep at most this many per try (-1: no cap).")
     ] = 100,
@@ -229,13 +219,13 @@ def main(
         ),
     ] = 0,
     max_tries: Annotated[int, typer.Option(help="Most tries.")] = 6,
-    scale: ScaleOpt = 1.0,
-    remove_outliers: RemoveOutliersOpt = True,
-    cloud_filter: CloudFilterOpt = True,
-    seed: SeedOpt = 0,
-    drop_nan: DropNanOpt = False,
+    scale: opt.ScaleOpt = 1.0,
+    remove_outliers: opt.RemoveOutliersOpt = True,
+    cloud_filter: opt.CloudFilterOpt = True,
+    seed: opt.SeedOpt = 0,
+    drop_nan: opt.DropNanOpt = False,
     timeout: Annotated[float, typer.Option(help="s to wait for the reply.")] = 60.0,
-    pictures: PicturesOpt = False,
+    pictures: opt.PicturesOpt = False,
 ) -> None:
     """Send one object to the grasp server and write its grasps in the input frame."""
     with user_errors():

@@ -36,26 +36,10 @@ import typer
 import yaml
 
 from opengraspgen.cli import OptionError, check_out_dir, user_errors
+from opengraspgen.deploy import options as opt
 from opengraspgen.deploy.align import DEFAULT as ALIGN_DEFAULT
 from opengraspgen.deploy.cloud_filter import DEFAULT
 from opengraspgen.deploy.cloud_io import check_output_dir, load_points, output_set
-from opengraspgen.deploy.options import (
-    DISCRIMINATOR,
-    GENERATOR,
-    CloudFilterOpt,
-    DiscriminatorOpt,
-    DropNanOpt,
-    FilterMarginOpt,
-    GeneratorOpt,
-    GripperOpt,
-    InputArg,
-    OutOpt,
-    PicturesOpt,
-    RemoveOutliersOpt,
-    SamplesOpt,
-    ScaleOpt,
-    SeedOpt,
-)
 from opengraspgen.deploy.predictor import MAX_POINTS_FACTOR, NOISE_SCALE, GraspPredictor, Prediction
 from opengraspgen.deploy.refine import DEFAULT as REFINE_DEFAULT
 from opengraspgen.grippers import GripperParams
@@ -178,23 +162,23 @@ def check_options(
 
 @app.command()
 def main(
-    input: InputArg,
-    out: OutOpt = Path("infer_out"),
-    generator: GeneratorOpt = GENERATOR,
-    discriminator: DiscriminatorOpt = DISCRIMINATOR,
-    samples: SamplesOpt = 200,
+    input: opt.InputArg,
+    out: opt.OutOpt = Path("infer_out"),
+    generator: opt.GeneratorOpt = opt.GENERATOR,
+    discriminator: opt.DiscriminatorOpt = opt.DISCRIMINATOR,
+    samples: opt.SamplesOpt = 200,
     top_k: Annotated[
         int, typer.Option(help="Keep at most this many, best first (official: 100).")
     ] = 100,
     threshold: Annotated[
         float | None, typer.Option(help="Keep only scores >= this (default: no threshold).")
     ] = None,
-    scale: ScaleOpt = 1.0,
-    remove_outliers: RemoveOutliersOpt = True,
-    seed: SeedOpt = 0,
-    pictures: PicturesOpt = True,
-    gripper: GripperOpt = None,
-    cloud_filter: CloudFilterOpt = True,
+    scale: opt.ScaleOpt = 1.0,
+    remove_outliers: opt.RemoveOutliersOpt = True,
+    seed: opt.SeedOpt = 0,
+    pictures: opt.PicturesOpt = True,
+    gripper: opt.GripperOpt = None,
+    cloud_filter: opt.CloudFilterOpt = True,
     refine: Annotated[
         bool,
         typer.Option(
@@ -209,7 +193,7 @@ def main(
             "along the input cloud's surface normals (opengraspgen.deploy.align; `make bench-align` measures it)."
         ),
     ] = ALIGN_BY_DEFAULT,
-    filter_margin: FilterMarginOpt = DEFAULT.margin,
+    filter_margin: opt.FilterMarginOpt = DEFAULT.margin,
     noise_scale: Annotated[
         float,
         typer.Option(
@@ -217,7 +201,7 @@ def main(
             "'colder' grasps nearer the learnt modes (0.5 held best on the training objects: make bench-sampling-noise)."
         ),
     ] = NOISE_SCALE,
-    drop_nan: DropNanOpt = False,
+    drop_nan: opt.DropNanOpt = False,
 ) -> None:
     """Predict grasps for one object and write them in the input frame."""
     with user_errors():

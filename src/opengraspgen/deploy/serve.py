@@ -57,6 +57,7 @@ import typer
 import zmq
 
 from opengraspgen.cli import OptionError, user_errors
+from opengraspgen.deploy import options as opt
 from opengraspgen.deploy.cloud_filter import DEFAULT as FILTER_DEFAULT
 from opengraspgen.deploy.grasp_service import (
     ACTIONS,
@@ -67,15 +68,6 @@ from opengraspgen.deploy.grasp_service import (
     Stopped,
     as_request,
     short,
-)
-from opengraspgen.deploy.options import (
-    DISCRIMINATOR,
-    GENERATOR,
-    CloudFilterOpt,
-    DiscriminatorOpt,
-    FilterMarginOpt,
-    GeneratorOpt,
-    GripperOpt,
 )
 from opengraspgen.deploy.wire import WireError, packb, unpackb
 
@@ -538,8 +530,8 @@ def check_options(
 
 @app.command()
 def main(
-    generator: GeneratorOpt = GENERATOR,
-    discriminator: DiscriminatorOpt = DISCRIMINATOR,
+    generator: opt.GeneratorOpt = opt.GENERATOR,
+    discriminator: opt.DiscriminatorOpt = opt.DISCRIMINATOR,
     host: Annotated[
         str,
         typer.Option(
@@ -578,9 +570,9 @@ def main(
     max_grasps: Annotated[
         int, typer.Option(help="Largest num_grasps / topk_num_grasps accepted.")
     ] = 4000,
-    cloud_filter: CloudFilterOpt = True,
-    filter_margin: FilterMarginOpt = FILTER_DEFAULT.margin,
-    gripper: GripperOpt = None,
+    cloud_filter: opt.CloudFilterOpt = True,
+    filter_margin: opt.FilterMarginOpt = FILTER_DEFAULT.margin,
+    gripper: opt.GripperOpt = None,
     grace: Annotated[
         float, typer.Option(help="s; on SIGTERM / SIGINT, how long running requests may finish.")
     ] = 10.0,
