@@ -348,12 +348,175 @@ stages:
       - reports/train_discriminator/offline/plots:
           cache: false
 
+  # The evaluation, step by step (docs/design.md §14): sample the generator on the test objects
+  # and on a sample of the training objects, refine every grasp against its cloud, shake-test
+  # both with the resimulate stage itself, then rank and score. A variant of the evaluation is a
+  # params change: DVC reruns from the step it touches (`dvc exp run -S evaluate.noise_scale=0.25`).
+  evaluate_sample:
+    foreach: [test, fit]
+    do:
+      cmd: >-
+        python -m stages.evaluate_sample --params params.yaml --group ${item} --objects ${data.objects}
+        --offline ${data.offline_shards} --generator data/train_generator
+        --out data/evaluate/${item}/generated
+      deps:
+        - src/opengraspgen/__init__.py
+        - src/opengraspgen/bounds.py
+        - src/opengraspgen/cli.py
+        - src/opengraspgen/config.py
+        - src/opengraspgen/deploy/__init__.py
+        - src/opengraspgen/deploy/cloud_filter.py
+        - src/opengraspgen/deploy/refine.py
+        - src/opengraspgen/distributed.py
+        - src/opengraspgen/evaluation
+        - src/opengraspgen/grippers/__init__.py
+        - src/opengraspgen/grippers/description.py
+        - src/opengraspgen/grippers/user_hand.py
+        - src/opengraspgen/grippers/user_mjcf.py
+        - src/opengraspgen/grippers/user_model.py
+        - src/opengraspgen/io.py
+        - src/opengraspgen/labels/__init__.py
+        - src/opengraspgen/labels/floors.py
+        - src/opengraspgen/learning/__init__.py
+        - src/opengraspgen/learning/dataset.py
+        - src/opengraspgen/learning/sample_on_generator.py
+        - src/opengraspgen/learning/sampling.py
+        - src/opengraspgen/learning/views.py
+        - src/opengraspgen/metrics
+        - src/opengraspgen/model
+        - src/opengraspgen/objects/__init__.py
+        - src/opengraspgen/objects/manifest.py
+        - src/opengraspgen/outcomes.py
+        - src/opengraspgen/pointcloud.py
+        - src/opengraspgen/provenance.py
+        - src/opengraspgen/se3.py
+        - src/opengraspgen/shards.py
+        - src/opengraspgen/sim
+        - stages/evaluate_sample.py
+        - ${data.objects}
+        - ${data.offline_shards}
+        - data/train_generator
+      params:
+        - evaluate
+        - data
+        - clouds
+        - gripper
+        - sim
+      outs:
+        - data/evaluate/${item}/generated
+
+  evaluate_refine:
+    foreach: [test, fit]
+    do:
+      cmd: >-
+        python -m stages.evaluate_refine --params params.yaml --group ${item} --objects ${data.objects}
+        --offline ${data.offline_shards} --generator data/train_generator
+        --grasps data/evaluate/${item}/generated --out data/evaluate/${item}/refined/generated
+        --report data/evaluate/${item}/refined/report.json
+      deps:
+        - src/opengraspgen/__init__.py
+        - src/opengraspgen/bounds.py
+        - src/opengraspgen/cli.py
+        - src/opengraspgen/config.py
+        - src/opengraspgen/deploy/__init__.py
+        - src/opengraspgen/deploy/cloud_filter.py
+        - src/opengraspgen/deploy/refine.py
+        - src/opengraspgen/distributed.py
+        - src/opengraspgen/evaluation
+        - src/opengraspgen/grippers/__init__.py
+        - src/opengraspgen/grippers/description.py
+        - src/opengraspgen/grippers/user_hand.py
+        - src/opengraspgen/grippers/user_mjcf.py
+        - src/opengraspgen/grippers/user_model.py
+        - src/opengraspgen/io.py
+        - src/opengraspgen/labels/__init__.py
+        - src/opengraspgen/labels/floors.py
+        - src/opengraspgen/learning/__init__.py
+        - src/opengraspgen/learning/dataset.py
+        - src/opengraspgen/learning/sample_on_generator.py
+        - src/opengraspgen/learning/sampling.py
+        - src/opengraspgen/learning/views.py
+        - src/opengraspgen/metrics
+        - src/opengraspgen/model
+        - src/opengraspgen/objects/__init__.py
+        - src/opengraspgen/objects/manifest.py
+        - src/opengraspgen/outcomes.py
+        - src/opengraspgen/pointcloud.py
+        - src/opengraspgen/provenance.py
+        - src/opengraspgen/se3.py
+        - src/opengraspgen/shards.py
+        - src/opengraspgen/sim
+        - stages/evaluate_refine.py
+        - ${data.objects}
+        - ${data.offline_shards}
+        - data/train_generator
+        - data/evaluate/${item}/generated
+      params:
+        - evaluate
+        - data
+        - clouds
+        - gripper
+      outs:
+        - data/evaluate/${item}/refined/generated
+        - data/evaluate/${item}/refined/report.json
+
+  evaluate_simulate:
+    foreach:
+      test: test
+      test_refined: test/refined
+      fit: fit
+      fit_refined: fit/refined
+    do:
+      cmd: >-
+        python -m stages.resimulate --params params.yaml --objects ${data.objects} --parts ${data.parts}
+        --grasps data/evaluate/${item}/generated --offline ${data.offline_shards}
+        --out data/evaluate/${item}/simulated --report data/evaluate/${item}/simulation.json
+        --timings reports/evaluate/simulate/${key}/timings.json
+      deps:
+        - src/opengraspgen/__init__.py
+        - src/opengraspgen/bounds.py
+        - src/opengraspgen/cli.py
+        - src/opengraspgen/config.py
+        - src/opengraspgen/executors.py
+        - src/opengraspgen/grippers
+        - src/opengraspgen/io.py
+        - src/opengraspgen/labels/__init__.py
+        - src/opengraspgen/labels/sampler.py
+        - src/opengraspgen/labels/simulate.py
+        - src/opengraspgen/labels/suction.py
+        - src/opengraspgen/learning/__init__.py
+        - src/opengraspgen/learning/resimulate.py
+        - src/opengraspgen/objects/__init__.py
+        - src/opengraspgen/objects/manifest.py
+        - src/opengraspgen/outcomes.py
+        - src/opengraspgen/parts/__init__.py
+        - src/opengraspgen/parts/format.py
+        - src/opengraspgen/provenance.py
+        - src/opengraspgen/se3.py
+        - src/opengraspgen/shards.py
+        - src/opengraspgen/sim
+        - stages/resimulate.py
+        - ${data.objects}
+        - ${data.parts}
+        - ${data.offline_shards}
+        - data/evaluate/${item}/generated
+      params:
+        - resimulate
+        - data
+        - gripper
+        - sim
+        - sampler
+      outs:
+        - data/evaluate/${item}/simulated
+        - data/evaluate/${item}/simulation.json
+
   evaluate:
     cmd: >-
-      python -m stages.evaluate --params params.yaml --objects ${data.objects} --parts ${data.parts}
+      python -m stages.evaluate --params params.yaml --objects ${data.objects}
       --offline ${data.offline_shards} --generator data/train_generator
       --disc-on-generator data/train_discriminator/on_generator --disc-offline data/train_discriminator/offline
-      --work data/evaluate --metrics reports/evaluate/metrics.json --curves reports/evaluate/curves
+      --evaluation data/evaluate --report data/evaluate/report.json
+      --metrics reports/evaluate/metrics.json --curves reports/evaluate/curves
     deps:
       - src/opengraspgen/__init__.py
       - src/opengraspgen/bounds.py
@@ -364,17 +527,16 @@ stages:
       - src/opengraspgen/deploy/refine.py
       - src/opengraspgen/distributed.py
       - src/opengraspgen/evaluation
-      - src/opengraspgen/executors.py
-      - src/opengraspgen/grippers
+      - src/opengraspgen/grippers/__init__.py
+      - src/opengraspgen/grippers/description.py
+      - src/opengraspgen/grippers/user_hand.py
+      - src/opengraspgen/grippers/user_mjcf.py
+      - src/opengraspgen/grippers/user_model.py
       - src/opengraspgen/io.py
       - src/opengraspgen/labels/__init__.py
       - src/opengraspgen/labels/floors.py
-      - src/opengraspgen/labels/sampler.py
-      - src/opengraspgen/labels/simulate.py
-      - src/opengraspgen/labels/suction.py
       - src/opengraspgen/learning/__init__.py
       - src/opengraspgen/learning/dataset.py
-      - src/opengraspgen/learning/resimulate.py
       - src/opengraspgen/learning/sample_on_generator.py
       - src/opengraspgen/learning/sampling.py
       - src/opengraspgen/learning/views.py
@@ -383,8 +545,6 @@ stages:
       - src/opengraspgen/objects/__init__.py
       - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py
-      - src/opengraspgen/parts/__init__.py
-      - src/opengraspgen/parts/format.py
       - src/opengraspgen/pointcloud.py
       - src/opengraspgen/provenance.py
       - src/opengraspgen/se3.py
@@ -392,20 +552,29 @@ stages:
       - src/opengraspgen/sim
       - stages/evaluate.py
       - ${data.objects}
-      - ${data.parts}
       - ${data.offline_shards}
       - data/train_generator
       - data/train_discriminator/on_generator
       - data/train_discriminator/offline
+      - data/evaluate/test/generated
+      - data/evaluate/test/simulated
+      - data/evaluate/test/simulation.json
+      - data/evaluate/test/refined/report.json
+      - data/evaluate/test/refined/simulated
+      - data/evaluate/test/refined/simulation.json
+      - data/evaluate/fit/generated
+      - data/evaluate/fit/simulated
+      - data/evaluate/fit/simulation.json
+      - data/evaluate/fit/refined/report.json
+      - data/evaluate/fit/refined/simulated
+      - data/evaluate/fit/refined/simulation.json
     params:
       - evaluate
       - data
       - clouds
-      - sim
       - gripper
-      - sampler
     outs:
-      - data/evaluate
+      - data/evaluate/report.json
       - reports/evaluate/curves:
           cache: false
     metrics:

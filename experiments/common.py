@@ -5,9 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from opengraspgen.config import load_sections
 from opengraspgen.distributed import resolve_device
-from opengraspgen.evaluation.evaluate import EvaluateParams, fit_sample, load_evaluation_params
-from opengraspgen.grippers import GripperDescription
+from opengraspgen.evaluation.evaluate import EvaluateParams, fit_sample
+from opengraspgen.grippers import GripperDescription, GripperParams
+from opengraspgen.labels.sampler import SamplerParams
 from opengraspgen.learning.dataset import load_objects
 from opengraspgen.learning.resimulate import Simulation
 from opengraspgen.model.checkpoint import load_discriminator
@@ -34,7 +36,14 @@ class EvaluationSetup:
 def evaluation_setup(
     params: Path, objects: Path, parts: Path, offline: Path, generator: Path, disc: Path
 ) -> EvaluationSetup:
-    P = load_evaluation_params(params)
+    P = load_sections(
+        params,
+        evaluate=EvaluateParams,
+        clouds=CloudParams,
+        gripper=GripperParams,
+        sim=SimParams,
+        sampler=SamplerParams,
+    )
     ep, gripper = P.evaluate, P.gripper.load()
     device = resolve_device(ep.device)
     model = load_discriminator(disc, device)

@@ -286,7 +286,7 @@ def test_evaluate_stage_checks_its_checkpoints_before_any_work(broken, tmp_path)
             generator=broken / "gen",
             disc_on_generator=broken / "disc",
             disc_offline=broken / "disc",
-            work=tmp_path / "w",
+            evaluation=tmp_path / "w",
             metrics=tmp_path / "m.json",
             curves=tmp_path / "c",
         ),

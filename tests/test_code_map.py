@@ -25,9 +25,9 @@ STAGE_MODULES = {
     "train_discriminator": "opengraspgen.learning.train_discriminator",
     "evaluate": "opengraspgen.evaluation.evaluate",
 }
-# evaluate still samples and re-simulates the test objects itself (docs/design.md §2 says why
-# those steps are not DAG stages yet): the one import between stage modules left.
-ALLOWED = {("evaluate", "sample_on_generator"), ("evaluate", "resimulate")}
+# The evaluation's `evaluate_sample` stage runs the sample_on_generator stage's code on the test
+# objects (as `evaluate_simulate` runs the resimulate stage itself): one library, two stages.
+ALLOWED = {("evaluate", "sample_on_generator")}
 
 
 def _code_map() -> set[str]:

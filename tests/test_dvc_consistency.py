@@ -21,6 +21,8 @@ def _resolve(text: str) -> str:
     """DVC's ${a.b} interpolation from params.yaml and launch.yaml (dvc.yaml's templating)."""
 
     def value(m):
+        if m.group(1) in ("item", "key"):  # a foreach stage's own: expanded by _expand
+            return m.group(0)
         v = VARS
         for k in m.group(1).split("."):
             v = v[k]
@@ -29,8 +31,28 @@ def _resolve(text: str) -> str:
     return re.sub(r"\$\{([\w.]+)\}", value, text)
 
 
+def _expand(stages: dict) -> dict:
+    """DVC's `foreach`/`do`: one stage `name@key` per item, ${item} and ${key} substituted."""
+    out = {}
+    for name, st in stages.items():
+        if "foreach" not in st:
+            out[name] = st
+            continue
+        items = st["foreach"]
+        pairs = items.items() if isinstance(items, dict) else [(i, i) for i in items]
+        for key, item in pairs:
+            text = (
+                yaml.safe_dump(st["do"]).replace("${item}", str(item)).replace("${key}", str(key))
+            )
+            out[f"{name}@{key}"] = yaml.safe_load(text)
+    return out
+
+
 DVC = yaml.safe_load(_resolve((ROOT / "dvc.yaml").read_text()))
-STAGES = DVC["stages"]
+STAGES = _expand(DVC["stages"])
+# stages that run another stage's module on other folders (the evaluation re-simulates its grasps
+# with the resimulate stage itself)
+REUSES = {"evaluate_simulate": "stages.resimulate"}
 
 
 def _paths(entries):
@@ -43,10 +65,13 @@ def test_stage_module_is_a_dep_and_its_paths_are_declared(name):
     m = re.match(r"python -m (stages\.\w+)", st["cmd"])
     assert m, f"{name}: cmd must run a stage module"
     module = m.group(1)
+    base = name.split("@")[0]
     # one stage per module, or <module>_<variant> for variants of one module
-    assert name == module[len("stages.") :] or name.startswith(module[len("stages.") :] + "_"), (
-        f"{name}: stage runs {module}"
-    )
+    assert (
+        base == module[len("stages.") :]
+        or base.startswith(module[len("stages.") :] + "_")
+        or REUSES.get(base) == module
+    ), f"{name}: stage runs {module}"
     src = module.replace(".", "/") + ".py"
     assert (ROOT / src).is_file()
     deps = _paths(st.get("deps", []))
@@ -63,7 +88,9 @@ def test_stage_module_is_a_dep_and_its_paths_are_declared(name):
                 f"{name}: {path} is declared; dvc.lock would vary run to run"
             )
             continue
-        assert path in declared, f"{name}: {path} is in cmd but not in deps/outs/metrics"
+        # a folder the stage reads through what it declares inside it (evaluate's --work)
+        inside = any(d.startswith(path + "/") for d in declared)
+        assert path in declared or inside, f"{name}: {path} is in cmd but not in deps/outs/metrics"
     app = importlib.import_module(module).app
     res = CliRunner().invoke(app, ["--help"])
     assert res.exit_code == 0 and "--params" in res.output
@@ -74,14 +101,15 @@ def test_the_training_stages_start_with_the_launcher_and_the_others_with_python(
     its default resolves to `python`, so dvc.lock's commands are the plain ones."""
     raw = yaml.safe_load((ROOT / "dvc.yaml").read_text())
     assert raw["vars"] == ["launch.yaml"] and VARS["launch"]["train"] == "python"
-    launched = {n for n, st in raw["stages"].items() if st["cmd"].startswith("${launch.train} -m ")}
+    cmds = {n: st.get("do", st)["cmd"] for n, st in raw["stages"].items()}  # foreach: its `do`
+    launched = {n for n, cmd in cmds.items() if cmd.startswith("${launch.train} -m ")}
     assert launched == {
         "train_generator",
         "train_discriminator_on_generator",
         "train_discriminator_offline",
     }
-    for name, st in raw["stages"].items():
-        assert name in launched or st["cmd"].startswith("python -m stages."), name
+    for name, cmd in cmds.items():
+        assert name in launched or cmd.startswith("python -m stages."), name
 
 
 def test_every_params_section_parses_and_is_used():
@@ -181,14 +209,18 @@ def test_closure_scan_finds_known_imports():
 @pytest.mark.parametrize("name", sorted(STAGES))
 def test_the_stage_cli_defaults_are_the_paths_dvc_yaml_passes(name):
     """`cli.DAG_PATHS` declares each path once; a stage run by hand (`python -m stages.X`) reads
-    and writes what `dvc repro` does."""
-    from opengraspgen.cli import DAG_PATHS
+    and writes what `dvc repro` does. (A stage that reuses another's module on other folders, and
+    the options a stage derives from another one, e.g. `--group`, have no fixed default.)"""
+    import inspect
 
+    if name.split("@")[0] in REUSES:
+        return
     cmd = STAGES[name]["cmd"]
-    stage = re.search(r"-m stages\.(\w+)", cmd).group(1)
+    module = importlib.import_module(_stage_module(STAGES[name]))
+    defaults = {k: p.default for k, p in inspect.signature(module.main).parameters.items()}
     for option, value in re.findall(r"--([\w-]+) (\S+)", cmd):
-        key = option.replace("-", "_")
-        own = f"{stage}.{key}"
-        if own in DAG_PATHS or (key in DAG_PATHS and key != "out"):
-            default = DAG_PATHS[own if own in DAG_PATHS else key][0]
-            assert value == default, f"{name}: --{option} {value} in dvc.yaml, default {default}"
+        default = defaults.get(option.replace("-", "_"))
+        if isinstance(default, Path):
+            assert value == str(default), (
+                f"{name}: --{option} {value} in dvc.yaml, default {default}"
+            )

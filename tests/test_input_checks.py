@@ -149,7 +149,8 @@ OUT_CLIS = [
     ("stages.train_generator", "--out"),
     ("stages.train_discriminator", "--out"),
     ("stages.train_generator", "--plots"),
-    ("stages.evaluate", "--work"),
+    ("stages.evaluate_sample", "--out"),
+    ("stages.evaluate_refine", "--out"),
     ("stages.evaluate", "--curves"),
     ("opengraspgen.deploy.infer", "--out"),
 ]

@@ -132,6 +132,58 @@ def gen_args(w: Path, out: Path) -> list[str]:
     )
 
 
+def run_evaluation(ws: Path, p: list[str]) -> None:
+    """The evaluation's stages as dvc.yaml chains them, into ws/eval (docs/design.md §14)."""
+    common = cli_args(offline=ws / "label", generator=ws / "gen")
+    for group in ("test", "fit"):
+        base = ws / "eval" / group
+        invoke("evaluate_sample", [*p, *common, "--group", group, "--out", str(base / "generated")])
+        invoke(
+            "evaluate_refine",
+            [
+                *p,
+                *common,
+                "--group",
+                group,
+                *cli_args(
+                    grasps=base / "generated",
+                    out=base / "refined" / "generated",
+                    report=base / "refined" / "report.json",
+                ),
+            ],
+        )
+        for d in (base, base / "refined"):
+            invoke(
+                "resimulate",
+                [
+                    *p,
+                    *cli_args(
+                        parts=ws / "parts",
+                        grasps=d / "generated",
+                        offline=ws / "label",
+                        out=d / "simulated",
+                        report=d / "simulation.json",
+                        timings=d / "timings.json",
+                    ),
+                ],
+            )
+    invoke(
+        "evaluate",
+        [
+            *p,
+            *common,
+            *cli_args(
+                disc_on_generator=ws / "disc_on_generator",
+                disc_offline=ws / "disc_offline",
+                evaluation=ws / "eval",
+                report=ws / "eval" / "report.json",
+                metrics=ws / "eval.json",
+                curves=ws / "curves",
+            ),
+        ],
+    )
+
+
 @pytest.fixture(scope="module")
 def trained(ws):
     invoke("train_generator", gen_args(ws, ws / "gen"))
@@ -171,22 +223,7 @@ def trained(ws):
                 ),
             ],
         )
-    invoke(
-        "evaluate",
-        [
-            *p,
-            *cli_args(
-                parts=ws / "parts",
-                offline=ws / "label",
-                generator=ws / "gen",
-                disc_on_generator=ws / "disc_on_generator",
-                disc_offline=ws / "disc_offline",
-                work=ws / "eval",
-                metrics=ws / "eval.json",
-                curves=ws / "curves",
-            ),
-        ],
-    )
+    run_evaluation(ws, p)
     return ws
 
 

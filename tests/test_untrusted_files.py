@@ -21,10 +21,10 @@ from typer.testing import CliRunner
 
 from opengraspgen.config import load_section
 from opengraspgen.interop import acronym_import, cli
-from opengraspgen.interop.graspgen import importer as graspgen_mod
 from opengraspgen.interop.acronym import AcronymError, resolve_mesh
 from opengraspgen.interop.acronym_import import import_acronym
 from opengraspgen.interop.graspgen import graspgen_to_shards, write_graspgen_object
+from opengraspgen.interop.graspgen import importer as graspgen_mod
 from opengraspgen.labels import validation as validate_labels
 from opengraspgen.labels.validate import app as validate_app
 from opengraspgen.parts.decompose import DecomposeParams

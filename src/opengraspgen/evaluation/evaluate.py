@@ -2,9 +2,16 @@
 three rankings of the same generated grasps; the same on a fixed sample of training objects, and
 again after each grasp is corrected against its cloud.
 
+The steps are stages of the DAG (dvc.yaml), each with its own folder under data/evaluate/<group>:
+`evaluate_sample` (step 1, `sample_group`), `evaluate_refine` (the refinement of point 6,
+`refine_group`), `evaluate_simulate` (step 2: the `resimulate` stage itself, on the generated and
+on the refined grasps) and `evaluate` (steps 3-8, `score_evaluation`). A variant of the
+evaluation (another noise scale, filter or refinement) is a params change that DVC reruns from
+the step it touches: `dvc exp run -S evaluate.noise_scale=0.25`.
+
 1. The generator samples `grasps_per_cloud` grasps per test object from a complete and from a
    partial cloud (`sample_on_generator.run_sampling`, same code as the training-side stage).
-2. Every grasp is shake-tested by the labelling simulator (`resimulate.run_resimulate`; the
+2. Every grasp is shake-tested by the labelling simulator (the `resimulate` stage; the
    simulator hash is checked against the offline labels').
 3. Rankings: `on_generator` (discriminator trained with on-generator data), `offline`
    (discriminator trained on offline data only), `no_discriminator` (the generator's own
@@ -46,25 +53,22 @@ The curves (reports/evaluate/curves) are those of the test objects, unrefined.""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import torch
 
 from opengraspgen import metrics
-from opengraspgen.config import load_sections
 from opengraspgen.deploy.cloud_filter import CloudFilterParams, filter_grasps
 from opengraspgen.deploy.refine import RefineParams, refine_grasps
 from opengraspgen.distributed import Device, resolve_device
-from opengraspgen.grippers import GripperDescription, GripperParams
+from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import derive_seed, replace_dir
 from opengraspgen.labels.floors import floors
-from opengraspgen.labels.sampler import SamplerParams
 from opengraspgen.learning.dataset import load_objects
-from opengraspgen.learning.resimulate import Simulation
 from opengraspgen.learning.sample_on_generator import (
     CloudKind,
     SampleParams,
@@ -118,6 +122,17 @@ def _subset(objects: list, rankings: dict, keeps: list[np.ndarray]) -> tuple[lis
 
 GROUPS = (("test", ""), ("fit", "fit/"))  # (work sub-folder, metrics prefix)
 VARIANTS = (("raw", ""), ("refined", "refined/"))  # generated as is; corrected by `refine`
+WORK = Path("data/evaluate")  # the evaluation's folder in the DAG: WORK/<group>[/refined]/...
+
+
+def step_dir(group: str, variant: str = "raw", work: Path = WORK) -> Path:
+    """Where one group's (and variant's) steps write: work/<group> for the grasps as generated,
+    work/<group>/refined for the refined ones (each holds generated/ and simulated/)."""
+    if group not in dict(GROUPS) or variant not in dict(VARIANTS):
+        raise ValueError(
+            f"group must be test or fit and variant raw or refined: {group}, {variant}"
+        )
+    return work / group if variant == "raw" else work / group / "refined"
 
 
 @dataclass(frozen=True)
@@ -169,18 +184,6 @@ class Unit:
         return self.outcome == int(Outcome.HELD)
 
 
-def load_evaluation_params(params: Path) -> SimpleNamespace:
-    """The params sections the evaluation reads, loaded together (`config.load_sections`)."""
-    return load_sections(
-        params,
-        evaluate=EvaluateParams,
-        clouds=CloudParams,
-        gripper=GripperParams,
-        sim=SimParams,
-        sampler=SamplerParams,
-    )
-
-
 def fit_sample(objects_dir: Path, offline_dir: Path, generator_dir: Path, n: int, seed: int):
     """A fixed, seeded sample of n train-split objects the generator trained on (its validation
     objects excluded), sorted by id, with their offline grasps."""
@@ -213,7 +216,7 @@ def write_refined(
 ) -> dict:
     """The generated shards of gen_dir with every grasp corrected against the cloud it was sampled
     from (`refine_grasps`), into out_dir (owned); returns the share cleared and the mean moves."""
-    with replace_dir(out_dir, "evaluate", SHARD_FILES) as staging:
+    with replace_dir(out_dir, "evaluate_refine", SHARD_FILES) as staging:
         moves = {"clear": [], "backoff": [], "shift": []}
         for path in list_shards(gen_dir):
             oid = object_id_of(path)
@@ -227,6 +230,8 @@ def write_refined(
                     acc.append(getattr(r, k))
             scores = table.column("score").to_numpy(zero_copy_only=False)
             write_shard(staging / path.name, unsimulated_table(oid, poses, scores), meta)
+    if not moves["clear"]:  # no object in the group (fit_objects: 0)
+        return {}
     return {
         "clear_fraction": float(np.concatenate(moves["clear"]).mean()),
         "backoff_mean_m": float(np.concatenate(moves["backoff"]).mean()),
@@ -411,54 +416,77 @@ def _intervals(objects: list, rankings: dict, p: EvaluateParams) -> dict[str, fl
     return out
 
 
-def simulate_group(
-    base: Path,
-    objs: dict,
+def evaluation_objects(
+    objects_dir: Path, offline_dir: Path, generator_dir: Path, p: EvaluateParams
+) -> dict[str, dict]:
+    """The evaluation's two groups of objects, each {id: object}: "test", the labelled objects of
+    the test split, and "fit", `fit_objects` training objects (`fit_sample`)."""
+    test = {o.id: o for o in load_objects(objects_dir, {"offline": offline_dir}, ("test",))}
+    if not test:
+        raise ValueError(f"{offline_dir}: no labelled test-split object to evaluate on")
+    fit = fit_sample(objects_dir, offline_dir, generator_dir, p.fit_objects, p.seed)
+    return {"test": test, "fit": {o.id: o for o in fit}}
+
+
+def sample_group(
+    group: str,
     *,
     objects_dir: Path,
-    parts_dir: Path,
     offline_dir: Path,
     generator_dir: Path,
+    out_dir: Path,
     clouds: CloudParams,
     gripper: GripperDescription,
     sim: SimParams,
-    spacing: float,
     p: EvaluateParams,
-    kappa: float,
-    progress: bool,
+    progress: bool = True,
 ) -> dict:
-    """Generate grasps for the objects objs into base/generated, refine them into
-    base/refined/generated, and simulate both (.../simulated); returns their reports."""
+    """Step 1 (stage `evaluate_sample`): `grasps_per_cloud` generated grasps per object of the
+    group and cloud kind, into out_dir (`sample_on_generator.run_sampling`, the training side's
+    code); returns its report."""
+    p.validate()
+    objs = evaluation_objects(objects_dir, offline_dir, generator_dir, p)[group]
     sp = SampleParams(
         p.seed, p.grasps_per_cloud, p.cloud_kinds, p.score_draws, p.threads, p.device, p.noise_scale
     )
-    run_sampling(
+    return run_sampling(
         records=[o.record for o in objs.values()],
         objects_dir=objects_dir,
         generator_dir=generator_dir,
-        out_dir=base / "generated",
+        out_dir=out_dir,
         clouds=clouds,
         gripper=gripper,
         sim=sim,
         p=sp,
         progress=progress,
     )
-    report = {
-        "refine": write_refined(
-            base / "generated", base / "refined" / "generated", objs, clouds, kappa, gripper, p
-        ),
-        "simulation": {},
-    }
-    simulation = Simulation(objects_dir, parts_dir, offline_dir, gripper, sim, spacing, p.workers)
-    for variant, _ in VARIANTS:
-        vdir = base if variant == "raw" else base / "refined"
-        report["simulation"][variant], _timings = simulation.run(
-            vdir / "generated",
-            vdir / "simulated",
-            desc=f"simulate {base.name} grasps ({variant})",
-            progress=progress,
-        )
-    return report
+
+
+def refine_group(
+    group: str,
+    *,
+    grasps_dir: Path,
+    out_dir: Path,
+    objects_dir: Path,
+    offline_dir: Path,
+    generator_dir: Path,
+    clouds: CloudParams,
+    gripper: GripperDescription,
+    p: EvaluateParams,
+) -> dict:
+    """Step 2 (stage `evaluate_refine`): every generated grasp of grasps_dir corrected against the
+    cloud it was sampled from, into out_dir (`write_refined`); returns the refinement's report.
+    Step 3 is the `resimulate` stage itself, on the generated and on the refined grasps."""
+    p.validate()
+    objs = evaluation_objects(objects_dir, offline_dir, generator_dir, p)[group]
+    kappa = read_info(generator_dir, "generator").kappa
+    return write_refined(grasps_dir, out_dir, objs, clouds, kappa, gripper, p)
+
+
+def _read_json(path: Path) -> dict:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: not found (run the evaluation's earlier stages)")
+    return json.loads(path.read_text())
 
 
 def floor_metrics(objs, gripper: GripperDescription, p: EvaluateParams) -> dict[str, float]:
@@ -479,34 +507,31 @@ def floor_metrics(objs, gripper: GripperDescription, p: EvaluateParams) -> dict[
     return {k: math.nan if v is None else float(v) for k, v in out.items()}
 
 
-def run_evaluate(
+def score_evaluation(
     *,
     objects_dir: Path,
-    parts_dir: Path,
     offline_dir: Path,
     generator_dir: Path,
     disc_dirs: dict[str, Path],
     work_dir: Path,
     clouds: CloudParams,
     gripper: GripperDescription,
-    sim: SimParams,
-    spacing: float,
     p: EvaluateParams,
-    progress: bool = True,
 ) -> tuple[dict, list[dict], dict]:
-    """Returns (metrics, curve points for the plot, report). work_dir holds, per group (test, fit)
-    and variant (raw, refined), the generated and the simulated shards (owned by this call)."""
+    """Step 4 (stage `evaluate`): rank and score the simulated grasps of the earlier steps, which
+    work_dir holds per group (test, fit): generated/, simulated/ and simulation.json, and
+    refined/{generated,simulated}/, refined/report.json and refined/simulation.json. Returns
+    (metrics, curve points for the plot, report)."""
     p.validate()
-    test = {o.id: o for o in load_objects(objects_dir, {"offline": offline_dir}, ("test",))}
-    if not test:
-        raise ValueError(f"{offline_dir}: no labelled test-split object to evaluate on")
-    fit = fit_sample(objects_dir, offline_dir, generator_dir, p.fit_objects, p.seed)
-    groups = {"test": test, "fit": {o.id: o for o in fit}}
+    groups = evaluation_objects(objects_dir, offline_dir, generator_dir, p)
     device = resolve_device(p.device)
     discs = {name: load_discriminator(d, device) for name, d in disc_dirs.items()}
     kappas = {info.kappa for _, info in discs.values()}
+    kappas.add(read_info(generator_dir, "generator").kappa)
     if len(kappas) != 1:
-        raise ValueError(f"the discriminators were trained with different kappa: {sorted(kappas)}")
+        raise ValueError(
+            f"the generator and the discriminators were trained with different kappa: {sorted(kappas)}"
+        )
     kappa = kappas.pop()
     out: dict[str, float] = {}
     report: dict = {"objects": {}, "n_units": {}}
@@ -514,21 +539,14 @@ def run_evaluate(
         objs = groups[group]
         if not objs:
             continue
-        report[group] = simulate_group(
-            work_dir / group,
-            objs,
-            objects_dir=objects_dir,
-            parts_dir=parts_dir,
-            offline_dir=offline_dir,
-            generator_dir=generator_dir,
-            clouds=clouds,
-            gripper=gripper,
-            sim=sim,
-            spacing=spacing,
-            p=p,
-            kappa=kappa,
-            progress=progress,
-        )
+        base = work_dir / group
+        report[group] = {
+            "refine": _read_json(base / "refined" / "report.json"),
+            "simulation": {
+                "raw": _read_json(base / "simulation.json"),
+                "refined": _read_json(base / "refined" / "simulation.json"),
+            },
+        }
         loaded, keeps = {}, {}
         for variant, vprefix in VARIANTS:
             vdir = work_dir / group / ("" if variant == "raw" else "refined")
