@@ -262,10 +262,23 @@ def dvc_invocations() -> list[Invocation]:
     for extra in dvc.get("vars", []):
         variables = {**variables, **yaml.safe_load((ROOT / extra).read_text())}
     found = []
-    for name, stage in dvc["stages"].items():
+    for name, stage, item, key in _expanded(dvc["stages"]):
         cmds = stage["cmd"] if isinstance(stage["cmd"], list) else [stage["cmd"]]
+        cmds = [c.replace("${item}", item).replace("${key}", key) for c in cmds]
         found += invocations_in([dvc_resolve(c, variables) for c in cmds], f"dvc.yaml: {name}")
     return found
+
+
+def _expanded(stages: dict):
+    """(name, stage, item, key) per stage, one per item of a `foreach` stage (its `do`)."""
+    for name, stage in stages.items():
+        if "foreach" not in stage:
+            yield name, stage, "", ""
+            continue
+        items = stage["foreach"]
+        pairs = items.items() if isinstance(items, dict) else [(i, i) for i in items]
+        for key, item in pairs:
+            yield f"{name}@{key}", stage["do"], str(item), str(key)
 
 
 # ------------------------------------------------------------------------------- the check
@@ -360,7 +373,9 @@ def test_every_target_that_runs_python_is_found():
     assert {"experiments.serve", "opengraspgen.pipeline.smoke", "opengraspgen.deploy.infer"} <= {
         i.module for i in CI
     }
-    assert len(DVC) == len(yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"])
+    assert len(DVC) == len(
+        list(_expanded(yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]))
+    )
 
 
 def test_variables_are_expanded():
