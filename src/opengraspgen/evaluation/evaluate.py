@@ -539,18 +539,15 @@ def score_evaluation(
         objs = groups[group]
         if not objs:
             continue
-        base = work_dir / group
+        dirs = {variant: step_dir(group, variant, work_dir) for variant, _ in VARIANTS}
         report[group] = {
-            "refine": _read_json(base / "refined" / "report.json"),
-            "simulation": {
-                "raw": _read_json(base / "simulation.json"),
-                "refined": _read_json(base / "refined" / "simulation.json"),
-            },
+            "refine": _read_json(dirs["refined"] / "report.json"),
+            "simulation": {v: _read_json(d / "simulation.json") for v, d in dirs.items()},
         }
         loaded, keeps = {}, {}
         for variant, vprefix in VARIANTS:
-            vdir = work_dir / group / ("" if variant == "raw" else "refined")
-            units = loaded[variant] = load_units(vdir / "simulated", objs, clouds, kappa, p.seed)
+            sim_dir = dirs[variant] / "simulated"
+            units = loaded[variant] = load_units(sim_dir, objs, clouds, kappa, p.seed)
             m, objects, rankings, keeps[variant] = set_metrics(
                 units, discs, kappa, device, p, gripper, group == "test"
             )
