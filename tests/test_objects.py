@@ -4,6 +4,7 @@ mass properties, split, determinism, mesh round trip and the CLI."""
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 import numpy as np
@@ -254,7 +255,11 @@ def test_ycb_selects_what_the_gripper_can_grasp(tmp_path):
     banana = records["ycb-011_banana"]
     assert banana.ok and banana.source == "ycb" and banana.scale == 1.0
     assert 0.15 < max(banana.extents) < 0.2  # metres, file frame kept
-    assert banana.mass == pytest.approx(150.0 * banana.volume)
+    # the YCB set's published mass, the inertia of a uniform solid of that mass (objects.masses)
+    assert banana.mass == 0.066 and "published mass" in banana.reason
+    assert banana.density == pytest.approx(0.066 / banana.volume)
+    solid = mass_properties(load_object_mesh(tmp_path / "out", banana), banana.density)
+    np.testing.assert_allclose(banana.inertia, solid.inertia, rtol=1e-6)
     assert len(load_object_mesh(tmp_path / "out", banana).faces) <= 5000  # simplified from 16384
     assert records["ycb-062_dice"].ok
 
@@ -379,3 +384,57 @@ def test_stage_cli_builds_objects_and_reports_bad_params(tmp_path):
     assert res.exit_code == 2
     assert "objects.colour: unknown key" in res.output
     assert "--params" in runner.invoke(app, ["--help"]).output
+
+
+def test_heavy_ycb_objects_weigh_what_the_ycb_set_publishes(tmp_path):
+    names = ["006_mustard_bottle", "035_power_drill", "042_adjustable_wrench", "038_padlock"]
+    ycb = {"enabled": True, "include": names, "exclude": [], "max_objects": 0}
+    params = make_params(procedural={"families": [], "count": 0, "seed": 0}, ycb=ycb)
+    records = by_id(build_objects(params, FRANKA, tmp_path / "out"))
+    published = {"006_mustard_bottle": 0.603, "035_power_drill": 0.895}
+    published |= {"042_adjustable_wrench": 0.252, "038_padlock": 0.208}
+    for name, kg in published.items():
+        r = records[f"ycb-{name}"]
+        assert r.ok and abs(r.mass - kg) <= 0.1 * kg, (name, r.mass)  # the issue's bar: 10 %
+        assert r.mass == kg  # exactly, in fact
+        assert r.density > 150.0  # all four are heavier than ACRONYM's density makes them
+
+
+def test_a_folder_gives_its_meshes_masses_in_a_side_file(tmp_path):
+    root = tmp_path / "in"
+    root.mkdir()
+    for name in ("a.stl", "b.stl"):
+        trimesh.creation.box([0.05, 0.05, 0.05]).export(root / name)
+    (root / "masses.csv").write_text("file,mass_kg\na.stl,0.5\n")
+    params = make_params(
+        procedural={"families": [], "count": 0, "seed": 0}, folder={"path": str(root), "scale": 1.0}
+    )
+    records = by_id(build_objects(params, FRANKA, tmp_path / "out"))
+    assert set(records) == {"folder-a", "folder-b"}  # masses.csv is not a mesh
+    a, b = records["folder-a"], records["folder-b"]
+    assert a.mass == 0.5 and "masses.csv" in a.reason
+    assert b.mass == pytest.approx(150.0 * 0.05**3) and b.density == 150.0
+    np.testing.assert_allclose(np.asarray(a.inertia), np.asarray(b.inertia) * 0.5 / b.mass)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("name,kg\na.stl,0.5\n", "header 'file,mass_kg'"),
+        ("file,mass_kg\nc.stl,0.5\n", "row 2: no file 'c.stl'"),
+        ("file,mass_kg\na.stl,heavy\n", "row 2: mass_kg 'heavy' is not a number"),
+        ("file,mass_kg\na.stl,500000\n", "row 2: mass 500000.0 kg is outside"),
+        ("file,mass_kg\na.stl,0.5\na.stl,0.6\n", "row 3: 'a.stl' is given twice"),
+    ],
+)
+def test_a_bad_side_file_is_refused_naming_the_row(tmp_path, text, message):
+    root = tmp_path / "in"
+    root.mkdir()
+    trimesh.creation.box([0.05, 0.05, 0.05]).export(root / "a.stl")
+    (root / "masses.csv").write_text(text)
+    params = make_params(
+        procedural={"families": [], "count": 0, "seed": 0}, folder={"path": str(root), "scale": 1.0}
+    )
+    with pytest.raises(ParamsError, match=re.escape(message)) as e:
+        build_objects(params, FRANKA, tmp_path / "out")
+    assert "masses.csv" in str(e.value)

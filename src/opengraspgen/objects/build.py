@@ -18,7 +18,7 @@ import multiprocessing
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ from opengraspgen.config import ParamsError
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import atomic_path, derive_seed, is_environment_error, replace_dir
 from opengraspgen.objects import folder as folder_source
-from opengraspgen.objects import procedural, ycb
+from opengraspgen.objects import masses, procedural, ycb
 from opengraspgen.objects.manifest import ObjectRecord, write_manifest
 from opengraspgen.objects.repair import (
     MeshRejected,
@@ -114,6 +114,8 @@ class _Job:
     scale: float
     path: str = ""  # ycb / folder: the file
     seed: int = 0  # procedural: the sample's seed
+    mass: float | None = None  # kg when known (objects.masses), else the density's
+    mass_source: str = ""  # where that mass comes from (said in the record's reason)
 
 
 @dataclass(frozen=True)
@@ -143,10 +145,31 @@ def plan_jobs(params: ObjectsParams) -> list[_Job]:
     ]
     if params.ycb.enabled:
         names = ycb.select_names(params.ycb.include, params.ycb.exclude)
-        jobs += [_Job(f"ycb-{n}", "ycb", n, 1.0, path=str(ycb.ycb_path(n))) for n in names]
-    if params.folder.path:
         jobs += [
-            _Job(oid, "folder", f.stem, params.folder.scale, path=str(f))
+            _Job(
+                f"ycb-{n}",
+                "ycb",
+                n,
+                1.0,
+                path=str(ycb.ycb_path(n)),
+                mass=masses.YCB_MASSES_KG.get(n),
+                mass_source=masses.SOURCE_YCB if n in masses.YCB_MASSES_KG else "",
+            )
+            for n in names
+        ]
+    if params.folder.path:
+        given = masses.folder_masses(params.folder.path)
+        side = f"mass given in {masses.SIDE_FILE}"
+        jobs += [
+            _Job(
+                oid,
+                "folder",
+                f.stem,
+                params.folder.scale,
+                path=str(f),
+                mass=given.get(f.name),
+                mass_source=side if f.name in given else "",
+            )
             for oid, f in folder_source.folder_entries(params.folder.path)
         ]
     return sorted(jobs, key=lambda j: j.id)
@@ -209,12 +232,18 @@ def process_job(job: _Job, ctx: _Context) -> _Result:
         reason = f"unexpected error: {type(e).__name__}: {first}"
         return _Result(_record(job, "rejected", reason), None, None)
     mp = mass_properties(mesh, ctx.density)
+    density = ctx.density
+    if job.mass is not None:  # a known mass: the uniform solid's properties scaled to it
+        k = job.mass / mp.mass
+        density *= k
+        mp = replace(mp, mass=job.mass, inertia=tuple(tuple(v * k for v in r) for r in mp.inertia))
+        notes = [*notes, job.mass_source]
     record = _record(
         job,
         "ok",
         "; ".join([*notes, note] if note else notes),
         file=f"{MESH_DIR}/{job.id}.ply",
-        density=ctx.density,
+        density=density,
         mass=mp.mass,
         volume=mp.volume,
         com=mp.com,

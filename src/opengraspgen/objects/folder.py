@@ -2,7 +2,8 @@
 
 Every regular, non-hidden file at the top of the folder becomes an object record, so a file in an
 unsupported format shows up in the manifest as rejected instead of vanishing. Companion files that
-belong to another file (OBJ materials, textures, glTF buffers) are skipped silently.
+belong to another file (OBJ materials, textures, glTF buffers) are skipped silently, and so is
+`masses.csv`, the meshes' known masses (opengraspgen.objects.masses).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 from opengraspgen.config import ParamsError
 
 COMPANION_SUFFIXES = (".mtl", ".png", ".jpg", ".jpeg", ".bmp", ".tga", ".bin")
+MASSES_FILE = "masses.csv"  # the meshes' known masses (objects.masses), not a mesh
 
 
 def safe_name(text: str) -> str:
@@ -32,7 +34,10 @@ def folder_entries(folder: str | Path) -> list[tuple[str, Path]]:
     files = sorted(
         p
         for p in root.iterdir()
-        if p.is_file() and not p.name.startswith(".") and p.suffix.lower() not in COMPANION_SUFFIXES
+        if p.is_file()
+        and not p.name.startswith(".")
+        and p.suffix.lower() not in COMPANION_SUFFIXES
+        and p.name != MASSES_FILE
     )
     stems = Counter(safe_name(p.stem) for p in files)
     out = []
