@@ -190,6 +190,48 @@ def model_file(desc: GripperDescription) -> Path | None:
 def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
     """Validate the `mjcf:` block of a description and the model it names (module docstring)."""
     where = _Where(desc.source)
+    raw = _check_block(desc)
+    path = model_file(desc)
+    if not path.is_file():
+        raise where.key("file", f"{path} not found")
+    where = _Where(desc.source, path)
+    try:
+        model = mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as e:
+        raise where.at(f"MuJoCo cannot compile this model: {e}", "file") from None
+    T = _offset(raw.get("offset"), where)
+    joints = _names(raw["finger_joints"], "finger_joints", where, (2,))
+    acts = _names(raw["actuators"], "actuators", where, (1, 2))
+    base, sub, jids, fb = _finger_joints(model, raw, joints, where)
+    total = _check_masses(model, raw, base, jids, fb, joints, where)
+    data, Tw, order, fingers, open_q = _finger_frames(model, T, base, jids, fb, joints, where)
+    boxes = _check_open(model, data, desc, Tw, jids, fb, order, fingers, open_q, joints, where)
+    # --- equalities, tendons, actuators ------------------------------------------------
+    side_of = {f.joint: f for f in fingers}
+    coupled = _check_equalities(model, sub, jids, side_of, where)
+    tendons = _check_tendons(model, sub, jids, side_of, where)
+    _check_actuators(model, acts, jids, joints, tendons, coupled, side_of, where)
+
+    user = UserMjcf(
+        file=str(path),
+        base_body=str(raw["base_body"]),
+        offset=tuple(tuple(float(v) for v in row) for row in T),
+        finger_joints=joints,
+        actuators=acts,
+        fingers=(fingers[0], fingers[1]),
+        tendons=tuple(tendons.values()),
+        mass=total,
+        open_x=(
+            (float(boxes[0][0, 0]), float(boxes[0][1, 0])),
+            (float(boxes[1][0, 0]), float(boxes[1][1, 0])),
+        ),
+    )
+    _insert(user, desc, where)
+    return user
+
+
+def _check_block(desc: GripperDescription) -> dict:
+    """The `mjcf:` mapping, its keys checked, for a parallel-jaw description."""
     raw = desc.extra.get("mjcf")
     if not isinstance(raw, dict):
         raise GripperError(f"{desc.source}: mjcf: must be a mapping with keys {list(KEYS)}")
@@ -206,19 +248,13 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
         raise GripperError(
             f"{desc.source}: mjcf: {what} (the keys are {list(KEYS)}, offset optional)"
         )
-    path = model_file(desc)
-    if not path.is_file():
-        raise where.key("file", f"{path} not found")
-    where = _Where(desc.source, path)
-    try:
-        model = mujoco.MjModel.from_xml_path(str(path))
-    except ValueError as e:
-        raise where.at(f"MuJoCo cannot compile this model: {e}", "file") from None
-    T = _offset(raw.get("offset"), where)
-    joints = _names(raw["finger_joints"], "finger_joints", where, (2,))
-    acts = _names(raw["actuators"], "actuators", where, (1, 2))
-    J = mujoco.mjtObj.mjOBJ_JOINT
+    return raw
 
+
+def _finger_joints(model: mujoco.MjModel, raw: dict, joints: tuple, where: _Where):
+    """(base body, its subtree mask, the two finger joints' ids, their bodies): the base body
+    and the two slide joints under it, checked (no other degree of freedom in the gripper)."""
+    J = mujoco.mjtObj.mjOBJ_JOINT
     # --- the base body and the joints under it -------------------------------------------
     base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, str(raw["base_body"]))
     if base <= 0:
@@ -284,7 +320,11 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
             "must move two separate finger bodies, neither carried by the other",
             "finger_joints",
         )
+    return base, sub, jids, fb
 
+
+def _check_masses(model, raw: dict, base: int, jids: list, fb: list, joints: tuple, where):
+    """The gripper's mass (kg): each finger heavy enough along its slide, the base not massless."""
     # --- mass --------------------------------------------------------------------------
     for j, b, name in zip(jids, fb, joints):
         m = float(model.body_subtreemass[b]) + float(model.dof_armature[model.jnt_dofadr[j]])
@@ -303,7 +343,12 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
             "the gripper's base has no mass: give it an <inertial>",
             "base_body",
         )
+    return total
 
+
+def _finger_frames(model, T: np.ndarray, base: int, jids: list, fb: list, joints: tuple, where):
+    """(data, the asset-world -> gripper-frame map, +x finger first order, the fingers, their
+    open joint positions): the axes along x, a finger on each side, which end is open."""
     # --- frames: axes along x, a finger on each side, which end is open ----------------
     data = mujoco.MjData(model)
     lo, hi = model.jnt_range[jids, 0], model.jnt_range[jids, 1]
@@ -364,7 +409,12 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
             )
         )
         open_q[i] = q_open
+    return data, Tw, order, fingers, open_q
 
+
+def _check_open(model, data, desc, Tw, jids, fb, order, fingers, open_q, joints, where):
+    """The open fingers' boxes in the gripper frame, checked against the description's opening
+    and depth."""
     # --- the open gripper against the description -------------------------------------
     _set_fingers(model, data, jids, open_q)
     boxes = [_aabb(model, data, _colliding(model, _subtree(model, fb[i])), Tw) for i in order]
@@ -384,29 +434,7 @@ def load_user_mjcf(desc: GripperDescription) -> UserMjcf:
                 f"the gripper frame: it must straddle the TCP (0, 0, depth = {desc.depth}); check mjcf.offset",
                 "offset",
             )
-
-    # --- equalities, tendons, actuators ------------------------------------------------
-    side_of = {f.joint: f for f in fingers}
-    coupled = _check_equalities(model, sub, jids, side_of, where)
-    tendons = _check_tendons(model, sub, jids, side_of, where)
-    _check_actuators(model, acts, jids, joints, tendons, coupled, side_of, where)
-
-    user = UserMjcf(
-        file=str(path),
-        base_body=str(raw["base_body"]),
-        offset=tuple(tuple(float(v) for v in row) for row in T),
-        finger_joints=joints,
-        actuators=acts,
-        fingers=(fingers[0], fingers[1]),
-        tendons=tuple(tendons.values()),
-        mass=total,
-        open_x=(
-            (float(boxes[0][0, 0]), float(boxes[0][1, 0])),
-            (float(boxes[1][0, 0]), float(boxes[1][1, 0])),
-        ),
-    )
-    _insert(user, desc, where)
-    return user
+    return boxes
 
 
 def _involves(model: mujoco.MjModel, objtype: int, i: int, sub: np.ndarray) -> bool:
