@@ -80,7 +80,6 @@ DAG_PATHS: dict[str, tuple[str, str]] = {
         "reports/resimulate/timings.json",
         "Throughput JSON (varies run to run).",
     ),
-    "evaluate.work": ("data/evaluate", "Folder this stage owns (generated + simulated shards)."),
     "evaluate.metrics": ("reports/evaluate/metrics.json", "Metrics JSON."),
     "evaluate.curves": (
         "reports/evaluate/curves",
@@ -91,10 +90,23 @@ DAG_PATHS: dict[str, tuple[str, str]] = {
 F = TypeVar("F", bound=Callable)
 
 
+def _dag_key(name: str, stage: str | None) -> str | None:
+    """The `DAG_PATHS` key of the path option `name`: `stage`'s own output first, then the
+    shared name; None when the table has neither."""
+    for key in (f"{stage}.{name}" if stage else None, name):
+        if key in DAG_PATHS:
+            return key
+    return None
+
+
+def _option(name: str) -> str:
+    """The command-line spelling of a parameter name: `on_generator` -> `--on-generator`."""
+    return "--" + name.replace("_", "-")
+
+
 def dag_option(name: str, stage: str | None = None) -> tuple[object, Path]:
     """(annotation, default) of the path option `name` (of `stage`'s own outputs first)."""
-    key = f"{stage}.{name}" if stage and f"{stage}.{name}" in DAG_PATHS else name
-    default, help_text = DAG_PATHS[key]
+    default, help_text = DAG_PATHS[_dag_key(name, stage)]
     if name == "params":
         option = typer.Option("--params", "-p", help=help_text, dir_okay=False)
     else:
@@ -110,8 +122,7 @@ def dag_paths(stage: str | None = None) -> Callable[[F], F]:
         sig = inspect.signature(fn, eval_str=True)  # annotations as objects, as typer reads them
         params = []
         for p in sig.parameters.values():
-            known = p.name in DAG_PATHS or (stage and f"{stage}.{p.name}" in DAG_PATHS)
-            if known and p.default is inspect.Parameter.empty:
+            if _dag_key(p.name, stage) and p.default is inspect.Parameter.empty:
                 annotation, default = dag_option(p.name, stage)
                 p = p.replace(annotation=annotation, default=default)
             params.append(p)
@@ -164,9 +175,9 @@ def check_outputs(
     """`check_out_dir` for each output folder and `check_out_file` for each output file, keyed by
     option name (`on_generator` -> --on-generator), before any work is done."""
     for name, path in (folders or {}).items():
-        check_out_dir(path, "--" + name.replace("_", "-"))
+        check_out_dir(path, _option(name))
     for name, path in (files or {}).items():
-        check_out_file(path, "--" + name.replace("_", "-"))
+        check_out_file(path, _option(name))
 
 
 def check_out_file(path: Path | None, option: str) -> Path | None:
@@ -199,7 +210,7 @@ def check_inputs(**folders: Path | None) -> None:
     for name, path in folders.items():
         if path is None:
             continue
-        option = "--" + name.replace("_", "-")
+        option = _option(name)
         if not path.exists():
             raise FileNotFoundError(f"{option} {path}: not found (run the stage that makes it)")
         if not path.is_dir():

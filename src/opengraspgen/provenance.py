@@ -81,6 +81,15 @@ def _is_local(module: str) -> bool:
     return module.split(".")[0] in (PACKAGE, "stages")
 
 
+def _import_source(node: ast.ImportFrom, package: str) -> str:
+    """The absolute module a `from ... import` statement in `package` reads from (relative
+    levels resolved: `from ..x import y` in `a.b` -> `a.x`)."""
+    if not node.level:
+        return node.module or ""
+    base = package.split(".")[: len(package.split(".")) - node.level + 1]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
 def _imports(module: str, path: Path) -> set[str]:
     """Modules of this package imported by one file (absolute and relative imports)."""
     tree = ast.parse(path.read_text(), filename=str(path))
@@ -90,11 +99,7 @@ def _imports(module: str, path: Path) -> set[str]:
         if isinstance(node, ast.Import):
             found.update(a.name for a in node.names if _is_local(a.name))
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")[: len(package.split(".")) - node.level + 1]
-                src = ".".join(base + ([node.module] if node.module else []))
-            else:
-                src = node.module or ""
+            src = _import_source(node, package)
             if not _is_local(src):
                 continue
             found.add(src)
@@ -179,11 +184,7 @@ def _import_bindings(stmts: list[ast.stmt], module: str, is_package: bool) -> di
                     else:
                         out[a.name.split(".")[0]] = (a.name.split(".")[0], None)
             elif isinstance(node, ast.ImportFrom):
-                if node.level:
-                    base = package.split(".")[: len(package.split(".")) - node.level + 1]
-                    src = ".".join(base + ([node.module] if node.module else []))
-                else:
-                    src = node.module or ""
+                src = _import_source(node, package)
                 for a in node.names:
                     out[a.asname or a.name] = (src, a.name)
     return out

@@ -7,7 +7,7 @@ only offers the positives whose TCP is near visible points), resampled, with out
 rotation (views.make_example). Every draw is seeded by (seed, step, item), so the batch - and under
 DDP each rank's slice of it - does not depend on the number of processes.
 
-Validation objects (carved from the train split, graspdata.split_validation) are sampled every
+Validation objects (carved from the train split, learning.dataset.split_validation) are sampled every
 `val_every` steps from a fixed complete cloud: mean translation / rotation error of each generated
 grasp to its nearest ground-truth positive, and coverage (share of positives with a generated
 grasp within 1 cm).
