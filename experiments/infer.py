@@ -7,6 +7,14 @@
   scoring (`opengraspgen.deploy.refine`, `make infer --refine`).
 - infer_aligned_ms_median, infer_aligned_refined_ms_median (and p90): with every grasp first
   turned onto the cloud's normals (`opengraspgen.deploy.align`, `make infer --align`), then refined.
+- phases_ms: the median per phase of the plain inference (`predict(timings=...)`): prepare
+  (down-sampling, resampling, centring), encoder, reverse_loop (reverse_step: the median of one
+  step), align_refine, scoring, filters; their sum is the run's wall time up to a few
+  timer calls.
+- reverse_loop_ms: the 10 reverse steps alone, in the form inference runs them
+  (`deploy.reverse.ReverseLoop`: the per-cloud and per-step terms once) and in the training form
+  (`GraspGenerator.sample`), interleaved in the same sitting, with the share saved; and the
+  arithmetic: multiply-adds per grasp and step of each form and the GFLOP/s the machine reached.
 - disc_peak_mb_2000: peak resident-memory growth (MiB) while scoring 2000 grasps on one cloud, in
   a fresh subprocess (ru_maxrss after warm-up vs after scoring). `disc_memory` lists the same for
   other grasp and point counts, which shows the growth is in grasps only (no grasps x points term).
@@ -72,6 +80,69 @@ def predictor(
 def test_cloud(n: int) -> np.ndarray:
     mesh = trimesh.creation.capsule(height=0.12, radius=0.03)  # a bottle-sized object
     return complete_cloud(mesh, n, np.random.default_rng(0))
+
+
+def phases(pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int) -> dict:
+    """The median wall ms of each of predict's phases over `repeats` runs (after 3 warm-ups)."""
+    runs = []
+    for i in range(repeats + 3):
+        t: dict = {}
+        pred.predict(points, n_samples=grasps, remove_outliers=False, seed=i, timings=t)
+        if i >= 3:
+            runs.append(t)
+    out = {
+        k: round(statistics.median(r[k] for r in runs), 2) for k in runs[0] if k != "reverse_steps"
+    }
+    out["reverse_step"] = round(statistics.median(s for r in runs for s in r["reverse_steps"]), 2)
+    return out
+
+
+def macs_per_grasp_step(g: GraspGenerator, hoisted: bool) -> int:
+    """Multiply-adds of one grasp through one reverse step: every Linear a grasp's row passes
+    (the timestep MLP and the object and timestep thirds of the fusion only in the training form)."""
+    h, te = g.cfg.hidden, g.cfg.time_embed_dim
+    per_row = sum(
+        m.in_features * m.out_features
+        for m in g.grasp_mlp.modules()
+        if isinstance(m, torch.nn.Linear)
+    )
+    per_row += sum(
+        m.in_features * m.out_features
+        for m in [*g.blocks.modules(), *g.head.modules()]
+        if isinstance(m, torch.nn.Linear)
+    )
+    if hoisted:
+        return per_row + h * h  # the grasp third of the fusion
+    return per_row + 3 * h * h + te * h + h * h  # the whole fusion, the timestep MLP
+
+
+def reverse_loop_ab(pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int) -> dict:
+    """The reverse loop in inference's form and in the training form, interleaved run by run."""
+    g = pred.generator
+    with torch.no_grad():
+        obj = g.obj_proj(g.encoder(torch.from_numpy(points * pred.kappa)[None].float()))
+        index = torch.zeros(grasps, dtype=torch.long)
+        forms = {
+            "inference_form": lambda i: pred.reverse.sample(
+                obj, grasps, torch.Generator().manual_seed(i), 0.5
+            ),
+            "training_form": lambda i: g.sample(obj, index, torch.Generator().manual_seed(i), 0.5),
+        }
+        ms: dict[str, list[float]] = {k: [] for k in forms}
+        for i in range(repeats + 3):
+            for name, f in forms.items():
+                t0 = time.perf_counter()
+                f(i)
+                if i >= 3:
+                    ms[name].append((time.perf_counter() - t0) * 1000)
+    med = {k: statistics.median(v) for k, v in ms.items()}
+    out = {f"{k}_median": round(v, 2) for k, v in med.items()}
+    out["saved_share"] = round(1 - med["inference_form"] / med["training_form"], 3)
+    for name, hoisted in (("inference_form", True), ("training_form", False)):
+        macs = macs_per_grasp_step(g, hoisted)
+        out[f"{name}_macs_per_grasp_step"] = macs
+        out[f"{name}_gflops"] = round(2 * macs * grasps * g.num_steps / med[name] / 1e6, 1)
+    return out
 
 
 def latency(
@@ -164,6 +235,8 @@ def main(
         ms = latency(pred, points, 200, repeats, device, r, a)
         result[f"{name}_ms_median"] = round(statistics.median(ms), 2)
         result[f"{name}_ms_p90"] = round(float(np.percentile(ms, 90)), 2)
+    result["phases_ms"] = phases(pred, points, 200, repeats)
+    result["reverse_loop_ms"] = reverse_loop_ab(pred, points, 200, repeats)
     result |= {
         "points": 2048,
         "grasps": 200,

@@ -143,6 +143,7 @@ def stats(ms: list[float], wall_s: float) -> dict:
 
 def concurrency(srv: ServerProcess, request: dict, clients: int, each: int) -> dict:
     lat: list[float] = []
+    inside: list[float] = []  # the server's own infer_ms of each reply (its try loop)
     errors: list[str] = []
     lock = threading.Lock()
 
@@ -151,13 +152,14 @@ def concurrency(srv: ServerProcess, request: dict, clients: int, each: int) -> d
             for _ in range(each):
                 t0 = time.perf_counter()
                 try:
-                    c.request(request)
+                    reply = c.request(request)
                 except (ServerError, RuntimeError) as e:
                     with lock:
                         errors.append(str(e))
                     continue
                 with lock:
                     lat.append((time.perf_counter() - t0) * 1000)
+                    inside.append(float(reply["timing"]["infer_ms"]))
 
     threads = [threading.Thread(target=run) for _ in range(clients)]
     t0 = time.perf_counter()
@@ -165,7 +167,16 @@ def concurrency(srv: ServerProcess, request: dict, clients: int, each: int) -> d
         t.start()
     for t in threads:
         t.join()
-    return {"clients": clients, **stats(lat, time.perf_counter() - t0), "errors": len(errors)}
+    wall = time.perf_counter() - t0
+    # what the server adds to its model work: round trip minus its own infer_ms, per request
+    overhead = [a - b for a, b in zip(lat, inside)]
+    return {
+        "clients": clients,
+        **stats(lat, wall),
+        "server_infer_ms_p50": round(float(np.median(inside)), 2) if inside else None,
+        "overhead_ms_p50": round(float(np.median(overhead)), 2) if overhead else None,
+        "errors": len(errors),
+    }
 
 
 def soak(srv: ServerProcess, request: dict, n: int) -> dict:
@@ -425,6 +436,10 @@ def main(
     soak_requests: Annotated[
         int, typer.Option("--soak", help="Requests of the RSS soak.")
     ] = 10_000,
+    latency_only: Annotated[
+        bool,
+        typer.Option(help="Only the latency levels (to compare --workers / --torch-threads)."),
+    ] = False,
 ) -> None:
     """Latency, throughput, memory and robustness of `make serve` on 127.0.0.1."""
     if smoke:
@@ -463,6 +478,19 @@ def main(
                 for _ in range(3):  # warm-up
                     reference = c.request(request)
             levels = [concurrency(srv, request, n, max(1, requests // n)) for n in (1, 2, 8)]
+            if latency_only:
+                write_json(
+                    out,
+                    {
+                        "workers": workers,
+                        "torch_threads": torch_threads,
+                        "weights": weights,
+                        "latency_only": True,
+                        "latency": {str(lv["clients"]): lv for lv in levels},
+                    },
+                )
+                typer.echo(json.dumps(levels, indent=1))
+                return
             rss = soak(srv, request, soak_requests)
             killed = killed_client(srv, request, reference)
             bad = storm(

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +40,7 @@ from opengraspgen.deploy.align import AlignParams, align_grasps
 from opengraspgen.deploy.cloud_filter import CloudFilterParams, filter_grasps
 from opengraspgen.deploy.cloud_io import MIN_POINTS, InputError, check_points
 from opengraspgen.deploy.refine import RefineParams, refine_grasps
+from opengraspgen.deploy.reverse import ReverseLoop, Scorer
 from opengraspgen.deploy.scene import SceneParams, crop_scene, scene_keep
 from opengraspgen.grippers.description import GripperDescription
 from opengraspgen.learning.views import cloud_example, from_cloud
@@ -65,6 +67,26 @@ NOISE_SCALE = 0.5
 MAX_POINTS_FACTOR = 16
 # Grasps per cloud-filter call: the cancellation flag is read between these chunks.
 FILTER_CHUNK = 256
+
+
+class Phases:
+    """Wall milliseconds of predict's phases into `out` (nothing when out is None): `mark(name)`
+    closes the phase that began at the previous mark; `step` records one reverse step."""
+
+    def __init__(self, out: dict | None):
+        self.out, self.t0 = out, time.perf_counter()
+        if out is not None:
+            out["reverse_steps"] = []
+
+    def mark(self, name: str) -> None:
+        if self.out is not None:
+            now = time.perf_counter()
+            self.out[name] = self.out.get(name, 0.0) + (now - self.t0) * 1000
+            self.t0 = now
+
+    def step(self, t: int, seconds: float) -> None:
+        if self.out is not None:
+            self.out["reverse_steps"].append(seconds * 1000)
 
 
 class Cancelled(Exception):
@@ -153,6 +175,9 @@ class GraspPredictor:
         if isinstance(head, torch.nn.Module) and not getattr(head, "_cancel_hook", False):
             head.register_forward_pre_hook(_cancel_hook)
             head._cancel_hook = True  # one hook however many predictors share the network
+        # the networks as inference runs them (deploy.reverse): the per-cloud and per-step work
+        # once; built from the weights now, so a predictor's weights are not changed afterwards
+        self.reverse, self.scorer = ReverseLoop(self.generator), Scorer(self.disc)
 
     @classmethod
     def load(
@@ -210,6 +235,7 @@ class GraspPredictor:
         noise_scale: float = NOISE_SCALE,
         cancelled: Callable[[], bool] | None = None,
         scene: tuple[np.ndarray, GripperDescription, SceneParams] | None = None,
+        timings: dict | None = None,
     ) -> Prediction:
         """Grasps for one cloud, best first. `align` = (the gripper, align params) turns the
         sampled grasps onto the (outlier-free) cloud's normals, then `refine` = (the gripper,
@@ -220,7 +246,8 @@ class GraspPredictor:
         `cancelled`: polled between the reverse steps and the stages; Cancelled once true.
         `scene` = (the scene's cloud in the same frame, the gripper, scene params) drops, before
         ranking, the grasps whose open gripper or last stretch of approach hits the scene (the
-        table, the neighbours: `deploy.scene`); the scene may include the object."""
+        table, the neighbours: `deploy.scene`); the scene may include the object. `timings`, a
+        dict, receives each phase's wall milliseconds (`Phases`: `make bench-infer`'s profile)."""
         with _cancellable(cancelled):
             return self._predict(
                 points,
@@ -235,6 +262,7 @@ class GraspPredictor:
                 noise_scale,
                 cancelled,
                 scene,
+                Phases(timings),
             )
 
     def predict_tries(
@@ -275,7 +303,8 @@ class GraspPredictor:
         align: tuple[GripperDescription, AlignParams] | None,
         noise_scale: float,
         cancelled: Callable[[], bool] | None,
-        scene: tuple[np.ndarray, GripperDescription, SceneParams] | None = None,
+        scene: tuple[np.ndarray, GripperDescription, SceneParams] | None,
+        clock: Phases,
     ) -> Prediction:
         _check(cancelled, "before the start")
         pts = check_points(np.asarray(points, dtype=np.float64), "input cloud")
@@ -291,25 +320,29 @@ class GraspPredictor:
         ex = cloud_example(pc.resample(pts, self.num_points, rng), self.kappa)
         cloud = torch.from_numpy(ex.points)[None].to(self.device)
         g = torch.Generator(device=self.device).manual_seed(seed)
+        clock.mark("prepare")  # down-sampling, outlier removal, resampling, centring
         emb = self.generator.encoder(cloud)
-        index = torch.zeros(n_samples, dtype=torch.long, device=self.device)
+        clock.mark("encoder")
         _check(cancelled, "after encoding the cloud")
-        x = self.generator.sample(self.generator.obj_proj(emb), index, g, noise_scale)
+        x = self.reverse.sample(self.generator.obj_proj(emb), n_samples, g, noise_scale, clock.step)
         poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa, self.generator.cfg.rotation))
         self._finite(poses, "sampled grasp poses", 0)
+        clock.mark("reverse_loop")
         if align is not None:
             _check(cancelled, "before aligning")
             poses = align_grasps(pts, poses, align[0], align[1]).poses
         if refine is not None:
             _check(cancelled, "before refining")
             poses = refine_grasps(pts, poses, refine[0], refine[1]).poses
+        clock.mark("align_refine")
         _check(cancelled, "before scoring")
         # the discriminator reads [kappa t, omega / pi] of the final poses, whatever the
         # generator's rotation encoding
         x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ poses, self.kappa)).to(self.device)
         demb = emb if self.shared_encoder else self.disc.embed(cloud)
-        scores = torch.sigmoid(self.disc.logits(demb, index, x)).cpu().numpy()
+        scores = torch.sigmoid(self.scorer.logits(demb, x)).cpu().numpy()
         self._finite(scores, "scores", 1)
+        clock.mark("scoring")
         keep = np.ones(len(poses), dtype=bool)
         if cloud_filter is not None:
             for s in range(0, len(poses), FILTER_CHUNK):  # per grasp: chunks change nothing
@@ -325,6 +358,7 @@ class GraspPredictor:
             free = scene_keep(near, poses, scene[1], scene[2])
             dropped = int((keep & ~free).sum())
             keep &= free
+        clock.mark("filters")  # the cloud filter and the scene check
         order = np.argsort(-scores, kind="stable")
         order = order[keep[order]]
         if threshold is not None:

@@ -1,0 +1,71 @@
+"""Inference's form of the networks (deploy.reverse) gives the training form's grasps and scores."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from opengraspgen.deploy.predictor import GraspPredictor
+from opengraspgen.deploy.reverse import ReverseLoop, Scorer
+from tests.helpers import save_small_networks
+
+
+@pytest.fixture(scope="module")
+def pred(tmp_path_factory):
+    d = tmp_path_factory.mktemp("nets")
+    save_small_networks(d, rotation="6d")
+    p = GraspPredictor.load(d / "gen", d / "disc")
+    torch.manual_seed(3)
+    with torch.no_grad():  # weights away from their init, so every term matters
+        for w in [*p.generator.parameters(), *p.disc.parameters()]:
+            w.add_(0.05 * torch.randn_like(w))
+    p.reverse, p.scorer = ReverseLoop(p.generator), Scorer(p.disc)  # from the weights as now
+    return p
+
+
+@pytest.fixture(scope="module")
+def models(pred):
+    return pred.generator, pred.disc
+
+
+@pytest.mark.parametrize("noise_scale", [1.0, 0.5, 0.0])
+def test_the_reverse_loop_draws_the_grasps_the_generator_draws(models, noise_scale):
+    g, _ = models
+    cloud = torch.randn(1, 256, 3)
+    with torch.no_grad():
+        obj = g.encode(cloud)
+        want = g.sample(
+            obj, torch.zeros(300, dtype=torch.long), torch.Generator().manual_seed(7), noise_scale
+        )
+        steps = []
+        got = ReverseLoop(g).sample(
+            obj, 300, torch.Generator().manual_seed(7), noise_scale, lambda t, s: steps.append(t)
+        )
+    assert steps == list(reversed(range(g.num_steps)))
+    assert torch.allclose(got, want, atol=1e-4, rtol=0), (got - want).abs().max()
+
+
+def test_the_scorer_gives_the_discriminator_logits(models):
+    _, d = models
+    cloud = torch.randn(1, 256, 3)
+    x = torch.randn(500, 6)
+    with torch.no_grad():
+        emb = d.embed(cloud)
+        want = d.logits(emb, torch.zeros(500, dtype=torch.long), x)
+        got = Scorer(d).logits(emb, x)
+    assert torch.allclose(got, want, atol=1e-4, rtol=0), (got - want).abs().max()
+
+
+def test_predict_reports_its_phases(pred):
+    g = pred.generator
+    pts = np.random.default_rng(0).normal(0, 0.01, (800, 3))
+    timings: dict = {}
+    out = pred.predict(pts, n_samples=50, remove_outliers=True, timings=timings)
+    assert len(out.poses) == 50
+    assert len(timings["reverse_steps"]) == g.num_steps
+    for phase in ("prepare", "encoder", "reverse_loop", "align_refine", "scoring", "filters"):
+        assert timings[phase] >= 0, phase
+    assert sum(timings["reverse_steps"]) <= timings["reverse_loop"] + 1e-6
+    again = pred.predict(pts, n_samples=50, remove_outliers=True)  # no timings: the same grasps
+    assert np.array_equal(again.poses, out.poses)
