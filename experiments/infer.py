@@ -97,23 +97,26 @@ def phases(pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int) 
     return out
 
 
-def macs_per_grasp_step(g: GraspGenerator, hoisted: bool) -> int:
-    """Multiply-adds of one grasp through one reverse step: every Linear a grasp's row passes
-    (the timestep MLP and the object and timestep thirds of the fusion only in the training form)."""
-    h, te = g.cfg.hidden, g.cfg.time_embed_dim
-    per_row = sum(
-        m.in_features * m.out_features
-        for m in g.grasp_mlp.modules()
-        if isinstance(m, torch.nn.Linear)
-    )
-    per_row += sum(
-        m.in_features * m.out_features
-        for m in [*g.blocks.modules(), *g.head.modules()]
-        if isinstance(m, torch.nn.Linear)
-    )
-    if hoisted:
-        return per_row + h * h  # the grasp third of the fusion
-    return per_row + 3 * h * h + te * h + h * h  # the whole fusion, the timestep MLP
+def macs_per_grasp_step(g: GraspGenerator, inference_form: bool) -> int:
+    """Multiply-adds of one grasp through one reverse step: every Linear a grasp's row passes.
+    The training form: the timestep MLP, the grasp MLP, the whole fusion, the blocks, the head;
+    the inference form (deploy.reverse): the grasp MLP's first layer, its last one merged with
+    the grasp third of the fusion, the blocks, the head."""
+    h = g.cfg.hidden
+
+    def macs(*mods: torch.nn.Module) -> int:
+        return sum(
+            m.in_features * m.out_features
+            for mod in mods
+            for m in mod.modules()
+            if isinstance(m, torch.nn.Linear)
+        )
+
+    first, _, last = g.grasp_mlp.mlp
+    after = macs(g.blocks, g.head)
+    if inference_form:
+        return macs(first) + last.in_features * h + after
+    return macs(g.grasp_mlp, g.fuse, g.time_mlp) + after
 
 
 def reverse_loop_ab(pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int) -> dict:

@@ -366,3 +366,24 @@ def test_ddp_two_processes_match_one(ws, tmp_path):
     assert json.loads((two.parent / "two_timings.json").read_text())["processes"] == 2
     worst = max(float((a[k] - b[k]).abs().max()) for k in a)
     assert worst < 1e-4, f"DDP weights differ from 1-process weights by {worst}"
+
+
+def test_the_gpu_check_trains_and_reports_on_a_cpu_too(ws, tmp_path):
+    """`make gpu-check`'s path (experiments.gpu_check) with a tiny override instead of
+    params-large.yaml, on the CPU: it trains the steps and reports their speed and validation."""
+    from experiments.gpu_check import app
+
+    large = tmp_path / "large.yaml"
+    large.write_text(yaml.safe_dump({"train_generator": {"batch_objects": 3}}))
+    out = tmp_path / "gpu_check.json"
+    args = [
+        *at(ws, params="params.yaml", objects="objects", shards="label", kappa="kappa.json"),
+        *cli_args(large=large, steps=2, device="cpu", out=out),
+    ]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    r = json.loads(out.read_text())
+    assert r["steps"] == 2 and r["device"] == "cpu"
+    assert r["timings"]["steps_per_second"] > 0
+    assert r["batch"]["objects"] == 3  # the override file merged over the params
+    assert "val_coverage" in json.dumps(r["validation"])

@@ -43,6 +43,7 @@ PLACEHOLDERS = {
     "HOST": "127.0.0.1",
     "SEEDS": "0,1,2",
     "PORT": "5556",
+    "STEPS": "600",
     "MAKEFILE_LIST": "Makefile",
 }
 SHELL_PLACEHOLDER = "/tmp/placeholder"  # a shell `$(...)` or an unset shell variable

@@ -11,11 +11,13 @@ At inference one cloud's G grasps share o, and a reverse step's G grasps share t
 - `W_o o` is computed once per cloud (not G x T times),
 - `W_t tau(t) + b`, the timestep MLP included, once per step (`step_bias`, T rows, computed
   when the predictor is built: it depends on the weights only),
-- and only `W_g g(x)` and the layers after the fusion run per grasp.
+- and only `W_g g(x)` and the layers after the fusion run per grasp; the grasp MLP ends in a
+  Linear (g(x) = L2 silu(L1 phi(x)) + b2) and W_g follows it with nothing between, so the two
+  are one matrix, W_g L2 (`merged`), computed once.
 
-That removes the timestep MLP (1.1 h^2 multiply-adds per grasp and step) and two thirds of the
-fusion (2 h^2) from 12 h^2: a quarter of the reverse loop's arithmetic. The discriminator's
-fusion is split the same way (its object half once per cloud). The results equal the training
+That removes the timestep MLP (1.1 h^2 multiply-adds per grasp and step), two thirds of the
+fusion (2 h^2) and one grasp-MLP layer (h^2) from 12 h^2: a third of the reverse loop's
+arithmetic. The discriminator's fusion is split and merged the same way. The results equal the training
 form's up to float rounding (a sum in another order; `tests/test_reverse.py` holds them within
 1e-4), and the random draws are the same, in the same order, as `GraspGenerator.sample`'s.
 """
@@ -30,7 +32,23 @@ from torch import nn
 from torch.nn import functional as F
 
 from opengraspgen.model.discriminator import GraspDiscriminator
-from opengraspgen.model.generator import GraspGenerator, timestep_embedding
+from opengraspgen.model.generator import GraspEmbedding, GraspGenerator, timestep_embedding
+
+
+class MergedGraspEmbedding(nn.Module):
+    """W @ GraspEmbedding(x) as one module: the embedding's last Linear and W merged."""
+
+    def __init__(self, emb: GraspEmbedding, W: torch.Tensor):
+        super().__init__()
+        first, act, last = emb.mlp
+        self.freqs, self.first, self.act = emb.freqs, first, act
+        self.weight = (W @ last.weight).detach()  # (h_out, width)
+        self.bias = (W @ last.bias).detach()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        a = (x[:, :, None] * self.freqs).flatten(1)  # the Fourier features, as GraspEmbedding
+        h = self.act(self.first(torch.cat([x, torch.sin(a), torch.cos(a)], 1)))
+        return F.linear(h, self.weight, self.bias)
 
 
 class ReverseLoop(nn.Module):
@@ -41,8 +59,9 @@ class ReverseLoop(nn.Module):
         self.g = g
         h = g.cfg.hidden
         W = g.fuse.weight.detach()
-        self.W_obj, self.W_time, self.W_grasp = W[:, :h], W[:, h : 2 * h], W[:, 2 * h :]
+        self.W_obj, self.W_time = W[:, :h], W[:, h : 2 * h]
         with torch.no_grad():
+            self.grasp = MergedGraspEmbedding(g.grasp_mlp, W[:, 2 * h :])
             t = torch.arange(g.num_steps, device=W.device)
             tau = g.time_mlp(timestep_embedding(t, g.cfg.time_embed_dim))
             self.step_bias = F.linear(tau, self.W_time, g.fuse.bias.detach())  # (T, h)
@@ -53,8 +72,7 @@ class ReverseLoop(nn.Module):
 
     def eps(self, x: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
         """Predicted noise (G, D) of grasps x (G, D), `bias` = W_o o + W_t tau(t) + b, (1 or G, h)."""
-        f = F.linear(self.g.grasp_mlp(x), self.W_grasp) + bias
-        return self.g.head(self.g.blocks(f))
+        return self.g.head(self.g.blocks(self.grasp(x) + bias))
 
     @torch.no_grad()
     def sample(
@@ -98,12 +116,13 @@ class Scorer(nn.Module):
         self.d = d
         h = d.cfg.hidden
         W = d.fuse.weight.detach()
-        self.W_obj, self.W_grasp, self.b = W[:, :h], W[:, h:], d.fuse.bias.detach()
+        self.W_obj, self.b = W[:, :h], d.fuse.bias.detach()
+        with torch.no_grad():
+            self.grasp = MergedGraspEmbedding(d.grasp_mlp, W[:, h:])
 
     @torch.no_grad()
     def logits(self, emb: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """(G,) logits of grasps x (G, 6) on the cloud whose encoder embedding is emb (1, D)."""
         d = self.d
         bias = F.linear(d.obj_proj(emb), self.W_obj, self.b)  # (1, h)
-        f = F.linear(d.grasp_mlp(x), self.W_grasp) + bias
-        return d.head(d.blocks(f))[:, 0]
+        return d.head(d.blocks(self.grasp(x) + bias))[:, 0]
