@@ -353,7 +353,7 @@ stages:
   # both with the resimulate stage itself, then rank and score. A variant of the evaluation is a
   # params change: DVC reruns from the step it touches (`dvc exp run -S evaluate.noise_scale=0.25`).
   evaluate_sample:
-    foreach: [test, fit]
+    foreach: [test, fit, table]
     do:
       cmd: >-
         python -m stages.evaluate_sample --params params.yaml --group ${item} --objects ${data.objects}
@@ -368,6 +368,7 @@ stages:
         - src/opengraspgen/deploy/align.py
         - src/opengraspgen/deploy/cloud_filter.py
         - src/opengraspgen/deploy/refine.py
+        - src/opengraspgen/deploy/scene.py
         - src/opengraspgen/distributed.py
         - src/opengraspgen/evaluation
         - src/opengraspgen/grippers
@@ -420,6 +421,7 @@ stages:
         - src/opengraspgen/deploy/align.py
         - src/opengraspgen/deploy/cloud_filter.py
         - src/opengraspgen/deploy/refine.py
+        - src/opengraspgen/deploy/scene.py
         - src/opengraspgen/distributed.py
         - src/opengraspgen/evaluation
         - src/opengraspgen/grippers
@@ -470,6 +472,7 @@ stages:
       - src/opengraspgen/deploy/align.py
       - src/opengraspgen/deploy/cloud_filter.py
       - src/opengraspgen/deploy/refine.py
+      - src/opengraspgen/deploy/scene.py
       - src/opengraspgen/distributed.py
       - src/opengraspgen/evaluation
       - src/opengraspgen/grippers
@@ -514,6 +517,7 @@ stages:
       fit: fit
       fit_refined: fit/refined
       test_baseline: test/baseline
+      table: table
     do:
       cmd: >-
         python -m stages.resimulate --params params.yaml --objects ${data.objects} --parts ${data.parts}
@@ -574,6 +578,7 @@ stages:
       - src/opengraspgen/deploy/align.py
       - src/opengraspgen/deploy/cloud_filter.py
       - src/opengraspgen/deploy/refine.py
+      - src/opengraspgen/deploy/scene.py
       - src/opengraspgen/distributed.py
       - src/opengraspgen/evaluation
       - src/opengraspgen/grippers
@@ -617,6 +622,9 @@ stages:
       - data/evaluate/test/baseline/report.json
       - data/evaluate/test/baseline/simulated
       - data/evaluate/test/baseline/simulation.json
+      - data/evaluate/table/generated
+      - data/evaluate/table/simulated
+      - data/evaluate/table/simulation.json
     params:
       - evaluate
       - data

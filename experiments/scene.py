@@ -29,30 +29,20 @@ from opengraspgen.deploy.infer import SCENE_MAX_TRIES, SCENE_MIN_GRASPS
 from opengraspgen.deploy.predictor import GraspPredictor
 from opengraspgen.deploy.scene import DEFAULT as SCENE_DEFAULT
 from opengraspgen.deploy.scene import box_corners
+from opengraspgen.evaluation.table import CONTACT, stable_pose, table_grid
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import write_json
 from opengraspgen.objects.manifest import load_object_mesh, read_manifest
 from opengraspgen.pointcloud import CloudParams, complete_cloud
 
 app = typer.Typer(add_completion=False, help=__doc__)
-CONTACT = 0.003  # m: object points this close to the table are the face it stands on (unseen)
 
 
 def on_table(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     """The mesh in its most probable stable pose, standing on z = 0, centred over the origin."""
-    transforms, probs = trimesh.poses.compute_stable_poses(mesh)
     m = mesh.copy()
-    m.apply_transform(transforms[int(np.argmax(probs))])
-    lo, hi = m.bounds
-    m.apply_translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+    m.apply_transform(stable_pose(mesh))
     return m
-
-
-def table_cloud(rng: np.random.Generator, noise: float, half: float = 0.3, step: float = 0.005):
-    g = np.arange(-half, half + 1e-9, step)
-    x, y = np.meshgrid(g, g)
-    z = rng.normal(0.0, noise, x.size)
-    return np.c_[x.ravel(), y.ravel(), z].astype(np.float32)
 
 
 def lowest_corner(poses: np.ndarray, gripper: GripperDescription) -> np.ndarray:
@@ -68,7 +58,7 @@ def run_object(pred, mesh, gripper, clouds: CloudParams, seed: int) -> dict:
     pts = complete_cloud(m, 4 * pred.num_points, rng)
     pts = pts[pts[:, 2] > CONTACT]
     pts = pts + rng.normal(0.0, clouds.depth_noise, pts.shape).astype(np.float32)
-    table = table_cloud(rng, clouds.depth_noise)
+    table = table_grid(rng, clouds.depth_noise).astype(np.float32)
     row = {}
     for name, scene in (("object_only", None), ("with_scene", (table, gripper, SCENE_DEFAULT))):
         tries = (1, 1) if scene is None else (SCENE_MIN_GRASPS, SCENE_MAX_TRIES)  # as infer

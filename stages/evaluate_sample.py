@@ -1,5 +1,6 @@
 """Stage `evaluate_sample` (the evaluation's step 1): the generator's grasps for one group of
-objects, `test` (the held-out split) or `fit` (a sample of the training objects)."""
+objects, `test` (the held-out split), `fit` (a sample of the training objects) or `table`
+(the test objects resting on a table, opengraspgen.evaluation.table)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from opengraspgen.pointcloud import CloudParams
 from opengraspgen.sim import SimParams
 
 app = typer.Typer(add_completion=False, help=__doc__)
-GroupOpt = Annotated[str, typer.Option(help="test | fit")]
+GroupOpt = Annotated[str, typer.Option(help="test | fit | table (the test objects on a table)")]
 
 
 @app.command()

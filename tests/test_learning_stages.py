@@ -125,14 +125,15 @@ def gen_args(w: Path, out: Path) -> list[str]:
 def run_evaluation(ws: Path, p: list[str]) -> None:
     """The evaluation's stages as dvc.yaml chains them, into ws/eval (docs/design.md §14)."""
     common = [*p, *at(ws, offline="label", generator="gen")]
-    for group in ("test", "fit"):
+    for group in ("test", "fit", "table"):
         base = ws / "eval" / group
         g = [*common, "--group", group]
         run_stage("evaluate_sample", g, base, out="generated")
-        refine = [*g, *at(base, grasps="generated")]
-        run_stage(
-            "evaluate_refine", refine, base / "refined", out="generated", report="report.json"
-        )
+        if group != "table":  # the objects on the table: raw grasps only
+            refine = [*g, *at(base, grasps="generated")]
+            run_stage(
+                "evaluate_refine", refine, base / "refined", out="generated", report="report.json"
+            )
         if group == "test":  # the classical baseline, on the test objects only
             run_stage(
                 "evaluate_baseline",
@@ -278,7 +279,20 @@ def test_evaluate_writes_the_metrics_and_curves(trained):
     d = "baseline/versus/success_rate/generator-cloud_antipodal/"
     assert m[d + "low"] <= m[d + "estimate"] <= m[d + "high"]
     assert m["success_rate_ci95_low"] <= m["success_rate"] <= m["success_rate_ci95_high"]
+    # the test objects resting on a table: the same rankings, the table in the check
+    t = "table/"
+    assert 0 <= m[t + "table_collision_share"] <= m[t + "collision_share"] <= 1
+    assert (
+        m[t + "success_rate_ci95_low"] <= m[t + "success_rate"] <= m[t + "success_rate_ci95_high"]
+    )
+    f = t + "filtered/precision_top10"
+    assert m[f + "/on_generator"] is None or (
+        m[f + "_ci95_low/on_generator"]
+        <= m[f + "/on_generator"]
+        <= m[f + "_ci95_high/on_generator"]
+    )
     report = json.loads((trained / "eval" / "report.json").read_text())
+    assert report["n_units"]["table"] > 0
     assert report["test"]["baseline"]["sampling"]["n_grasps"] > 0
     assert len(report["objects"]["fit"]) == 2
     assert not set(report["objects"]["fit"]) & set(report["objects"]["test"])

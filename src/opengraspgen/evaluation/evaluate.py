@@ -54,6 +54,14 @@ the step it touches: `dvc exp run -S evaluate.noise_scale=0.25`.
    `baseline/versus/...` the generator (on-generator ranking) minus the baseline, paired by unit;
    `baseline/mesh_antipodal/...` the labeller's own mesh-sampled candidates' hold rate.
 
+10. `table/...`: the test objects again, each resting on a table in its stable pose
+   (`opengraspgen.evaluation.table`, group `table`): clouds rendered with the table in view,
+   the generator's grasps on them, simulated by the same stage, and a grasp whose open gripper
+   or last approach reaches below the table top failed as an initial collision
+   (`table/table_collision_share`). Its `filtered/...` keys drop, before ranking, what the
+   cloud filter and the scene filter of `infer --scene` (`deploy.scene`, against the table and
+   object points the camera saw) drop: what a robot picking from a table would be handed.
+
 Intervals (`opengraspgen.evaluation.intervals`): on the test objects' subsets, 95 % bootstrap
 intervals over units of the success rate and of each ranking's top-10 precision and coverage.
 
@@ -73,10 +81,12 @@ import torch
 from opengraspgen import metrics, shards
 from opengraspgen.deploy.cloud_filter import CloudFilterParams, filter_grasps
 from opengraspgen.deploy.refine import RefineParams, refine_grasps
+from opengraspgen.deploy.scene import scene_keep
 from opengraspgen.distributed import Device, resolve_device
 from opengraspgen.evaluation.baseline import baseline_metrics, versus_generator
 from opengraspgen.evaluation.clouds import cloud_points, unit_cloud
 from opengraspgen.evaluation.intervals import headline_intervals
+from opengraspgen.evaluation.table import table_cloud, table_collisions, unit_table
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import derive_seed, replace_dir
 from opengraspgen.labels.floors import floors
@@ -85,6 +95,7 @@ from opengraspgen.learning.sample_on_generator import (
     CloudKind,
     SampleParams,
     cloud_layout,
+    object_cloud,
     run_sampling,
     unsimulated_table,
 )
@@ -119,16 +130,20 @@ def _subset(objects: list, rankings: dict, keeps: list[np.ndarray]) -> tuple[lis
 GROUPS = (("test", ""), ("fit", "fit/"))  # (work sub-folder, metrics prefix)
 VARIANTS = (("raw", ""), ("refined", "refined/"))  # generated as is; corrected by `refine`
 BASELINE = "baseline"  # the test group's classical grasps (evaluation.baseline), not ranked
+TABLE = "table"  # the test objects resting on a table (evaluation.table): raw grasps only
 WORK = Path("data/evaluate")  # the evaluation's folder in the DAG: WORK/<group>[/refined]/...
 
 
 def step_dir(group: str, variant: str = "raw", work: Path = WORK) -> Path:
     """Where one group's (and variant's) steps write: work/<group> for the grasps as generated,
-    work/<group>/refined for the refined ones, work/test/baseline for the classical baseline's
-    (each holds generated/ and simulated/)."""
+    work/<group>/refined for the refined ones, work/test/baseline for the classical baseline's,
+    work/table for the objects on the table (each holds generated/ and simulated/)."""
+    if group == TABLE and variant == "raw":
+        return work / group
     if group not in dict(GROUPS) or variant not in (*dict(VARIANTS), BASELINE):
         raise ValueError(
-            f"group must be test or fit and variant raw, refined or baseline: {group}, {variant}"
+            f"group must be test, fit or table and variant raw, refined or baseline (table: raw "
+            f"only): {group}, {variant}"
         )
     return work / group if variant == "raw" else work / group / variant
 
@@ -176,6 +191,8 @@ class Unit:
     gen_score: np.ndarray  # (G,) the generator's denoising score of the (unrefined) grasp
     gt: np.ndarray  # (P, 4, 4) the object's offline positives
     ex: object  # views.Example: the cloud the generator sampled from
+    scene: np.ndarray | None = None  # (M, 3) mesh frame: what the camera saw around (table units)
+    table_hit: np.ndarray | None = None  # (G,) bool: reaches below the table top (table units)
 
     @property
     def success(self) -> np.ndarray:
@@ -231,9 +248,17 @@ def write_refined(
 
 
 def load_units(
-    sim_dir: Path, objs: dict, clouds: CloudParams, kappa: float, seed: int
+    sim_dir: Path,
+    objs: dict,
+    clouds: CloudParams,
+    kappa: float,
+    seed: int,
+    on_table: GripperDescription | None = None,
 ) -> list[Unit]:
-    """The evaluation units of the simulated shards in sim_dir, for the objects of objs."""
+    """The evaluation units of the simulated shards in sim_dir, for the objects of objs. With a
+    gripper as `on_table`, they are the objects on the table (`evaluation.table`): each unit's
+    cloud and scene are its table unit's, and a grasp whose open gripper (of that gripper)
+    reaches below the table top fails as an initial collision."""
     units = []
     for path in list_shards(sim_dir):
         oid = object_id_of(path)
@@ -245,9 +270,8 @@ def load_units(
         score = table.column("score").to_numpy(zero_copy_only=False).astype(np.float64)
         o = objs[oid]
         for kind, rows in cloud_layout(meta):
-            ex = unit_cloud(o, kind, clouds, kappa, seed)
-            units.append(
-                Unit(
+            if on_table is None:
+                unit = Unit(
                     oid,
                     kind,
                     o.record.source,
@@ -255,9 +279,25 @@ def load_units(
                     outcome[rows],
                     score[rows],
                     o.positives(),
-                    ex,
+                    unit_cloud(o, kind, clouds, kappa, seed),
                 )
-            )
+            else:
+                t = unit_table(o, kind, clouds, kappa, seed)
+                hit = table_collisions(poses[rows], t.pose, on_table)
+                out = np.where(hit, np.int8(Outcome.INITIAL_COLLISION), outcome[rows])
+                unit = Unit(
+                    oid,
+                    kind,
+                    o.record.source,
+                    poses[rows],
+                    out.astype(outcome.dtype),
+                    score[rows],
+                    o.positives(),
+                    t.ex,
+                    t.scene,
+                    hit,
+                )
+            units.append(unit)
     return units
 
 
@@ -280,9 +320,10 @@ def rank_units(
         )
         rankings["oracle"].append(u.success.astype(np.float64))
         if filtered:
-            keeps.append(
-                filter_grasps(cloud_points(u.ex, kappa), u.poses, gripper, p.cloud_filter).keep
-            )
+            keep = filter_grasps(cloud_points(u.ex, kappa), u.poses, gripper, p.cloud_filter).keep
+            if u.scene is not None:  # a table unit: also the scene filter of `infer --scene`
+                keep &= scene_keep(u.scene, u.poses, gripper)
+            keeps.append(keep)
     return objects, rankings, keeps
 
 
@@ -413,13 +454,14 @@ def _intervals(objects: list, rankings: dict, p: EvaluateParams) -> dict[str, fl
 def evaluation_objects(
     objects_dir: Path, offline_dir: Path, generator_dir: Path, p: EvaluateParams
 ) -> dict[str, dict]:
-    """The evaluation's two groups of objects, each {id: object}: "test", the labelled objects of
-    the test split, and "fit", `fit_objects` training objects (`fit_sample`)."""
+    """The evaluation's groups of objects, each {id: object}: "test", the labelled objects of
+    the test split, "fit", `fit_objects` training objects (`fit_sample`), and "table", the test
+    objects again (resting on a table: `evaluation.table`)."""
     test = {o.id: o for o in load_objects(objects_dir, {"offline": offline_dir}, ("test",))}
     if not test:
         raise ValueError(f"{offline_dir}: no labelled test-split object to evaluate on")
     fit = fit_sample(objects_dir, offline_dir, generator_dir, p.fit_objects, p.seed)
-    return {"test": test, "fit": {o.id: o for o in fit}}
+    return {"test": test, "fit": {o.id: o for o in fit}, TABLE: test}
 
 
 def sample_group(
@@ -453,6 +495,7 @@ def sample_group(
         sim=sim,
         p=sp,
         progress=progress,
+        cloud=table_cloud if group == TABLE else object_cloud,
     )
 
 
@@ -521,6 +564,20 @@ def _baseline(work_dir: Path, objs: dict, clouds, kappa, gripper, p, report: dic
     }
 
 
+def _table(work_dir: Path, objs: dict, discs, kappa, device, clouds, gripper, p, report) -> dict:
+    """The `table/...` keys: the simulated grasps of the objects on the table, ranked and scored
+    as the test group's (the filtered ones also through the scene filter), and the share of
+    grasps that reached below the table top; its simulation report into report["table"]."""
+    tdir = step_dir(TABLE, "raw", work_dir)
+    report[TABLE] = {"simulation": _read_json(tdir / "simulation.json")}
+    units = load_units(tdir / "simulated", objs, clouds, kappa, p.seed, on_table=gripper)
+    m, _, _, _ = set_metrics(units, discs, kappa, device, p, gripper, True)
+    hits = np.concatenate([u.table_hit for u in units])
+    m["table_collision_share"] = float(hits.mean()) if len(hits) else math.nan
+    report["n_units"][TABLE] = len(units)
+    return {f"{TABLE}/{k}": v for k, v in m.items()}
+
+
 def score_evaluation(
     *,
     objects_dir: Path,
@@ -583,6 +640,10 @@ def score_evaluation(
         if group == "test":
             out.update(_baseline(work_dir, objs, clouds, kappa, gripper, p, report, paired))
         report["objects"][group], report["n_units"][group] = sorted(objs), len(units)
+    if groups[TABLE]:
+        out.update(
+            _table(work_dir, groups[TABLE], discs, kappa, device, clouds, gripper, p, report)
+        )
     clean = {k: (round(v, 6) if math.isfinite(v) else None) for k, v in out.items()}
     first = list_shards(work_dir / "test" / "generated")[0]
     report["generator"] = shards.read_shard_meta(first).get("generator")

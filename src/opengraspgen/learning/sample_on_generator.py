@@ -10,6 +10,7 @@ which the shard metadata key `clouds` spells out.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -95,12 +96,15 @@ def sample_object(
     score_draws: int,
     device: torch.device | str = "cpu",
     noise_scale: float = 1.0,
+    cloud: Callable = object_cloud,
 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """(poses (K*n, 4, 4) mesh frame, generator scores (K*n,), layout strings) for one object."""
+    """(poses (K*n, 4, 4) mesh frame, generator scores (K*n,), layout strings) for one object.
+    `cloud(mesh, kind, clouds, kappa, seed)` makes each input (the evaluation's table units
+    pass theirs)."""
     poses, scores, layout = [], [], []
     for k, kind in enumerate(kinds):
         try:
-            ex = object_cloud(mesh, kind, clouds, kappa, derive_seed(seed, "cloud", kind))
+            ex = cloud(mesh, kind, clouds, kappa, derive_seed(seed, "cloud", kind))
         except NotVisibleError:
             continue  # a partial render that sees nothing: that kind is left out for this object
         p = generate(
@@ -156,8 +160,10 @@ def run_sampling(
     sim: SimParams,
     p: SampleParams,
     progress: bool = True,
+    cloud: Callable = object_cloud,
 ) -> dict:
-    """Write one unsimulated shard per object into out_dir (which this call owns); returns a report."""
+    """Write one unsimulated shard per object into out_dir (which this call owns); returns a
+    report. `cloud` makes each input, as in `sample_object`."""
     if p.threads:
         torch.set_num_threads(p.threads)
     device = resolve_device(p.device)
@@ -184,6 +190,7 @@ def run_sampling(
                 p.score_draws,
                 device,
                 p.noise_scale,
+                cloud,
             )
             if len(layout) < len(p.cloud_kinds):
                 report["objects_without_partial_view"].append(rec.id)
