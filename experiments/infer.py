@@ -11,6 +11,10 @@
   (down-sampling, resampling, centring), encoder, reverse_loop (reverse_step: the median of one
   step), align_refine, scoring, filters; their sum is the run's wall time up to a few
   timer calls.
+- infer_training_form_ms_median: the same plain inference with the networks in their training
+  form (`TrainingForm`), run by run interleaved with the default, and `infer_interleaved_ms_median`
+  (the default of those same runs): this VM's speed drifts by a third within minutes, so only
+  interleaved runs compare two forms.
 - reverse_loop_ms: the 10 reverse steps alone, in the form inference runs them
   (`deploy.reverse.ReverseLoop`: the per-cloud and per-step terms once) and in the training form
   (`GraspGenerator.sample`), interleaved in the same sitting, with the share saved; and the
@@ -148,6 +152,40 @@ def reverse_loop_ab(pred: GraspPredictor, points: np.ndarray, grasps: int, repea
     return out
 
 
+class TrainingForm:
+    """The predictor's `reverse` and `scorer` as the training form runs them (GraspGenerator.sample,
+    GraspDiscriminator.logits): what inference ran before deploy.reverse."""
+
+    def __init__(self, pred: GraspPredictor):
+        self.g, self.d = pred.generator, pred.disc
+
+    def sample(self, obj, n, generator, noise_scale, on_step=None):
+        return self.g.sample(obj, torch.zeros(n, dtype=torch.long), generator, noise_scale)
+
+    def logits(self, emb, x):
+        return self.d.logits(emb, torch.zeros(len(x), dtype=torch.long), x)
+
+
+def interleaved(pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int) -> dict:
+    """Plain inference in the inference form and in the training form, alternating run by run."""
+    fast, slow = (pred.reverse, pred.scorer), TrainingForm(pred)
+    ms: dict[str, list[float]] = {"infer_interleaved": [], "infer_training_form": []}
+    try:
+        for i in range(repeats + 3):
+            for name, (rev, sc) in (
+                ("infer_interleaved", fast),
+                ("infer_training_form", (slow, slow)),
+            ):
+                pred.reverse, pred.scorer = rev, sc
+                t0 = time.perf_counter()
+                pred.predict(points, n_samples=grasps, remove_outliers=False, seed=i)
+                if i >= 3:
+                    ms[name].append((time.perf_counter() - t0) * 1000)
+    finally:
+        pred.reverse, pred.scorer = fast
+    return {f"{k}_ms_median": round(statistics.median(v), 2) for k, v in ms.items()}
+
+
 def latency(
     pred: GraspPredictor,
     points: np.ndarray,
@@ -239,6 +277,7 @@ def main(
         result[f"{name}_ms_median"] = round(statistics.median(ms), 2)
         result[f"{name}_ms_p90"] = round(float(np.percentile(ms, 90)), 2)
     result["phases_ms"] = phases(pred, points, 200, repeats)
+    result |= interleaved(pred, points, 200, repeats)
     result["reverse_loop_ms"] = reverse_loop_ab(pred, points, 200, repeats)
     result |= {
         "points": 2048,
