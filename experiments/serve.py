@@ -1,6 +1,6 @@
 """`make bench-serve`: the grasp server under load on loopback -> reports/bench/serve.json.
 
-A real server process (`python -m opengraspgen.deploy.serve`, its defaults: 2 workers, 1 torch thread) is
+A real server process (`python -m opengraspgen.deploy.serve`, its defaults: 2 workers sharing every core) is
 started on 127.0.0.1 and measured from this process:
 - latency: p50 / p99 wall ms per infer request and throughput (requests/s) for 1, 2 and 8
   concurrent clients (each its own REQ socket and thread, a fixed number of requests each). One
@@ -429,7 +429,9 @@ def main(
     out: Annotated[Path, typer.Option(help="Benchmark JSON.")] = Path("reports/bench/serve.json"),
     smoke: Annotated[bool, typer.Option(help="A few requests of each (CI-sized).")] = False,
     workers: Annotated[int, typer.Option(help="Server --workers.")] = 2,
-    torch_threads: Annotated[int, typer.Option(help="Server --torch-threads.")] = 1,
+    torch_threads: Annotated[
+        int, typer.Option(help="Server --torch-threads (0 = every core).")
+    ] = 0,
     requests: Annotated[
         int, typer.Option(help="Infer requests per latency level, split over its clients.")
     ] = 200,

@@ -542,3 +542,39 @@ def test_bench_serve_smoke(tmp_path):
     assert (
         set(report["latency"]) == {"1", "2", "8"} and report["weights"] == "untrained (random init)"
     )
+
+
+def test_the_cores_are_shared_by_the_requests_in_flight():
+    """ThreadShare: one request alone gets every core, two get half each, and the count comes
+    back when they end (torch's thread count is process-wide: set at each start and end)."""
+    import threading
+
+    from opengraspgen.deploy.serve import ThreadShare
+
+    calls: list[int] = []
+    share = ThreadShare(4, calls.append)
+    with share:
+        assert calls[-1] == 4
+        with share:
+            assert calls[-1] == 2
+            with share:
+                assert calls[-1] == 1  # 4 // 3
+            assert calls[-1] == 2  # two left in flight
+        assert calls[-1] == 4
+    assert share.running == 0 and calls[-1] == 4
+    # from many threads at once: the count never goes wrong
+    barrier = threading.Barrier(8)
+
+    def run() -> None:
+        barrier.wait()
+        for _ in range(200):
+            with share:
+                pass
+
+    ts = [threading.Thread(target=run) for _ in range(8)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    assert share.running == 0 and calls[-1] == 4
+    assert min(calls) >= 1

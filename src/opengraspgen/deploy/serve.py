@@ -43,6 +43,7 @@ import gc
 import itertools
 import logging
 import math
+import os
 import queue
 import signal
 import sys
@@ -140,12 +141,45 @@ def split_envelope(frames: list[bytes]) -> tuple[list[bytes], list[bytes]]:
     return frames[:1], frames[1:]
 
 
+class ThreadShare:
+    """The cores torch may use, shared by the requests in flight: each request start and end sets
+    torch's (process-wide) intra-op threads to max(1, total // in flight), so one request alone
+    runs on every core (its latency is `make bench-infer`'s) and two at once run on one core each
+    (no oversubscription). `set_threads` is torch.set_num_threads (None: a no-op, for tests)."""
+
+    def __init__(self, total: int, set_threads: Callable[[int], None] | None = None):
+        self.total, self.set_threads = max(1, total), set_threads
+        self.running = 0
+        self.lock = threading.Lock()
+
+    def _apply(self) -> None:
+        if self.set_threads is not None:
+            self.set_threads(max(1, self.total // max(1, self.running)))
+
+    def __enter__(self) -> ThreadShare:  # noqa: PYI034
+        with self.lock:
+            self.running += 1
+            self._apply()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        with self.lock:
+            self.running -= 1
+            self._apply()
+
+
 class GraspServer:
     """The broker and its workers around one GraspService; `serve` blocks until `stop` is set
     (or SIGTERM / SIGINT when run in the main thread) and returns the number of replies sent."""
 
-    def __init__(self, service: GraspService, cfg: ServerConfig = ServerConfig()):
+    def __init__(
+        self,
+        service: GraspService,
+        cfg: ServerConfig = ServerConfig(),
+        threads: ThreadShare | None = None,
+    ):
         self.service, self.cfg = service, cfg
+        self.threads = threads or ThreadShare(1)
         self.jobs: queue.Queue[Job | None] = queue.Queue()
         self.awaiting: dict[int, Job] = {}  # dispatched, reply not yet sent
         self.inflight: set[int] = set()  # dispatched, worker not yet done (includes timed-out ones)
@@ -175,9 +209,10 @@ class GraspServer:
                 if not job.cancelled:
                     start = time.monotonic()
                     try:
-                        reply = self.service.infer(
-                            job.request, deadline=job.deadline, cancelled=lambda: job.cancelled
-                        )
+                        with self.threads:
+                            reply = self.service.infer(
+                                job.request, deadline=job.deadline, cancelled=lambda: job.cancelled
+                            )
                         reply["timing"]["queue_ms"] = (start - job.received) * 1000
                         body = packb(reply)
                         head.update(grasps=reply["num_grasps"], status="ok")
@@ -511,7 +546,7 @@ def check_options(
     checks = [
         (0 <= port <= 65535, f"--port must be in [0, 65535] (0: any free port), got {port}"),
         (workers >= 1, f"--workers must be >= 1, got {workers}"),
-        (torch_threads >= 1, f"--torch-threads must be >= 1, got {torch_threads}"),
+        (torch_threads >= 0, f"--torch-threads must be >= 0 (0 = every core), got {torch_threads}"),
         (math.isfinite(timeout) and timeout > 0, f"--timeout must be > 0 s, got {timeout}"),
         (max_points >= 64, f"--max-points must be >= 64, got {max_points}"),
         (max_bytes >= 1024, f"--max-bytes must be >= 1024, got {max_bytes}"),
@@ -545,7 +580,13 @@ def main(
     workers: Annotated[
         int, typer.Option(help="Inference threads sharing the model (about cores / torch threads).")
     ] = 2,
-    torch_threads: Annotated[int, typer.Option(help="torch intra-op threads (process-wide).")] = 1,
+    torch_threads: Annotated[
+        int,
+        typer.Option(
+            help="Cores torch may use in all: shared by the requests in flight (this // in flight "
+            "each, at least 1). Default: every core."
+        ),
+    ] = 0,
     timeout: Annotated[
         float, typer.Option(help="s; an infer request gets an error if not answered by then.")
     ] = 30.0,
@@ -596,7 +637,8 @@ def main(
 
         from opengraspgen.deploy.predictor import GraspPredictor
 
-        torch.set_num_threads(torch_threads)
+        cores = torch_threads or os.cpu_count() or 1
+        torch.set_num_threads(cores)
         predictor = GraspPredictor.load(generator, discriminator)
         desc = predictor.gripper_description(gripper)
         limits = Limits(max_points=max_points, max_num_grasps=max_grasps, timeout_s=timeout)
@@ -604,7 +646,9 @@ def main(
             predictor, desc, generator, discriminator, limits, cloud_filter, filter_margin
         )
         server = GraspServer(
-            service, ServerConfig(host, port, workers, max_bytes, max_queue, grace)
+            service,
+            ServerConfig(host, port, workers, max_bytes, max_queue, grace),
+            ThreadShare(cores, torch.set_num_threads),
         )
         try:
             server.serve()
