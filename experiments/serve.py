@@ -429,9 +429,7 @@ def main(
     out: Annotated[Path, typer.Option(help="Benchmark JSON.")] = Path("reports/bench/serve.json"),
     smoke: Annotated[bool, typer.Option(help="A few requests of each (CI-sized).")] = False,
     workers: Annotated[int, typer.Option(help="Server --workers.")] = 2,
-    torch_threads: Annotated[
-        int, typer.Option(help="Server --torch-threads (0 = every core).")
-    ] = 0,
+    torch_threads: Annotated[int, typer.Option(help="Server --torch-threads (0: all).")] = 0,
     requests: Annotated[
         int, typer.Option(help="Infer requests per latency level, split over its clients.")
     ] = 200,

@@ -51,18 +51,23 @@ class MergedGraspEmbedding(nn.Module):
         return F.linear(h, self.weight, self.bias)
 
 
+def fusion_thirds(fuse: nn.Linear, width: int) -> list[torch.Tensor]:
+    """The fusion Linear's weight cut into its input blocks of `width` columns (one per
+    embedding it concatenates: object, [timestep,] grasp)."""
+    W = fuse.weight.detach()
+    return [W[:, i : i + width] for i in range(0, W.shape[1], width)]
+
+
 class ReverseLoop(nn.Module):
     """`GraspGenerator.sample` and `denoiser` with the per-cloud and per-step terms hoisted."""
 
     def __init__(self, g: GraspGenerator):
         super().__init__()
         self.g = g
-        h = g.cfg.hidden
-        W = g.fuse.weight.detach()
-        self.W_obj, self.W_time = W[:, :h], W[:, h : 2 * h]
+        self.W_obj, self.W_time, w_grasp = fusion_thirds(g.fuse, g.cfg.hidden)
         with torch.no_grad():
-            self.grasp = MergedGraspEmbedding(g.grasp_mlp, W[:, 2 * h :])
-            t = torch.arange(g.num_steps, device=W.device)
+            self.grasp = MergedGraspEmbedding(g.grasp_mlp, w_grasp)
+            t = torch.arange(g.num_steps, device=w_grasp.device)
             tau = g.time_mlp(timestep_embedding(t, g.cfg.time_embed_dim))
             self.step_bias = F.linear(tau, self.W_time, g.fuse.bias.detach())  # (T, h)
 
@@ -113,12 +118,10 @@ class Scorer(nn.Module):
 
     def __init__(self, d: GraspDiscriminator):
         super().__init__()
-        self.d = d
-        h = d.cfg.hidden
-        W = d.fuse.weight.detach()
-        self.W_obj, self.b = W[:, :h], d.fuse.bias.detach()
+        self.d, self.b = d, d.fuse.bias.detach()
+        self.W_obj, w_grasp = fusion_thirds(d.fuse, d.cfg.hidden)
         with torch.no_grad():
-            self.grasp = MergedGraspEmbedding(d.grasp_mlp, W[:, h:])
+            self.grasp = MergedGraspEmbedding(d.grasp_mlp, w_grasp)
 
     @torch.no_grad()
     def logits(self, emb: torch.Tensor, x: torch.Tensor) -> torch.Tensor:

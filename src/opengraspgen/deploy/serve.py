@@ -581,11 +581,7 @@ def main(
         int, typer.Option(help="Inference threads sharing the model (about cores / torch threads).")
     ] = 2,
     torch_threads: Annotated[
-        int,
-        typer.Option(
-            help="Cores torch may use in all: shared by the requests in flight (this // in flight "
-            "each, at least 1). Default: every core."
-        ),
+        int, typer.Option(help="Cores torch may use, shared by the running requests (0: all).")
     ] = 0,
     timeout: Annotated[
         float, typer.Option(help="s; an infer request gets an error if not answered by then.")
