@@ -98,16 +98,16 @@ bench-align: install ## the evaluation's generated grasps turned onto the cloud'
 	source $(BIN)/activate && dvc repro evaluate && \
 	python -m experiments.align --params params.yaml --out reports/bench/align.json
 
-bench-sampling-noise: install ## the evaluation's grasps sampled at noise scales 1, 0.75 ... 0.25, simulated (~6 min; needs dvc repro train_discriminator) -> reports/bench/sampling_noise.json
-	source $(BIN)/activate && dvc repro train_discriminator && \
+bench-sampling-noise: install ## the evaluation's grasps sampled at noise scales 1, 0.75 ... 0.25, simulated (~6 min; reproduces both discriminators first) -> reports/bench/sampling_noise.json
+	source $(BIN)/activate && dvc repro train_discriminator_on_generator train_discriminator_offline && \
 	python -m experiments.sampling_noise --params params.yaml --out reports/bench/sampling_noise.json
 
 bench-seeds: install ## the seed replicate: the DAG's learning half rerun per training seed as DVC experiments (seeds 1, 2: ~75 min each; SEEDS=0,1,2 ARGS="--set train_generator.steps=1500") -> reports/bench/seeds.json
 	source $(BIN)/activate && dvc repro evaluate && \
 	python -m experiments.seeds --seeds "$(or $(SEEDS),0,1,2)" --out reports/bench/seeds.json $(ARGS)
 
-bench-scene: install ## the trained models on the test objects resting on a table, with and without the table in the collision check (infer --scene; ~1 min; needs dvc repro train_discriminator) -> reports/bench/scene.json
-	source $(BIN)/activate && dvc repro train_discriminator && \
+bench-scene: install ## the trained models on the test objects resting on a table, with and without the table in the collision check (infer --scene; ~1 min; reproduces both discriminators first) -> reports/bench/scene.json
+	source $(BIN)/activate && dvc repro train_discriminator_on_generator train_discriminator_offline && \
 	python -m experiments.scene --params params.yaml --out reports/bench/scene.json
 
 infer: install ## grasps for one object with the default trained models: make infer INPUT=<mesh or cloud> OUT=<dir> [ARGS="--refine ..."]

@@ -421,3 +421,21 @@ def test_a_module_without_a_cli_fails(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     with pytest.raises(AssertionError, match="calls no click"):
         check(Invocation("test", "no_cli_here", ()))
+
+
+def test_every_stage_a_recipe_reproduces_exists():
+    """`dvc repro NAME` in a recipe names a stage of dvc.yaml (a renamed stage broke two
+    benchmarks once: `dvc repro train_discriminator` after the stage was split in two)."""
+    stages = set(yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"])
+    recipes = "\n".join(
+        line for line in (ROOT / "Makefile").read_text().splitlines() if line.startswith("\t")
+    )
+    named = [
+        name
+        for m in re.finditer(r"dvc repro((?: [A-Za-z_@.-]+)+)", recipes)
+        for name in m.group(1).split()
+        if not name.startswith("-")
+    ]
+    assert named, "no `dvc repro STAGE` found: the pattern is stale"
+    missing = sorted({n.split("@")[0] for n in named} - stages)
+    assert not missing, f"Makefile reproduces stages dvc.yaml does not have: {missing}"
