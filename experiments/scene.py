@@ -28,8 +28,7 @@ from opengraspgen.deploy.cloud_filter import DEFAULT as FILTER_DEFAULT
 from opengraspgen.deploy.infer import SCENE_MAX_TRIES, SCENE_MIN_GRASPS
 from opengraspgen.deploy.predictor import GraspPredictor
 from opengraspgen.deploy.scene import DEFAULT as SCENE_DEFAULT
-from opengraspgen.deploy.scene import box_corners
-from opengraspgen.evaluation.table import CONTACT, stable_pose, table_grid
+from opengraspgen.evaluation.table import CONTACT, lowest_reach, stable_pose, table_grid
 from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import write_json
 from opengraspgen.objects.manifest import load_object_mesh, read_manifest
@@ -46,10 +45,9 @@ def on_table(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 
 
 def lowest_corner(poses: np.ndarray, gripper: GripperDescription) -> np.ndarray:
-    """(G,) the lowest z of any corner of the open gripper's collision boxes."""
-    corners = box_corners(gripper.open_collision_boxes())
-    world = np.einsum("gij,cj->gci", poses[:, :3, :3], corners) + poses[:, None, :3, 3]
-    return world[..., 2].min(1) if len(poses) else np.zeros(0)
+    """(G,) the lowest z of any corner of the open gripper's collision boxes (poses in the
+    table's frame)."""
+    return lowest_reach(poses, np.eye(4), gripper, approach=0.0)
 
 
 def run_object(pred, mesh, gripper, clouds: CloudParams, seed: int) -> dict:

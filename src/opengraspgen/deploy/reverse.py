@@ -59,7 +59,8 @@ def fusion_thirds(fuse: nn.Linear, width: int) -> list[torch.Tensor]:
 
 
 class ReverseLoop(nn.Module):
-    """`GraspGenerator.sample` and `denoiser` with the per-cloud and per-step terms hoisted."""
+    """`GraspGenerator.sample` and `GraspGenerator.eps` with the per-cloud and per-step terms
+    computed once."""
 
     def __init__(self, g: GraspGenerator):
         super().__init__()

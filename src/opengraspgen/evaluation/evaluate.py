@@ -270,34 +270,27 @@ def load_units(
         score = table.column("score").to_numpy(zero_copy_only=False).astype(np.float64)
         o = objs[oid]
         for kind, rows in cloud_layout(meta):
+            out, scene, hit = outcome[rows], None, None
             if on_table is None:
-                unit = Unit(
-                    oid,
-                    kind,
-                    o.record.source,
-                    poses[rows],
-                    outcome[rows],
-                    score[rows],
-                    o.positives(),
-                    unit_cloud(o, kind, clouds, kappa, seed),
-                )
+                ex = unit_cloud(o, kind, clouds, kappa, seed)
             else:
                 t = unit_table(o, kind, clouds, kappa, seed)
-                hit = table_collisions(poses[rows], t.pose, on_table)
-                out = np.where(hit, np.int8(Outcome.INITIAL_COLLISION), outcome[rows])
-                unit = Unit(
+                ex, scene, hit = t.ex, t.scene, table_collisions(poses[rows], t.pose, on_table)
+                out = np.where(hit, int(Outcome.INITIAL_COLLISION), out).astype(outcome.dtype)
+            units.append(
+                Unit(
                     oid,
                     kind,
                     o.record.source,
                     poses[rows],
-                    out.astype(outcome.dtype),
+                    out,
                     score[rows],
                     o.positives(),
-                    t.ex,
-                    t.scene,
+                    ex,
+                    scene,
                     hit,
                 )
-            units.append(unit)
+            )
     return units
 
 

@@ -139,14 +139,23 @@ def unit_table(o, kind: str, clouds: CloudParams, kappa: float, seed: int) -> Ta
     )
 
 
+def lowest_reach(
+    poses: np.ndarray, pose: np.ndarray, gripper: GripperDescription, approach: float
+) -> np.ndarray:
+    """(G,) the lowest world z (m) that the open gripper's boxes of each grasp (G, 4, 4, mesh
+    frame), stretched back over its last `approach` m, reach with the object placed by `pose`."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+    if not len(poses):
+        return np.zeros(0)
+    corners = box_corners(swept_boxes(gripper, approach))
+    world = np.asarray(pose, dtype=np.float64)[None] @ poses
+    return (np.einsum("gj,cj->gc", world[:, 2, :3], corners) + world[:, 2, 3][:, None]).min(1)
+
+
 def table_collisions(
     poses: np.ndarray, pose: np.ndarray, gripper: GripperDescription, approach: float | None = None
 ) -> np.ndarray:
     """(G,) bool: the grasps (G, 4, 4, mesh frame) whose open gripper or last `approach` m of
     approach reach below the table top of the object placed by `pose` (mesh -> world)."""
     approach = SCENE_DEFAULT.approach if approach is None else approach
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
-    corners = box_corners(swept_boxes(gripper, approach))
-    world = np.asarray(pose, dtype=np.float64)[None] @ poses
-    z = np.einsum("gj,cj->gc", world[:, 2, :3], corners) + world[:, 2, 3][:, None]
-    return z.min(1) < 0.0 if len(poses) else np.zeros(0, dtype=bool)
+    return lowest_reach(poses, pose, gripper, approach) < 0.0
