@@ -11,7 +11,7 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install lock lint test test-all smoke-test smoke-test-suction smoke-test-distributed repro dag bench bench-label bench-infer bench-train bench-curve bench-floors bench-coverage bench-filter bench-align bench-sampling-noise bench-seeds bench-scene bench-torsion bench-label-profile bench-paper-protocol gpu-check infer validate-labels label-sanity clean
+.PHONY: help install lock lint test test-all smoke-test smoke-test-suction smoke-test-distributed repro dag bench bench-label bench-infer bench-train bench-curve bench-floors bench-coverage bench-filter bench-align bench-sampling-noise bench-seeds bench-scene bench-scene-guide bench-torsion bench-label-profile bench-paper-protocol gpu-check infer validate-labels label-sanity clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
@@ -113,6 +113,11 @@ bench-seeds: install ## the seed replicate: the DAG's learning half rerun per tr
 bench-scene: install ## the trained models on the test objects resting on a table, with and without the table in the collision check (infer --scene; ~1 min; reproduces both discriminators first) -> reports/bench/scene.json
 	source $(BIN)/activate && dvc repro train_discriminator_on_generator train_discriminator_offline && \
 	python -m experiments.scene --params params.yaml --out reports/bench/scene.json
+
+bench-scene-guide: install ## steering the sampling clear of the table vs sampling again: the hand-over top 10 of the table units simulated, and of the floating units (~6 min; reproduces both discriminators first) -> reports/bench/scene_guide.json, scene_guide_floating.json
+	source $(BIN)/activate && dvc repro train_discriminator_on_generator train_discriminator_offline && \
+	python -m experiments.scene_guide --params params.yaml --out reports/bench/scene_guide.json && \
+	python -m experiments.scene_guide --params params.yaml --setting floating --out reports/bench/scene_guide_floating.json
 
 infer: install ## grasps for one object with the default trained models: make infer INPUT=<mesh or cloud> OUT=<dir> [ARGS="--refine ..."]
 	@test -n "$(INPUT)" || (echo "usage: make infer INPUT=<mesh or cloud file> OUT=<dir> [ARGS='--refine']" && exit 2)

@@ -7,7 +7,8 @@ stands on (a complete cloud without the points within 3 mm of the table) and a 0
 table around it (5 mm grid); both get the clouds' depth noise (1.5 mm, along z for the table).
 `GraspPredictor.predict` runs as `make infer` does (200 samples, the cloud filter, top 100),
 once without and once with the scene (then, as `infer --scene`, up to 6 tries until 10 grasps
-survive it). Per object: the grasps returned, those whose open gripper
+survive it; its sampling steered clear of the scene at the last reverse steps, and once more
+without that steering, the retries alone). Per object: the grasps returned, those whose open gripper
 reaches below the table top (any box corner below z = 0), and the lowest corner; overall the
 bar's two numbers: every object >= 10 grasps, none below the table.
 """
@@ -58,7 +59,12 @@ def run_object(pred, mesh, gripper, clouds: CloudParams, seed: int) -> dict:
     pts = pts + rng.normal(0.0, clouds.depth_noise, pts.shape).astype(np.float32)
     table = table_grid(rng, clouds.depth_noise).astype(np.float32)
     row = {}
-    for name, scene in (("object_only", None), ("with_scene", (table, gripper, SCENE_DEFAULT))):
+    with_scene = (table, gripper, SCENE_DEFAULT)
+    for name, scene, guide in (
+        ("object_only", None, None),
+        ("with_scene", with_scene, None),  # as infer --scene: guided (SCENE_GUIDE_STEPS)
+        ("with_scene_unguided", with_scene, 0),  # the retries alone
+    ):
         tries = (1, 1) if scene is None else (SCENE_MIN_GRASPS, SCENE_MAX_TRIES)  # as infer
         p, n = pred.predict_tries(
             pts,
@@ -68,6 +74,7 @@ def run_object(pred, mesh, gripper, clouds: CloudParams, seed: int) -> dict:
             top_k=100,
             cloud_filter=(gripper, FILTER_DEFAULT),
             scene=scene,
+            guide_steps=guide,
         )
         low = lowest_corner(p.poses, gripper)
         row[name] = {
@@ -101,6 +108,7 @@ def main(
                 mesh = load_object_mesh(objects, r)
                 rows[r.id] = run_object(pred, mesh, gripper, clouds, seed)
                 typer.echo(f"{r.id}: {rows[r.id]}", err=True)
+        unguided = [v["with_scene_unguided"] for v in rows.values()]
         both = [v["with_scene"] for v in rows.values()]
         raw = [v["object_only"] for v in rows.values()]
         summary = {
@@ -109,6 +117,11 @@ def main(
                 "min_grasps": min(v["grasps"] for v in both),
                 "objects_under_10": sum(v["grasps"] < 10 for v in both),
                 "grasps_below_table": sum(v["below_table"] for v in both),
+            },
+            "with_scene_unguided": {
+                "min_grasps": min(v["grasps"] for v in unguided),
+                "objects_under_10": sum(v["grasps"] < 10 for v in unguided),
+                "grasps_below_table": sum(v["below_table"] for v in unguided),
             },
             "object_only": {
                 "min_grasps": min(v["grasps"] for v in raw),

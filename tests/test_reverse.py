@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from opengraspgen.deploy.predictor import GraspPredictor
-from opengraspgen.deploy.reverse import ReverseLoop, Scorer
+from opengraspgen.deploy.reverse import ReverseLoop, Scorer, resample
 from tests.helpers import save_small_networks
 
 
@@ -44,6 +44,41 @@ def test_the_reverse_loop_draws_the_grasps_the_generator_draws(models, noise_sca
         )
     assert steps == list(reversed(range(g.num_steps)))
     assert torch.allclose(got, want, atol=1e-4, rtol=0), (got - want).abs().max()
+
+
+def test_resample_copies_kept_rows_over_dropped_ones():
+    x = torch.arange(12.0).reshape(6, 2)
+    e = -x
+    keep = torch.tensor([True, False, True, False, False, True])
+    x2, e2 = resample(x, e, keep, torch.Generator().manual_seed(0))
+    assert torch.equal(x2[keep], x[keep])
+    assert {tuple(r) for r in x2.tolist()} <= {tuple(r) for r in x[keep].tolist()}
+    assert torch.equal(e2, -x2)  # each copy keeps its own noise prediction
+    assert torch.equal(x, torch.arange(12.0).reshape(6, 2))  # the inputs are not written to
+    for k in (None, torch.ones(6, dtype=torch.bool), torch.zeros(6, dtype=torch.bool)):
+        assert resample(x, e, k, None)[0] is x  # nothing dropped, or nothing to copy from
+
+
+def test_a_guide_steers_the_samples_and_a_silent_one_changes_nothing(models):
+    g, _ = models
+    loop = ReverseLoop(g)
+    with torch.no_grad():
+        obj = g.encode(torch.randn(1, 256, 3))
+    draw = lambda guide=None: loop.sample(
+        obj, 400, torch.Generator().manual_seed(7), 1.0, None, guide
+    )
+    base = draw()
+    assert torch.equal(draw(lambda t, x0: None), base)  # the same random draws
+    seen = []
+
+    def up(t, x0):  # keep the grasps whose predicted end state has a positive first coordinate
+        seen.append(t)
+        return x0[:, 0] > 0 if t <= 3 else None
+
+    guided = draw(up)
+    assert seen == list(reversed(range(g.num_steps)))
+    share = lambda x: (x[:, 0] > 0).float().mean().item()
+    assert share(guided) > share(base) + 0.2, (share(guided), share(base))
 
 
 def test_the_scorer_gives_the_discriminator_logits(models):

@@ -111,7 +111,7 @@ def test_infer_scene_drops_grasps_through_the_table(tmp_path, ckpt):
     # the cloud filter off: what the scene check drops is then all that is dropped (untrained
     # networks put most grasps where the cloud alone already rules them out)
     args = infer_args(obj, out, ckpt, "--scene", str(scene), "--no-cloud-filter")
-    r = CliRunner().invoke(app, [*args, "--samples", "200"])
+    r = CliRunner().invoke(app, [*args, "--samples", "200", "--guide-steps", "0"])
     assert r.exit_code == 0, r.output
     dropped = int(r.output.split(" more hit the scene")[0].rsplit("; ", 1)[1])
     poses = np.asarray(json.loads((out / "grasps.json").read_text())["poses"]).reshape(-1, 4, 4)
@@ -122,3 +122,26 @@ def test_infer_scene_drops_grasps_through_the_table(tmp_path, ckpt):
     # seen: the table geometry is test_grasps_through_or_under_the_table_are_dropped's, and the
     # trained models on objects resting on a table are experiments/scene.py's)
     assert (out / "grasps.png").is_file() and "scene" in (out / "grasps.html").read_text()
+
+
+def test_the_guided_sampler_keeps_more_grasps_clear_of_the_scene(ckpt):
+    """predict's guide_steps: grasps whose predicted end pose hits the table are re-drawn from
+    those that clear it during the last reverse steps, so fewer are dropped after."""
+    from opengraspgen.deploy.predictor import SCENE_GUIDE_STEPS, GraspPredictor
+
+    pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
+    box = trimesh.creation.box([0.05, 0.05, 0.12])
+    box.apply_translation([0, 0, 0.06])
+    pts = np.asarray(trimesh.sample.sample_surface(box, 3000, seed=0)[0], np.float32)
+    surroundings = table(half=0.8, step=0.01)
+    kept = {}
+    for steps in (0, None):  # None: the default with a scene
+        p = pred.predict(
+            pts, 200, seed=0, scene=(surroundings, GRIPPER, DEFAULT), guide_steps=steps
+        )
+        assert scene_keep(surroundings, p.poses, GRIPPER).all()
+        kept[steps] = len(p.poses)
+    assert SCENE_GUIDE_STEPS > 0 and kept[None] > kept[0] + 20, kept
+    for bad in (-1, pred.generator.num_steps):
+        with pytest.raises(ValueError, match="guide_steps"):
+            pred.predict(pts, 50, guide_steps=bad)

@@ -6,7 +6,8 @@ in metres (`--scale` converts); points with NaN / infinite coordinates are refus
 cloud itself shows colliding with the open gripper, or with nothing between its pads, are dropped
 (`--no-cloud-filter` keeps them); `--scene SCENE` (a cloud or mesh of the whole scene in INPUT's
 frame: the table, the neighbours) also drops the grasps whose open gripper or last 5 cm of
-approach would hit it (opengraspgen.deploy.scene); `--refine` first corrects each grasp against the cloud
+approach would hit it (opengraspgen.deploy.scene), and steers the sampling clear of it at the
+last reverse steps (`--guide-steps`, GraspPredictor.guide); `--refine` first corrects each grasp against the cloud
 (opengraspgen.deploy.refine), and `--align` before that turns it onto the cloud's normals
 (opengraspgen.deploy.align). Writes, in the input frame, best first:
 - grasps.json: {"poses": [4x4, ...], "scores": [...], ...} (our format; deterministic)
@@ -194,6 +195,7 @@ def main(
     noise_scale: opt.NoiseScaleOpt = NOISE_SCALE,
     drop_nan: opt.DropNanOpt = False,
     scene: opt.SceneOpt = None,
+    guide_steps: opt.GuideStepsOpt = None,
 ) -> None:
     """Predict grasps for one object and write them in the input frame."""
     with user_errors():
@@ -249,6 +251,7 @@ def main(
             align=(gripper_desc, ALIGN_DEFAULT) if align else None,
             noise_scale=noise_scale,
             scene=None if surroundings is None else (surroundings, gripper_desc, SCENE_DEFAULT),
+            guide_steps=guide_steps,
         )
         ms = (time.perf_counter() - t0) * 1000
         with output_set(out) as staging:  # the whole set, or the old one untouched

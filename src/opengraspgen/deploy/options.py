@@ -87,6 +87,15 @@ NoiseScaleOpt = Annotated[
         "objects: make bench-sampling-noise)."
     ),
 ]
+GuideStepsOpt = Annotated[
+    int | None,
+    typer.Option(
+        help="At the last N reverse steps, re-draw the grasps whose predicted end pose the scene "
+        "or the cloud filter would drop from those they keep (a particle filter: fewer are "
+        "dropped after). Default: 3 with --scene, 0 without (make bench-scene-guide).",
+        min=0,
+    ),
+]
 SceneOpt = Annotated[
     Path | None,
     typer.Option(

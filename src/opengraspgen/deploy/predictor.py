@@ -65,6 +65,10 @@ NOISE_SCALE = 0.5
 # filter and the cloud filter's (grasps x points) tests stay bounded: a 4 M-point cloud peaked
 # at 12.6 GiB before (docs/serving.md, "What each fault gives").
 MAX_POINTS_FACTOR = 16
+# With a scene, the reverse steps at which the sampling is steered clear of it unless told
+# otherwise (predict's guide_steps; `make bench-scene-guide`: of the 44 table units of the
+# evaluation, 36 get 10 grasps instead of 16 with GraspGen's retries alone).
+SCENE_GUIDE_STEPS = 3
 # Grasps per cloud-filter call: the cancellation flag is read between these chunks.
 FILTER_CHUNK = 256
 
@@ -236,6 +240,7 @@ class GraspPredictor:
         cancelled: Callable[[], bool] | None = None,
         scene: tuple[np.ndarray, GripperDescription, SceneParams] | None = None,
         timings: dict | None = None,
+        guide_steps: int | None = None,
     ) -> Prediction:
         """Grasps for one cloud, best first. `align` = (the gripper, align params) turns the
         sampled grasps onto the (outlier-free) cloud's normals, then `refine` = (the gripper,
@@ -247,7 +252,10 @@ class GraspPredictor:
         `scene` = (the scene's cloud in the same frame, the gripper, scene params) drops, before
         ranking, the grasps whose open gripper or last stretch of approach hits the scene (the
         table, the neighbours: `deploy.scene`); the scene may include the object. `timings`, a
-        dict, receives each phase's wall milliseconds (`Phases`: `make bench-infer`'s profile)."""
+        dict, receives each phase's wall milliseconds (`Phases`: `make bench-infer`'s profile).
+        `guide_steps`: at the last this many reverse steps (before the final one), grasps whose
+        predicted end pose the scene check or the cloud filter would drop are re-drawn from
+        those they keep (`guide`); default SCENE_GUIDE_STEPS with a scene, 0 without."""
         with _cancellable(cancelled):
             return self._predict(
                 points,
@@ -263,6 +271,7 @@ class GraspPredictor:
                 cancelled,
                 scene,
                 Phases(timings),
+                guide_steps,
             )
 
     def predict_tries(
@@ -290,6 +299,38 @@ class GraspPredictor:
         )
         return union, len(preds)
 
+    def guide(
+        self,
+        steps: int,
+        to_cloud: np.ndarray,
+        points: np.ndarray,
+        cloud_filter: tuple[GripperDescription, CloudFilterParams] | None,
+        scene: tuple[np.ndarray, GripperDescription, SceneParams] | None,
+    ) -> Callable[[int, torch.Tensor], torch.Tensor | None] | None:
+        """The reverse loop's guide (`ReverseLoop.sample`): at the steps t = steps, ..., 1 it
+        keeps the grasps whose predicted end pose passes the checks that follow the sampling,
+        so the others are re-drawn from them: the scene check (`scene_keep`), and the cloud
+        filter on `points` (the cloud in the frame the poses are mapped to) where any grasp
+        passes both. None when steps is 0 or there is nothing to check."""
+        if steps == 0 or (scene is None and cloud_filter is None):
+            return None
+        kappa, rotation = self.kappa, self.generator.cfg.rotation
+
+        def keep(t: int, x0: torch.Tensor) -> torch.Tensor | None:
+            if not 1 <= t <= steps:
+                return None
+            poses = from_cloud(to_cloud, state_to_poses(x0, kappa, rotation))
+            free = np.ones(len(poses), dtype=bool)
+            if scene is not None:
+                near = crop_scene(scene[0], poses, scene[1], scene[2])
+                free = scene_keep(near, poses, scene[1], scene[2])
+            if cloud_filter is not None:
+                both = free & filter_grasps(points, poses, *cloud_filter).keep
+                free = both if both.any() else free
+            return torch.from_numpy(free).to(x0.device)
+
+        return keep
+
     def _predict(
         self,
         points: np.ndarray,
@@ -305,6 +346,7 @@ class GraspPredictor:
         cancelled: Callable[[], bool] | None,
         scene: tuple[np.ndarray, GripperDescription, SceneParams] | None,
         clock: Phases,
+        guide_steps: int | None,
     ) -> Prediction:
         _check(cancelled, "before the start")
         pts = check_points(np.asarray(points, dtype=np.float64), "input cloud")
@@ -324,7 +366,18 @@ class GraspPredictor:
         emb = self.generator.encoder(cloud)
         clock.mark("encoder")
         _check(cancelled, "after encoding the cloud")
-        x = self.reverse.sample(self.generator.obj_proj(emb), n_samples, g, noise_scale, clock.step)
+        if scene is not None:  # checked before the sampling, which may read it (scene_guide)
+            scene = (check_points(scene[0], "scene cloud"), *scene[1:])
+        if guide_steps is None:
+            guide_steps = 0 if scene is None else SCENE_GUIDE_STEPS
+        if not 0 <= guide_steps < self.generator.num_steps:
+            raise ValueError(
+                f"guide_steps must be in [0, {self.generator.num_steps - 1}], got {guide_steps}"
+            )
+        guide = self.guide(guide_steps, ex.to_cloud, pts, cloud_filter, scene)
+        x = self.reverse.sample(
+            self.generator.obj_proj(emb), n_samples, g, noise_scale, clock.step, guide
+        )
         poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa, self.generator.cfg.rotation))
         self._finite(poses, "sampled grasp poses", 0)
         clock.mark("reverse_loop")
@@ -354,7 +407,7 @@ class GraspPredictor:
         dropped = 0
         if scene is not None:
             _check(cancelled, "in the scene check")
-            near = crop_scene(check_points(scene[0], "scene cloud"), poses, scene[1], scene[2])
+            near = crop_scene(scene[0], poses, scene[1], scene[2])
             free = scene_keep(near, poses, scene[1], scene[2])
             dropped = int((keep & ~free).sum())
             keep &= free

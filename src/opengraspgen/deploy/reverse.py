@@ -88,10 +88,17 @@ class ReverseLoop(nn.Module):
         generator: torch.Generator | None = None,
         noise_scale: float = 1.0,
         on_step: Callable[[int, float], None] | None = None,
+        guide: Callable[[int, torch.Tensor], torch.Tensor | None] | None = None,
     ) -> torch.Tensor:
         """n grasp states of ONE object (obj: (1, hidden) features), as
         `GraspGenerator.sample(obj, zeros(n), generator, noise_scale)` draws them; `on_step(t,
-        seconds)` after each reverse step (the per-phase profile of `make bench-infer`)."""
+        seconds)` after each reverse step (the per-phase profile of `make bench-infer`).
+
+        `guide(t, x0)`, given each grasp's predicted end state x0 (n, D) at step t, returns a
+        (n,) bool mask of the grasps to keep, or None to keep all; the others are replaced by
+        copies of kept ones drawn at random (`resample`) before the step, whose fresh noise
+        then parts the copies. Without a guide the draws are exactly those of
+        `GraspGenerator.sample`."""
         g = self.g
         if not 0.0 <= noise_scale <= 1.0:
             raise ValueError(f"noise_scale must be in [0, 1], got {noise_scale}")
@@ -102,6 +109,8 @@ class ReverseLoop(nn.Module):
         for t in reversed(range(g.num_steps)):
             t0 = time.perf_counter()
             e = self.eps(x, ob + self.step_bias[t])
+            if guide is not None:
+                x, e = resample(x, e, guide(t, self.predict_x0(x, e, t)), generator)
             x = torch.cat(
                 [
                     g.sched_t.step(e[:, :3], t, x[:, :3], generator, noise_scale),
@@ -112,6 +121,34 @@ class ReverseLoop(nn.Module):
             if on_step is not None:
                 on_step(t, time.perf_counter() - t0)
         return x
+
+    def predict_x0(self, x: torch.Tensor, e: torch.Tensor, t: int) -> torch.Tensor:
+        """(n, D) the end states the noise prediction e implies from x at step t (clipped as
+        the reverse step clips them)."""
+        g, tt = self.g, torch.full((len(x),), t, dtype=torch.long, device=x.device)
+        return torch.cat(
+            [
+                g.sched_t.predict_x0(x[:, :3], e[:, :3], tt),
+                g.sched_r.predict_x0(x[:, 3:], e[:, 3:], tt),
+            ],
+            1,
+        )
+
+
+def resample(
+    x: torch.Tensor, e: torch.Tensor, keep: torch.Tensor | None, generator: torch.Generator | None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """x and e with each row not in `keep` replaced by a kept row drawn uniformly at random
+    (a particle filter's resampling with weights 1 for kept, 0 for dropped grasps). Unchanged
+    when keep is None, keeps all, or keeps none (nothing to copy from)."""
+    if keep is None or bool(keep.all()) or not bool(keep.any()):
+        return x, e
+    kept = torch.nonzero(keep).flatten()
+    drop = torch.nonzero(~keep).flatten()
+    pick = kept[torch.randint(len(kept), (len(drop),), generator=generator, device=x.device)]
+    x, e = x.clone(), e.clone()
+    x[drop], e[drop] = x[pick], e[pick]
+    return x, e
 
 
 class Scorer(nn.Module):
