@@ -31,7 +31,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from experiments.common import evaluation_setup
+from experiments.common import EVALUATION, EvaluationDir, evaluation_setup
 from opengraspgen.cli import dag_paths, user_errors
 from opengraspgen.config import to_dict
 from opengraspgen.deploy.align import DEFAULT as ALIGN_DEFAULT
@@ -149,9 +149,7 @@ def main(
     offline: Path,
     generator: Path,
     disc_on_generator: Path,
-    evaluation: Annotated[
-        Path, typer.Option(help="The evaluate stage's folder (its generated and simulated shards).")
-    ] = Path("data/evaluate"),
+    evaluation: EvaluationDir = EVALUATION,
     work: Annotated[Path, typer.Option(help="Scratch folder this bench owns.")] = Path(
         "data/bench/align"
     ),

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
+
+import typer
 
 from opengraspgen.config import load_sections
 from opengraspgen.distributed import resolve_device
@@ -15,6 +18,12 @@ from opengraspgen.learning.resimulate import Simulation
 from opengraspgen.model.checkpoint import load_discriminator
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.sim import SimParams
+
+# the option naming the evaluate stage's folder, for the benches that read its shards
+EvaluationDir = Annotated[
+    Path, typer.Option(help="The evaluate stage's folder (its generated and simulated shards).")
+]
+EVALUATION = Path("data/evaluate")
 
 # the params sections the evaluation's set-up reads
 SECTIONS = {

@@ -24,7 +24,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from experiments.common import evaluation_setup
+from experiments.common import EVALUATION, EvaluationDir, evaluation_setup
 from opengraspgen.cli import dag_paths, user_errors
 from opengraspgen.evaluation.evaluate import load_units, set_metrics
 from opengraspgen.evaluation.intervals import paired_ratio_difference
@@ -65,9 +65,7 @@ def main(
     offline: Path,
     generator: Path,
     disc_on_generator: Path,
-    evaluation: Annotated[
-        Path, typer.Option(help="The evaluate stage's folder (its simulated shards).")
-    ] = Path("data/evaluate"),
+    evaluation: EvaluationDir = EVALUATION,
     out: Annotated[Path, typer.Option(help="Report JSON.")] = Path(
         "reports/bench/compare_discriminators.json"
     ),
