@@ -349,7 +349,15 @@ class GraspPredictor:
         guide_steps: int | None,
     ) -> Prediction:
         _check(cancelled, "before the start")
+        if guide_steps is None:
+            guide_steps = 0 if scene is None else SCENE_GUIDE_STEPS
+        if not 0 <= guide_steps < self.generator.num_steps:
+            raise ValueError(
+                f"guide_steps must be in [0, {self.generator.num_steps - 1}], got {guide_steps}"
+            )
         pts = check_points(np.asarray(points, dtype=np.float64), "input cloud")
+        if scene is not None:  # checked before any work: the guide reads it while sampling
+            scene = (check_points(scene[0], "scene cloud"), *scene[1:])
         pts = self.downsample(pts, seed).astype(np.float32)
         if remove_outliers:
             pts, _ = pc.remove_outliers(pts)
@@ -366,14 +374,6 @@ class GraspPredictor:
         emb = self.generator.encoder(cloud)
         clock.mark("encoder")
         _check(cancelled, "after encoding the cloud")
-        if scene is not None:  # checked before the sampling, which may read it (scene_guide)
-            scene = (check_points(scene[0], "scene cloud"), *scene[1:])
-        if guide_steps is None:
-            guide_steps = 0 if scene is None else SCENE_GUIDE_STEPS
-        if not 0 <= guide_steps < self.generator.num_steps:
-            raise ValueError(
-                f"guide_steps must be in [0, {self.generator.num_steps - 1}], got {guide_steps}"
-            )
         guide = self.guide(guide_steps, ex.to_cloud, pts, cloud_filter, scene)
         x = self.reverse.sample(
             self.generator.obj_proj(emb), n_samples, g, noise_scale, clock.step, guide
