@@ -26,7 +26,7 @@ from opengraspgen.cli import dag_paths, user_errors
 from opengraspgen.config import load_sections
 from opengraspgen.deploy import options as opt
 from opengraspgen.deploy.cloud_filter import DEFAULT as FILTER_DEFAULT
-from opengraspgen.deploy.infer import SCENE_MAX_TRIES, SCENE_MIN_GRASPS
+from opengraspgen.deploy.infer import tries_for
 from opengraspgen.deploy.predictor import GraspPredictor
 from opengraspgen.deploy.scene import DEFAULT as SCENE_DEFAULT
 from opengraspgen.evaluation.table import CONTACT, lowest_reach, stable_pose, table_grid
@@ -65,7 +65,7 @@ def run_object(pred, mesh, gripper, clouds: CloudParams, seed: int) -> dict:
         ("with_scene", with_scene, None),  # as infer --scene: guided (SCENE_GUIDE_STEPS)
         ("with_scene_unguided", with_scene, 0),  # the retries alone
     ):
-        tries = (1, 1) if scene is None else (SCENE_MIN_GRASPS, SCENE_MAX_TRIES)  # as infer
+        tries = tries_for(scene)  # as infer
         p, n = pred.predict_tries(
             pts,
             *tries,
@@ -108,25 +108,21 @@ def main(
                 mesh = load_object_mesh(objects, r)
                 rows[r.id] = run_object(pred, mesh, gripper, clouds, seed)
                 typer.echo(f"{r.id}: {rows[r.id]}", err=True)
-        unguided = [v["with_scene_unguided"] for v in rows.values()]
-        both = [v["with_scene"] for v in rows.values()]
-        raw = [v["object_only"] for v in rows.values()]
+        under = lambda name: [v[name] for v in rows.values()]
         summary = {
             "objects": len(rows),
-            "with_scene": {
-                "min_grasps": min(v["grasps"] for v in both),
-                "objects_under_10": sum(v["grasps"] < 10 for v in both),
-                "grasps_below_table": sum(v["below_table"] for v in both),
-            },
-            "with_scene_unguided": {
-                "min_grasps": min(v["grasps"] for v in unguided),
-                "objects_under_10": sum(v["grasps"] < 10 for v in unguided),
-                "grasps_below_table": sum(v["below_table"] for v in unguided),
+            **{
+                name: {
+                    "min_grasps": min(v["grasps"] for v in under(name)),
+                    "objects_under_10": sum(v["grasps"] < 10 for v in under(name)),
+                    "grasps_below_table": sum(v["below_table"] for v in under(name)),
+                }
+                for name in ("with_scene", "with_scene_unguided")
             },
             "object_only": {
-                "min_grasps": min(v["grasps"] for v in raw),
-                "grasps_below_table": sum(v["below_table"] for v in raw),
-                "grasps": sum(v["grasps"] for v in raw),
+                "min_grasps": min(v["grasps"] for v in under("object_only")),
+                "grasps_below_table": sum(v["below_table"] for v in under("object_only")),
+                "grasps": sum(v["grasps"] for v in under("object_only")),
             },
         }
         write_json(out, {"summary": summary, "objects": rows})

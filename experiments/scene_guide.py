@@ -35,7 +35,7 @@ import typer
 from experiments.common import evaluation_setup
 from opengraspgen.cli import dag_paths, user_errors
 from opengraspgen.deploy.cloud_filter import DEFAULT as FILTER_DEFAULT
-from opengraspgen.deploy.infer import SCENE_MAX_TRIES, SCENE_MIN_GRASPS
+from opengraspgen.deploy.infer import tries_for
 from opengraspgen.deploy.predictor import SCENE_GUIDE_STEPS, GraspPredictor
 from opengraspgen.deploy.scene import DEFAULT as SCENE_DEFAULT
 from opengraspgen.evaluation.clouds import unit_cloud
@@ -77,7 +77,7 @@ def unit_input(o, kind: str, S, seed: int, table: bool) -> dict:
 def hand_over(pred, u: dict, gripper, steps: int, seed: int) -> dict:
     """The top TOP grasps (mesh frame) as infer hands them over, with `steps` guide steps."""
     scene = None if u["scene"] is None else (u["scene"], gripper, SCENE_DEFAULT)
-    tries = (1, 1) if scene is None else (SCENE_MIN_GRASPS, SCENE_MAX_TRIES)
+    tries = tries_for(scene)  # as infer
     p, n = pred.predict_tries(
         u["points"],
         *tries,

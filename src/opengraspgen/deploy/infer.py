@@ -56,6 +56,12 @@ from opengraspgen.se3 import mat_to_quat
 SCENE_MIN_GRASPS = 10
 SCENE_MAX_TRIES = 6
 
+
+def tries_for(scene) -> tuple[int, int]:
+    """(min grasps, max tries) of `predict_tries` as infer runs it: one try without a scene."""
+    return (1, 1) if scene is None else (SCENE_MIN_GRASPS, SCENE_MAX_TRIES)
+
+
 # Whether `make infer` refines unless told otherwise: on only where the evaluation measured that
 # it helps (docs/learning.md, "Fitting or generalising? ...").
 REFINE_BY_DEFAULT = False
@@ -237,7 +243,7 @@ def main(
         t0 = time.perf_counter()
         filt = (gripper_desc, replace(DEFAULT, margin=filter_margin)) if cloud_filter else None
         # with a scene, GraspGen's loop: more tries until SCENE_MIN_GRASPS survive it
-        tries = (1, 1) if surroundings is None else (SCENE_MIN_GRASPS, SCENE_MAX_TRIES)
+        tries = tries_for(surroundings)
         pred, n_tries = pred_model.predict_tries(
             points,
             *tries,
