@@ -271,6 +271,11 @@ stages:
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
+      - src/opengraspgen/grippers/__init__.py
+      - src/opengraspgen/grippers/description.py
+      - src/opengraspgen/grippers/user_hand.py
+      - src/opengraspgen/grippers/user_mjcf.py
+      - src/opengraspgen/grippers/user_model.py
       - src/opengraspgen/io.py
       - src/opengraspgen/learning/__init__.py
       - src/opengraspgen/learning/dataset.py
@@ -295,6 +300,7 @@ stages:
       - train_discriminator
       - data
       - clouds
+      - gripper
     outs:
       - data/train_discriminator/on_generator
     metrics:
@@ -316,6 +322,11 @@ stages:
       - src/opengraspgen/cli.py
       - src/opengraspgen/config.py
       - src/opengraspgen/distributed.py
+      - src/opengraspgen/grippers/__init__.py
+      - src/opengraspgen/grippers/description.py
+      - src/opengraspgen/grippers/user_hand.py
+      - src/opengraspgen/grippers/user_mjcf.py
+      - src/opengraspgen/grippers/user_model.py
       - src/opengraspgen/io.py
       - src/opengraspgen/learning/__init__.py
       - src/opengraspgen/learning/dataset.py
@@ -339,6 +350,7 @@ stages:
       - train_discriminator
       - data
       - clouds
+      - gripper
     outs:
       - data/train_discriminator/offline
     metrics:

@@ -247,6 +247,11 @@ train_discriminator:          # docs/design.md §13; the generator's encoder is 
   hidden: 256
   n_res_blocks: 2
   fourier_bands: 6            # as the generator's
+  local_geometry:             # the cloud points nearest each grasp's TCP, in its frame (docs/design.md §13); points 0 = off
+    points: 64                # nearest points read (PointNet over them)
+    cloud_points: 512         # the cloud thinned to this many first (64 of them: ~4 cm around the TCP on a mug)
+    scale: 0.05               # m, grasp-frame coordinates / this (about the half opening)
+    widths: [32, 64, 128]     # the per-point MLP, max-pooled
   val_every: 500
   log_every: 50
   threads: 0

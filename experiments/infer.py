@@ -68,16 +68,21 @@ def predictor(
     if (gen_dir / "weights.pt").is_file() and (disc_dir / "weights.pt").is_file():
         return GraspPredictor.load(gen_dir, disc_dir, device), "trained"
     P = load_sections(
-        params, train_generator=TrainGeneratorParams, train_discriminator=TrainDiscriminatorParams
+        params,
+        train_generator=TrainGeneratorParams,
+        train_discriminator=TrainDiscriminatorParams,
+        gripper=GripperParams,
     )
-    tg, td = P.train_generator, P.train_discriminator
+    tg, td, gripper = P.train_generator, P.train_discriminator, P.gripper.load()
     torch.manual_seed(0)
     g = GraspGenerator(tg.model)
+    kappa = 4.0
+    local = td.local_geometry.config(gripper, kappa)
     d = GraspDiscriminator(
-        DiscriminatorConfig(tg.model.encoder, td.hidden, td.n_res_blocks, td.fourier_bands),
+        DiscriminatorConfig(tg.model.encoder, td.hidden, td.fourier_bands, td.n_res_blocks, local),
         encoder=g.encoder,
     )
-    info = CheckpointInfo(kappa=4.0, num_points=2048, gripper="franka_panda")
+    info = CheckpointInfo(kappa=kappa, num_points=2048, gripper=gripper.name)
     return GraspPredictor(g.to(device), info, d.to(device), info, device), "untrained (random init)"
 
 
@@ -162,8 +167,8 @@ class TrainingForm:
     def sample(self, obj, n, generator, noise_scale, on_step=None):
         return self.g.sample(obj, torch.zeros(n, dtype=torch.long), generator, noise_scale)
 
-    def logits(self, emb, x):
-        return self.d.logits(emb, torch.zeros(len(x), dtype=torch.long), x)
+    def logits(self, ctx, x):
+        return self.d.logits(ctx, torch.zeros(len(x), dtype=torch.long), x)
 
 
 def interleaved(pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int) -> dict:
@@ -222,9 +227,10 @@ def memory(params: Path, gen_dir: Path, disc_dir: Path, grasps: int, points: int
     pred.predict(cloud, n_samples=8, remove_outliers=False)  # warm-up: libraries, kernels
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     with torch.no_grad():
-        emb = pred.generator.encoder(torch.from_numpy(cloud * pred.kappa)[None])
+        points_k = torch.from_numpy(cloud * pred.kappa)[None]
+        ctx = pred.disc.context(points_k, pred.generator.encoder(points_k))
         x = torch.randn(grasps, 6).clamp(-1, 1)
-        pred.disc.logits(emb, torch.zeros(grasps, dtype=torch.long), x)
+        pred.disc.logits(ctx, torch.zeros(grasps, dtype=torch.long), x)
     after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     print(json.dumps({"peak_mb": (after - before) / 1024}))
 

@@ -13,6 +13,7 @@ import typer
 
 from opengraspgen.cli import check_inputs, check_outputs, dag_paths, user_errors
 from opengraspgen.config import load_sections
+from opengraspgen.grippers import GripperParams
 from opengraspgen.io import check_dir, write_json
 from opengraspgen.learning.train_discriminator import TrainDiscriminatorParams, train_discriminator
 from opengraspgen.model.checkpoint import CHECKPOINT_FILES, checkpoint_owner
@@ -62,7 +63,12 @@ def main(
         check_outputs(
             folders={"out": out, "plots": plots}, files={"metrics": metrics, "timings": timings}
         )
-        P = load_sections(params, train_discriminator=TrainDiscriminatorParams, clouds=CloudParams)
+        P = load_sections(
+            params,
+            train_discriminator=TrainDiscriminatorParams,
+            clouds=CloudParams,
+            gripper=GripperParams,
+        )
         check_inputs(
             objects=objects,
             offline=offline,
@@ -78,6 +84,7 @@ def main(
             on_generator_dir=on_generator if variant == "on_generator" else None,
             generator_dir=generator,
             clouds=P.clouds,
+            gripper=P.gripper.load(),
             p=P.train_discriminator,
             out_dir=out,
             plots_dir=plots,

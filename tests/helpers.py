@@ -23,6 +23,7 @@ from opengraspgen.model.checkpoint import (
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.encoders import DEFAULT_PTV3_CONFIG
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
+from opengraspgen.model.local_geometry import LocalGeometryConfig
 from opengraspgen.objects.build import ObjectsParams, build_objects
 from opengraspgen.parts.decompose import DecomposeParams, run_decompose
 from opengraspgen.sim import SimObject, SimParams
@@ -75,9 +76,16 @@ SCHED = {
 }
 
 
-def save_small_networks(d, **generator) -> GraspDiscriminator:
+# a small local-geometry block for test discriminators (the product's default reads one)
+SMALL_LOCAL = LocalGeometryConfig(
+    points=16, cloud_points=128, scale=0.05, widths=(8, 16), tcp=(0.0, 0.0, 0.1034), kappa=4.0
+)
+
+
+def save_small_networks(d, local: bool = True, **generator) -> GraspDiscriminator:
     """Small untrained networks saved as real checkpoints d/gen and d/disc (seeded); `generator`
-    overrides entries of the generator config. Returns the discriminator."""
+    overrides entries of the generator config; `local`: the discriminator reads the local
+    geometry (SMALL_LOCAL). Returns the discriminator."""
     torch.manual_seed(0)
     raw = {
         "encoder": SMALL_ENCODER,
@@ -91,7 +99,8 @@ def save_small_networks(d, **generator) -> GraspDiscriminator:
     }
     gcfg = from_dict(GeneratorConfig, raw, "t")
     g = GraspGenerator(gcfg)
-    disc = GraspDiscriminator(DiscriminatorConfig(gcfg.encoder, 32, 1, 2), encoder=g.encoder)
+    dcfg = DiscriminatorConfig(gcfg.encoder, 32, 1, 2, SMALL_LOCAL if local else None)
+    disc = GraspDiscriminator(dcfg, encoder=g.encoder)
     info = CheckpointInfo(kappa=4.0, num_points=256, gripper="franka_panda")
     save_checkpoint(d / "gen", "generator", g, gcfg, info)
     save_checkpoint(d / "disc", "discriminator", disc, disc.cfg, info)

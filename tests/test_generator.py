@@ -326,11 +326,11 @@ def test_discriminator_penalises_a_grasp_pushed_into_the_object():
         fourier_bands=6,
     )
     disc = GraspDiscriminator(cfg)
-    emb = disc.embed(torch.from_numpy(ex.points)[None])
+    ctx = disc.context(torch.from_numpy(ex.points)[None])
     opt = torch.optim.AdamW([p for p in disc.parameters() if p.requires_grad], lr=2e-3)
     idx0 = torch.zeros(len(x), dtype=torch.long)
     for _ in range(400):
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(disc(emb, idx0, x), labels)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(disc(ctx, idx0, x), labels)
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -81,14 +81,20 @@ def test_a_guide_steers_the_samples_and_a_silent_one_changes_nothing(models):
     assert share(guided) > share(base) + 0.2, (share(guided), share(base))
 
 
-def test_the_scorer_gives_the_discriminator_logits(models):
-    _, d = models
+@pytest.mark.parametrize("local", [True, False])
+def test_the_scorer_gives_the_discriminator_logits(tmp_path, local):
+    d = save_small_networks(tmp_path, local=local)
+    assert (d.local is not None) == local
+    torch.manual_seed(4)
+    with torch.no_grad():  # weights away from their init, so every term matters
+        for w in d.parameters():
+            w.add_(0.05 * torch.randn_like(w))
     cloud = torch.randn(1, 256, 3)
     x = torch.randn(500, 6)
     with torch.no_grad():
-        emb = d.embed(cloud)
-        want = d.logits(emb, torch.zeros(500, dtype=torch.long), x)
-        got = Scorer(d).logits(emb, x)
+        ctx = d.context(cloud)
+        want = d.logits(ctx, torch.zeros(500, dtype=torch.long), x)
+        got = Scorer(d).logits(ctx, x)
     assert torch.allclose(got, want, atol=1e-4, rtol=0), (got - want).abs().max()
 
 

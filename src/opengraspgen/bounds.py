@@ -196,6 +196,11 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "TrainDiscriminatorParams.fourier_bands": (0, 32),  # as GeneratorConfig.fourier_bands
     "TrainDiscriminatorParams.n_res_blocks": (0, 1_000),
     "TrainDiscriminatorParams.val_every": STEPS,
+    # LocalGeometryParams (train_discriminator.local_geometry:)
+    "LocalGeometryParams.points": (0, 4_096),  # neighbours of the TCP; 0 = off
+    "LocalGeometryParams.cloud_points": POINTS,  # the thinned cloud
+    "LocalGeometryParams.scale": (1e-4, 10.0),  # m: 0.1 mm .. 10 m, a gripper's half opening
+    "LocalGeometryParams.widths": WIDTH,
     "TrainDiscriminatorParams.log_every": STEPS,
     "TrainDiscriminatorParams.threads": WORKERS,
     # BatchMix (train_discriminator.mix_on_generator:, mix_offline:), shares summing to 1

@@ -392,8 +392,8 @@ class GraspPredictor:
         # the discriminator reads [kappa t, omega / pi] of the final poses, whatever the
         # generator's rotation encoding
         x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ poses, self.kappa)).to(self.device)
-        demb = emb if self.shared_encoder else self.disc.embed(cloud)
-        scores = torch.sigmoid(self.scorer.logits(demb, x)).cpu().numpy()
+        ctx = self.disc.context(cloud, emb if self.shared_encoder else None)
+        scores = torch.sigmoid(self.scorer.logits(ctx, x)).cpu().numpy()
         self._finite(scores, "scores", 1)
         clock.mark("scoring")
         keep = np.ones(len(poses), dtype=bool)

@@ -31,7 +31,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from opengraspgen.model.discriminator import GraspDiscriminator
+from opengraspgen.model.discriminator import Context, GraspDiscriminator
 from opengraspgen.model.generator import GraspEmbedding, GraspGenerator, timestep_embedding
 
 
@@ -53,7 +53,7 @@ class MergedGraspEmbedding(nn.Module):
 
 def fusion_thirds(fuse: nn.Linear, width: int) -> list[torch.Tensor]:
     """The fusion Linear's weight cut into its input blocks of `width` columns (one per
-    embedding it concatenates: object, [timestep,] grasp)."""
+    embedding it concatenates: object, [timestep,] grasp[, local geometry])."""
     W = fuse.weight.detach()
     return [W[:, i : i + width] for i in range(0, W.shape[1], width)]
 
@@ -152,18 +152,21 @@ def resample(
 
 
 class Scorer(nn.Module):
-    """`GraspDiscriminator.logits` of ONE cloud's grasps, the object half of its fusion once."""
+    """`GraspDiscriminator.logits` of ONE cloud's grasps, the object part of its fusion once."""
 
     def __init__(self, d: GraspDiscriminator):
         super().__init__()
         self.d, self.b = d, d.fuse.bias.detach()
-        self.W_obj, w_grasp = fusion_thirds(d.fuse, d.cfg.hidden)
+        self.W_obj, w_grasp, *w_local = fusion_thirds(d.fuse, d.cfg.hidden)
+        self.W_local = w_local[0] if w_local else None  # the local geometry's part, if any
         with torch.no_grad():
             self.grasp = MergedGraspEmbedding(d.grasp_mlp, w_grasp)
 
     @torch.no_grad()
-    def logits(self, emb: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        """(G,) logits of grasps x (G, 6) on the cloud whose encoder embedding is emb (1, D)."""
+    def logits(self, ctx: Context, x: torch.Tensor) -> torch.Tensor:
+        """(G,) logits of grasps x (G, 6) on the one cloud of ctx (`GraspDiscriminator.context`)."""
         d = self.d
-        bias = F.linear(d.obj_proj(emb), self.W_obj, self.b)  # (1, h)
-        return d.head(d.blocks(self.grasp(x) + bias))[:, 0]
+        h = self.grasp(x) + F.linear(d.obj_proj(ctx.emb), self.W_obj, self.b)  # (1, h) broadcast
+        if self.W_local is not None:
+            h = h + F.linear(d.local(ctx.near.expand(len(x), -1, -1), x), self.W_local)
+        return d.head(d.blocks(h))[:, 0]

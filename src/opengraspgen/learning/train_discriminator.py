@@ -11,6 +11,9 @@ positives, 24 % offline negatives, 1 % free-space negatives (random poses away f
 The `offline` variant - the ablation baseline - has no on-generator data: 50 / 49 / 1. Loss: BCE,
 optionally averaged over the hardest `hard_mining_keep` share of the batch (official: 75 %).
 
+With `local_geometry` (`model.local_geometry`), the bank also keeps each cached cloud thinned to
+the points the local feature searches, and every grasp reads the points nearest its TCP.
+
 Validation objects are the generator's (stored in its checkpoint); validation reports ROC AUC and
 accuracy on their offline and on-generator grasps from a fixed complete cloud.
 """
@@ -30,12 +33,14 @@ from tqdm import tqdm
 
 from opengraspgen import distributed as ddp
 from opengraspgen.config import to_dict
+from opengraspgen.grippers import GripperDescription
 from opengraspgen.io import derive_seed, finite_or_none
 from opengraspgen.learning.dataset import ObjectGrasps, load_objects
 from opengraspgen.learning.training import LossCurve, cosine_lr, due, finish, optimizer_step
 from opengraspgen.learning.views import build_views, make_example, validation_example
 from opengraspgen.model.checkpoint import CheckpointInfo, load_generator
-from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
+from opengraspgen.model.discriminator import Context, DiscriminatorConfig, GraspDiscriminator
+from opengraspgen.model.local_geometry import LocalGeometryConfig, thin
 from opengraspgen.model.state import poses_to_state
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.se3 import make_pose, random_rotations
@@ -56,6 +61,25 @@ class BatchMix:
         v = [getattr(self, c) for c in CATEGORIES]
         if min(v) < 0 or not math.isclose(sum(v), 1.0, abs_tol=1e-6):
             raise ValueError(f"batch mix shares must be >= 0 and sum to 1, got {v}")
+
+
+@dataclass(frozen=True)
+class LocalGeometryParams:
+    """`train_discriminator.local_geometry:` the points around each grasp's TCP it reads."""
+
+    points: int  # nearest cloud points to the TCP; 0 = no local feature (embedding only)
+    cloud_points: int  # the cloud is thinned to this many points before the search
+    scale: float  # m, grasp-frame coordinates are divided by this (about the half opening)
+    widths: tuple[int, ...]  # the per-point MLP's widths (PointNet), the last pooled
+
+    def config(self, gripper: GripperDescription, kappa: float) -> LocalGeometryConfig | None:
+        """The model's config: centred on the gripper's TCP (its grasp centre); None when off."""
+        if self.points == 0:
+            return None
+        tcp = tuple(float(v) for v in gripper.grasp_center)
+        return LocalGeometryConfig(
+            self.points, self.cloud_points, self.scale, self.widths, tcp, kappa
+        )
 
 
 @dataclass(frozen=True)
@@ -82,6 +106,7 @@ class TrainDiscriminatorParams:
     hidden: int  # discriminator MLP width
     fourier_bands: int  # Fourier features of the grasp state (0 = raw state)
     n_res_blocks: int
+    local_geometry: LocalGeometryParams
     val_every: int
     log_every: int
     threads: int  # torch CPU threads; 0 = all cores
@@ -122,6 +147,11 @@ class EmbeddingBank:
     emb: torch.Tensor  # (O, K, D) frozen encoder embeddings
     to_cloud: np.ndarray  # (O, K, 4, 4) mesh -> cloud frame of each cached cloud
     radius: np.ndarray  # (O, K) cloud radius (m) about its mean
+    near: torch.Tensor | None = None  # (O, K, M, 3) the clouds thinned for the local geometry
+
+    def context(self, o: np.ndarray, v: np.ndarray) -> Context:
+        """The discriminator's input for cached clouds (o, v) of a batch."""
+        return Context(self.emb[o, v], None if self.near is None else self.near[o, v])
 
 
 @torch.no_grad()
@@ -134,8 +164,11 @@ def build_bank(
     seed: int,
     device: torch.device,
     progress: bool,
+    near_points: int | None = None,
 ) -> EmbeddingBank:
-    embs, tcs, rads = [], [], []
+    """`k` augmented clouds per object, their embeddings and frames (and, with `near_points`,
+    each thinned to that many points for the local geometry)."""
+    embs, tcs, rads, near = [], [], [], []
     for o in tqdm(objs, desc="embed clouds", disable=not progress, unit="obj"):
         views = build_views(o.mesh, clouds, max(1, k // 2), derive_seed(seed, "views", o.id))
         pts, tc, rad = [], [], []
@@ -147,10 +180,15 @@ def build_bank(
             pts.append(ex.points)
             tc.append(ex.to_cloud)
             rad.append(float(np.linalg.norm(ex.points, axis=1).max() / kappa))
-        embs.append(encoder(torch.from_numpy(np.stack(pts)).to(device)))
+        clouds_k = torch.from_numpy(np.stack(pts)).to(device)
+        embs.append(encoder(clouds_k))
         tcs.append(np.stack(tc))
         rads.append(rad)
-    return EmbeddingBank(torch.stack(embs), np.stack(tcs), np.asarray(rads))
+        if near_points:
+            near.append(thin(clouds_k, near_points))
+    return EmbeddingBank(
+        torch.stack(embs), np.stack(tcs), np.asarray(rads), torch.stack(near) if near else None
+    )
 
 
 def free_space_states(
@@ -237,13 +275,10 @@ def validate(
     scores, labels, sources = [], [], []
     for o in val:
         ex = validation_example(o.mesh, o.id, clouds, kappa, seed)
-        emb = model.embed(torch.from_numpy(ex.points)[None].to(device))
+        points = torch.from_numpy(ex.points)[None].to(device)
         for src in sorted(o.poses):
             x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ o.poses[src], kappa)).to(device)
-            s = torch.sigmoid(
-                model.logits(emb, torch.zeros(len(x), dtype=torch.long, device=device), x)
-            )
-            scores.append(s.cpu().numpy())
+            scores.append(model.score(points, x).cpu().numpy())
             labels.append(o.labels[src])
             sources += [src] * len(x)
     if not scores:
@@ -265,6 +300,7 @@ def train_discriminator(
     on_generator_dir: Path | None,
     generator_dir: Path,
     clouds: CloudParams,
+    gripper: GripperDescription,
     p: TrainDiscriminatorParams,
     out_dir: Path,
     plots_dir: Path,
@@ -276,6 +312,12 @@ def train_discriminator(
         torch.set_num_threads(p.threads)
     generator, gcfg = load_generator(generator_dir, d.device)
     kappa = gcfg.kappa
+    if gcfg.gripper != gripper.name:
+        raise ValueError(
+            f"{generator_dir}: the generator was trained for gripper {gcfg.gripper!r}, the "
+            f"params name {gripper.name!r}"
+        )
+    local = p.local_geometry.config(gripper, kappa)
     dirs = {"offline": offline_dir}
     if variant == "on_generator":
         if on_generator_dir is None:
@@ -297,6 +339,7 @@ def train_discriminator(
         p.seed,
         d.device,
         progress and d.main,
+        None if local is None else local.cloud_points,
     )
     torch.manual_seed(p.seed)
     cfg = DiscriminatorConfig(
@@ -304,6 +347,7 @@ def train_discriminator(
         hidden=p.hidden,
         n_res_blocks=p.n_res_blocks,
         fourier_bands=p.fourier_bands,
+        local=local,
     )
     model = GraspDiscriminator(cfg, encoder=generator.encoder).to(d.device)
     net = ddp.wrap(model, d)
@@ -327,8 +371,11 @@ def train_discriminator(
         o, v, x, lab = draw_batch(pools, mix, bank, p.batch_grasps, kappa, p.free_space_margin, rng)
         mine = slice(d.rank, None, d.world)
         o, v, x, lab = o[mine], v[mine], x[mine], lab[mine]
-        emb = bank.emb[o, v]
-        logits = net(emb, torch.arange(len(o), device=d.device), torch.from_numpy(x).to(d.device))
+        logits = net(
+            bank.context(o, v),
+            torch.arange(len(o), device=d.device),
+            torch.from_numpy(x).to(d.device),
+        )
         loss = bce(logits, torch.from_numpy(lab).to(d.device), p.hard_mining_keep)
         optimizer_step(opt, loss, model.parameters(), p.grad_clip)
         row = curve.add(step, ddp.mean_across(float(loss.item()), d), lr)

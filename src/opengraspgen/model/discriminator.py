@@ -1,9 +1,14 @@
-"""The grasp discriminator (docs/design.md §13): object embedding + MLP grasp embedding -> one logit.
+"""The grasp discriminator (docs/design.md §13): object embedding + MLP grasp embedding [+ the
+local geometry around the grasp] -> one logit.
 
 Following the paper, the object encoder is the trained generator's, frozen and reused (the
 official code trains a second encoder instead; not offered here). Because a grasp is
 6 numbers (not a gripper point cloud), scoring G grasps costs one encoder pass plus an MLP over
 G rows: memory grows with G only.
+
+With a `local` config (`model.local_geometry`) each grasp also reads the cloud points nearest its
+TCP in its own frame: the input is then the embedding and the thinned cloud (`context`). Without
+one (checkpoints written before it) the model is the embedding-only one.
 """
 
 from __future__ import annotations
@@ -15,14 +20,28 @@ from torch import nn
 
 from opengraspgen.model.encoders import EncoderConfig, build_encoder
 from opengraspgen.model.generator import GraspEmbedding, ResBlock, mlp_head
+from opengraspgen.model.local_geometry import LocalGeometry, LocalGeometryConfig, thin
 
 
 @dataclass(frozen=True)
 class DiscriminatorConfig:
     encoder: EncoderConfig  # the generator's encoder (frozen)
-    hidden: int  # width of the grasp embedding and of the head's input halves
+    hidden: int  # width of the grasp embedding and of the head's input parts
     fourier_bands: int  # Fourier features of the grasp state (see generator.GraspEmbedding)
     n_res_blocks: int  # residual blocks after fusing object and grasp embeddings
+    local: LocalGeometryConfig | None = None  # the grasp's local geometry; None: not read
+
+
+@dataclass
+class Context:
+    """What the discriminator reads of B clouds: the encoder embeddings (B, D) and, with local
+    geometry, the thinned clouds (B, M, 3) (else None). Built by `GraspDiscriminator.context`."""
+
+    emb: torch.Tensor
+    near: torch.Tensor | None
+
+    def __getitem__(self, i) -> Context:
+        return Context(self.emb[i], None if self.near is None else self.near[i])
 
 
 class GraspDiscriminator(nn.Module):
@@ -34,7 +53,8 @@ class GraspDiscriminator(nn.Module):
         self.encoder.requires_grad_(False)
         self.obj_proj = nn.Linear(self.encoder.out_dim, h)
         self.grasp_mlp = GraspEmbedding(cfg.fourier_bands, h)
-        self.fuse = nn.Linear(2 * h, h)
+        self.local = None if cfg.local is None else LocalGeometry(cfg.local, h)
+        self.fuse = nn.Linear((2 if self.local is None else 3) * h, h)
         self.blocks = nn.Sequential(*[ResBlock(h) for _ in range(cfg.n_res_blocks)])
         self.head = mlp_head(h, 1)
 
@@ -43,19 +63,25 @@ class GraspDiscriminator(nn.Module):
         with torch.no_grad():
             return self.encoder(points)
 
-    def logits(self, emb: torch.Tensor, index: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        """(G,) logits of grasps x (G, 6) on objects emb[index] (emb from `embed`)."""
-        f = torch.cat([self.obj_proj(emb)[index], self.grasp_mlp(x)], 1)
-        return self.head(self.blocks(self.fuse(f)))[:, 0]
+    def context(self, points: torch.Tensor, emb: torch.Tensor | None = None) -> Context:
+        """(B, N, 3) clouds -> their Context (emb: their embeddings when already computed)."""
+        emb = self.embed(points) if emb is None else emb
+        near = None if self.local is None else thin(points, self.cfg.local.cloud_points)
+        return Context(emb, near)
 
-    def forward(self, emb: torch.Tensor, index: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    def logits(self, ctx: Context, index: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """(G,) logits of grasps x (G, 6) on clouds ctx[index] (ctx from `context`)."""
+        parts = [self.obj_proj(ctx.emb)[index], self.grasp_mlp(x)]
+        if self.local is not None:
+            parts.append(self.local(ctx.near[index], x))
+        return self.head(self.blocks(self.fuse(torch.cat(parts, 1))))[:, 0]
+
+    def forward(self, ctx: Context, index: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """= logits (so DistributedDataParallel can wrap the model)."""
-        return self.logits(emb, index, x)
+        return self.logits(ctx, index, x)
 
     @torch.no_grad()
     def score(self, points: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """Success probabilities (G,) of grasps x (G, 6) on ONE cloud points (1, N, 3)."""
-        emb = self.embed(points)
-        return torch.sigmoid(
-            self.logits(emb, torch.zeros(x.shape[0], dtype=torch.long, device=x.device), x)
-        )
+        zeros = torch.zeros(x.shape[0], dtype=torch.long, device=x.device)
+        return torch.sigmoid(self.logits(self.context(points), zeros, x))

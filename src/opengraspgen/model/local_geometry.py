@@ -1,0 +1,107 @@
+"""What a grasp's fingers would touch: the cloud points nearest its TCP, in the grasp's own frame,
+as one feature vector (docs/design.md §13, "Local geometry").
+
+The object encoder gives one embedding per cloud; a discriminator that sees only that embedding
+and the grasp's 6 numbers has to work out from them which surface lies between the fingers, and
+on the 22 test objects it ranked the filtered grasps at 0.63-0.67 where the oracle ranking
+reaches 0.92. This module hands it the surface directly, as GPD (ten Pas et al. 2017) and
+Contact-GraspNet do with the points in the gripper's closing region:
+
+1. the cloud, thinned to `cloud_points` points (every n-th: training and inference clouds are
+   resampled in random order, so this is a random subset);
+2. each point moved into the grasp's frame, q = R^T (p - t), relative to the TCP `tcp`, divided
+   by `scale` (so the gripper's opening is about one unit whatever kappa is);
+3. the `points` nearest the TCP, each through a shared MLP (`widths`), max-pooled over the
+   points (PointNet), then a LayerNorm and a Linear to the discriminator's width.
+
+The feature is a function of the grasp-frame coordinates only: moving the cloud and the grasp
+together by any rigid motion leaves it unchanged, and it is differentiable in the grasp (the
+choice of neighbours is not). Lengths are metres in the config; the module works in the
+networks' kappa-scaled units.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class LocalGeometryConfig:
+    points: int  # nearest cloud points to the TCP the feature reads
+    cloud_points: int  # the cloud is thinned to this many points before the neighbour search
+    scale: float  # m: grasp-frame coordinates are divided by this (about the half opening)
+    widths: tuple[int, ...]  # the per-point MLP's widths; the last is the pooled feature's size
+    tcp: tuple[float, float, float]  # m, gripper base frame: the centre of the neighbourhood
+    kappa: float  # the networks' translation scale (the generator's): lengths above x kappa
+
+    def validate(self) -> None:
+        if self.points < 1 or self.cloud_points < 1:
+            raise ValueError(
+                f"local geometry: points and cloud_points must be >= 1, got {self.points}, "
+                f"{self.cloud_points}"
+            )
+        if not (self.scale > 0 and self.kappa > 0):
+            raise ValueError(
+                f"local geometry: scale and kappa must be > 0, got {self.scale}, {self.kappa}"
+            )
+        if len(self.widths) == 0 or any(w < 1 for w in self.widths):
+            raise ValueError(
+                f"local geometry: widths must be non-empty and >= 1, got {self.widths}"
+            )
+
+
+def rotation_from_state(r: torch.Tensor) -> torch.Tensor:
+    """(G, 3) axis-angle states omega / pi (model.state) -> (G, 3, 3) rotations (Rodrigues),
+    differentiable; the direction of a zero rotation is taken as any axis (its term vanishes)."""
+    omega = r * math.pi
+    theta = omega.norm(dim=1, keepdim=True)
+    k = omega / theta.clamp_min(1e-12)
+    zero = torch.zeros_like(k[:, 0])
+    K = torch.stack(
+        [zero, -k[:, 2], k[:, 1], k[:, 2], zero, -k[:, 0], -k[:, 1], k[:, 0], zero], 1
+    ).view(-1, 3, 3)
+    s, c = torch.sin(theta)[:, :, None], torch.cos(theta)[:, :, None]
+    eye = torch.eye(3, dtype=r.dtype, device=r.device)
+    return eye + s * K + (1.0 - c) * (K @ K)
+
+
+def thin(points: torch.Tensor, n: int) -> torch.Tensor:
+    """(B, N, 3) -> (B, <= n, 3): every ceil(N / n)-th point."""
+    return points[:, :: max(1, math.ceil(points.shape[1] / n))]
+
+
+class LocalGeometry(nn.Module):
+    """(thinned clouds (G, M, 3), grasp states (G, 6)) -> (G, out) features; kappa-scaled units."""
+
+    def __init__(self, cfg: LocalGeometryConfig, out: int):
+        super().__init__()
+        cfg.validate()
+        self.cfg = cfg
+        self.k = cfg.points
+        self.inv_scale = 1.0 / (cfg.scale * cfg.kappa)
+        self.register_buffer(
+            "tcp", torch.tensor(cfg.tcp, dtype=torch.float32) * cfg.kappa, persistent=False
+        )
+        layers, width = [], 3
+        for i, w in enumerate(cfg.widths):
+            layers.append(nn.Linear(width, w))
+            if i < len(cfg.widths) - 1:
+                layers.append(nn.ReLU())
+            width = w
+        self.mlp = nn.Sequential(*layers)
+        self.out = nn.Sequential(nn.LayerNorm(width), nn.Linear(width, out))
+
+    def neighbours(self, cloud: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """(G, k, 3) the k points of each grasp's cloud nearest its TCP, in its frame, scaled."""
+        R = rotation_from_state(x[:, 3:6])
+        q = torch.bmm(cloud - x[:, None, :3], R) - self.tcp  # rows (p - t) R = (R^T (p - t))^T
+        k = min(self.k, q.shape[1])
+        idx = torch.topk(q.detach().square().sum(-1), k, dim=1, largest=False).indices
+        return torch.gather(q, 1, idx[..., None].expand(-1, -1, 3)) * self.inv_scale
+
+    def forward(self, cloud: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        return self.out(self.mlp(self.neighbours(cloud, x)).max(1).values)

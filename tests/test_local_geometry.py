@@ -1,0 +1,125 @@
+"""The discriminator's local geometry (model.local_geometry): the points around a grasp's TCP in
+its own frame, and the discriminator that reads them."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from opengraspgen import se3
+from opengraspgen.model.checkpoint import load_discriminator
+from opengraspgen.model.local_geometry import LocalGeometry, rotation_from_state, thin
+from opengraspgen.model.state import poses_to_state
+from tests.helpers import SMALL_LOCAL, save_small_networks
+
+KAPPA = SMALL_LOCAL.kappa
+
+
+def _grasps(n: int, rng) -> np.ndarray:
+    """n random poses whose TCP lies near the origin (where the test clouds are)."""
+    R = se3.random_rotations(n, rng)
+    tcp = np.asarray(SMALL_LOCAL.tcp)
+    return se3.make_pose(R, rng.normal(0, 0.02, (n, 3)) - R @ tcp)
+
+
+def test_rotation_from_state_is_rodrigues():
+    rng = np.random.default_rng(0)
+    w = se3.so3_log(se3.random_rotations(64, rng))
+    got = rotation_from_state(torch.from_numpy(w / np.pi))
+    assert np.allclose(got.numpy(), se3.so3_exp(w), atol=1e-9)
+    assert np.allclose(rotation_from_state(torch.zeros(1, 3)).numpy(), np.eye(3))
+
+
+def test_the_feature_moves_with_the_grasp_not_the_frame():
+    """Moving cloud and grasps together by a rigid motion leaves the feature unchanged; moving
+    the grasps alone does not."""
+    rng = np.random.default_rng(1)
+    torch.manual_seed(0)
+    net = LocalGeometry(SMALL_LOCAL, 8)
+    cloud = rng.normal(0, 0.03, (128, 3))
+    poses = _grasps(40, rng)
+    T = se3.make_pose(se3.random_rotations(1, rng)[0], rng.normal(0, 0.1, 3))
+
+    def feature(c, p):
+        x = torch.from_numpy(poses_to_state(p, KAPPA))
+        return net(torch.from_numpy((c * KAPPA).astype(np.float32))[None].expand(40, -1, -1), x)
+
+    with torch.no_grad():
+        base = feature(cloud, poses)
+        moved = feature(cloud @ T[:3, :3].T + T[:3, 3], T[None] @ poses)
+        shifted = poses.copy()
+        shifted[:, :3, 3] += 0.02
+        other = feature(cloud, shifted)
+    assert torch.allclose(base, moved, atol=1e-4), (base - moved).abs().max()
+    assert (base - other).abs().max() > 1e-2
+
+
+def test_only_the_points_near_the_tcp_count():
+    rng = np.random.default_rng(2)
+    torch.manual_seed(0)
+    net = LocalGeometry(SMALL_LOCAL, 8)
+    pose = _grasps(1, rng)
+    tcp = (pose[0] @ np.r_[SMALL_LOCAL.tcp, 1.0])[:3]
+    near = tcp + rng.normal(0, 0.01, (SMALL_LOCAL.points, 3))
+    far = tcp + 0.5 + rng.normal(0, 0.01, (64, 3))
+    x = torch.from_numpy(poses_to_state(pose, KAPPA))
+
+    def feature(c):
+        return net(torch.from_numpy((c * KAPPA).astype(np.float32))[None], x)
+
+    with torch.no_grad():
+        base = feature(np.r_[near, far])
+        far_moved = feature(np.r_[near, far + 0.3])
+        near_moved = feature(np.r_[near + [0.01, 0, 0], far])
+    assert torch.equal(base, far_moved)
+    assert (base - near_moved).abs().max() > 1e-3
+
+
+def test_the_feature_has_a_gradient_in_the_grasp():
+    torch.manual_seed(0)
+    net = LocalGeometry(SMALL_LOCAL, 8)
+    x = torch.from_numpy(poses_to_state(_grasps(5, np.random.default_rng(3)), KAPPA))
+    x.requires_grad_(True)
+    net(torch.randn(5, 128, 3) * 0.1, x).sum().backward()
+    assert torch.isfinite(x.grad).all() and x.grad.abs().sum() > 0
+
+
+def test_thin_keeps_every_nth_point():
+    pts = torch.arange(2048 * 3, dtype=torch.float32).view(1, 2048, 3)
+    assert thin(pts, 512).shape == (1, 512, 3)
+    assert torch.equal(thin(pts, 512)[0, 1], pts[0, 4])
+    assert thin(pts, 4096).shape == (1, 2048, 3)  # fewer points than asked: all of them
+
+
+def test_a_checkpoint_keeps_its_local_geometry_and_an_old_one_loads_without(tmp_path):
+    disc = save_small_networks(tmp_path / "new")
+    loaded, _ = load_discriminator(tmp_path / "new" / "disc")
+    assert loaded.cfg.local == SMALL_LOCAL
+    pts = torch.randn(1, 256, 3)
+    x = torch.randn(30, 6)
+    assert torch.equal(disc.score(pts, x), loaded.score(pts, x))
+    # a config.json written before the local geometry existed: no `local` key
+    save_small_networks(tmp_path / "old", local=False)
+    cfg_file = tmp_path / "old" / "disc" / "config.json"
+    cfg = json.loads(cfg_file.read_text())
+    cfg["model"].pop("local", None)
+    cfg_file.write_text(json.dumps(cfg))
+    old, _ = load_discriminator(tmp_path / "old" / "disc")
+    assert old.local is None and old.fuse.in_features == 2 * old.cfg.hidden
+
+
+def test_a_bad_local_config_is_refused():
+    from dataclasses import replace
+
+    for bad in (
+        {"points": 0},
+        {"cloud_points": 0},
+        {"scale": 0.0},
+        {"widths": ()},
+        {"kappa": -1.0},
+    ):
+        with pytest.raises(ValueError, match="local geometry"):
+            replace(SMALL_LOCAL, **bad).validate()
