@@ -123,3 +123,33 @@ def test_a_bad_local_config_is_refused():
     ):
         with pytest.raises(ValueError, match="local geometry"):
             replace(SMALL_LOCAL, **bad).validate()
+
+
+def test_the_discriminator_is_trained_for_the_generator_s_gripper(tmp_path):
+    """Its local geometry is centred on the gripper's TCP: a params gripper other than the one
+    the generator was trained for is refused, naming both, before any data is read."""
+    from opengraspgen.config import load_section
+    from opengraspgen.grippers import load_description
+    from opengraspgen.learning.train_discriminator import (
+        TrainDiscriminatorParams,
+        train_discriminator,
+    )
+    from opengraspgen.pointcloud import CloudParams
+    from tests.helpers import ROOT
+
+    save_small_networks(tmp_path)
+    params = ROOT / "params.yaml"
+    with pytest.raises(ValueError, match="'franka_panda'.*'robotiq_2f_140'"):
+        train_discriminator(
+            variant="offline",
+            objects_dir=tmp_path / "missing",
+            offline_dir=tmp_path / "missing",
+            on_generator_dir=None,
+            generator_dir=tmp_path / "gen",
+            clouds=load_section(params, "clouds", CloudParams),
+            gripper=load_description("robotiq_2f_140"),
+            p=load_section(params, "train_discriminator", TrainDiscriminatorParams),
+            out_dir=tmp_path / "out",
+            plots_dir=tmp_path / "plots",
+            progress=False,
+        )
