@@ -164,7 +164,9 @@ class TrainingForm:
     def __init__(self, pred: GraspPredictor):
         self.g, self.d = pred.generator, pred.disc
 
-    def sample(self, obj, n, generator, noise_scale, on_step=None):
+    def sample(self, obj, n, generator, noise_scale, on_step=None, guide=None):
+        if guide is not None:
+            raise ValueError("the training form has no guided sampling (plain inference only)")
         return self.g.sample(obj, torch.zeros(n, dtype=torch.long), generator, noise_scale)
 
     def logits(self, ctx, x):

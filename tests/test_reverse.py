@@ -110,3 +110,14 @@ def test_predict_reports_its_phases(pred):
     assert sum(timings["reverse_steps"]) <= timings["reverse_loop"] + 1e-6
     again = pred.predict(pts, n_samples=50, remove_outliers=True)  # no timings: the same grasps
     assert np.array_equal(again.poses, out.poses)
+
+
+def test_bench_infer_times_both_forms(pred):
+    """`make bench-infer`'s interleaved timing runs the inference form and the training form
+    through predict (it broke when ReverseLoop.sample gained its guide)."""
+    from experiments.infer import interleaved
+
+    pts = np.random.default_rng(0).normal(0, 0.02, (300, 3))
+    out = interleaved(pred, pts, grasps=8, repeats=1)
+    assert set(out) == {"infer_interleaved_ms_median", "infer_training_form_ms_median"}
+    assert all(v > 0 for v in out.values())

@@ -167,6 +167,8 @@ class Scorer(nn.Module):
         """(G,) logits of grasps x (G, 6) on the one cloud of ctx (`GraspDiscriminator.context`)."""
         d = self.d
         h = self.grasp(x) + F.linear(d.obj_proj(ctx.emb), self.W_obj, self.b)  # (1, h) broadcast
-        if self.W_local is not None:
-            h = h + F.linear(d.local(ctx.near.expand(len(x), -1, -1), x), self.W_local)
+        if self.W_local is not None:  # LocalGeometry.forward, pooled by amax (no indices kept)
+            loc = d.local
+            f = loc.mlp(loc.neighbours(ctx.near.expand(len(x), -1, -1), x)).amax(1)
+            h = h + F.linear(loc.out(f), self.W_local)
         return d.head(d.blocks(h))[:, 0]
