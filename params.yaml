@@ -207,6 +207,11 @@ train_generator:              # DDPM generator (docs/design.md §12); CPU defaul
         pool_strides: [2, 2]
         mlp_ratio: 2.0
         out_dim: 256
+  local_geometry:             # each grasp reads, at every denoising step, the cloud points nearest its TCP, in its frame (docs/design.md §12); points 0 = off
+    points: 0                 # nearest points read (PointNet over them)
+    cloud_points: 512         # the cloud thinned to this many first
+    scale: 0.05               # m, grasp-frame coordinates / this (about the half opening)
+    widths: [32, 64, 128]     # the per-point MLP, max-pooled
 
 sample_on_generator:          # the generator on the training objects (docs/design.md §13)
   seed: 0

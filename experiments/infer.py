@@ -75,9 +75,9 @@ def predictor(
     )
     tg, td, gripper = P.train_generator, P.train_discriminator, P.gripper.load()
     torch.manual_seed(0)
-    g = GraspGenerator(tg.model)
     kappa = 4.0
-    local = td.local_geometry.config(gripper, kappa)
+    g = GraspGenerator(tg.network(gripper.grasp_center, kappa))
+    local = td.local_geometry.config(gripper.grasp_center, kappa)
     d = GraspDiscriminator(
         DiscriminatorConfig(tg.model.encoder, td.hidden, td.fourier_bands, td.n_res_blocks, local),
         encoder=g.encoder,
@@ -110,7 +110,7 @@ def macs_per_grasp_step(g: GraspGenerator, inference_form: bool) -> int:
     """Multiply-adds of one grasp through one reverse step: every Linear a grasp's row passes.
     The training form: the timestep MLP, the grasp MLP, the whole fusion, the blocks, the head;
     the inference form (deploy.reverse): the grasp MLP's first layer, its last one merged with
-    the grasp third of the fusion, the blocks, the head."""
+    the grasp third of the fusion, the blocks, the head; both the local geometry, if any."""
     h = g.cfg.hidden
 
     def macs(*mods: torch.nn.Module) -> int:
@@ -123,16 +123,19 @@ def macs_per_grasp_step(g: GraspGenerator, inference_form: bool) -> int:
 
     first, _, last = g.grasp_mlp.mlp
     after = macs(g.blocks, g.head)
+    local = 0  # the local geometry: its per-point MLP on each neighbour, its output layer
+    if g.local is not None:
+        local = g.local.k * macs(g.local.mlp) + macs(g.local.out) + (h * h if inference_form else 0)
     if inference_form:
-        return macs(first) + last.in_features * h + after
-    return macs(g.grasp_mlp, g.fuse, g.time_mlp) + after
+        return macs(first) + last.in_features * h + after + local
+    return macs(g.grasp_mlp, g.fuse, g.time_mlp) + after + local
 
 
 def reverse_loop_ab(pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int) -> dict:
     """The reverse loop in inference's form and in the training form, interleaved run by run."""
     g = pred.generator
     with torch.no_grad():
-        obj = g.obj_proj(g.encoder(torch.from_numpy(points * pred.kappa)[None].float()))
+        obj = g.encode(torch.from_numpy(points * pred.kappa)[None].float())
         index = torch.zeros(grasps, dtype=torch.long)
         forms = {
             "inference_form": lambda i: pred.reverse.sample(

@@ -31,6 +31,7 @@ import typer
 from opengraspgen.deploy import options as opt
 from opengraspgen.deploy.predictor import GraspPredictor
 from opengraspgen.io import write_json
+from opengraspgen.model.local_geometry import Context
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
@@ -70,6 +71,10 @@ def main(
         sys.exit("onnxruntime is not installed: .venv/bin/pip install onnxruntime onnx")
     pred = GraspPredictor.load(generator, discriminator)
     g, step = pred.generator, _Step(pred).eval()
+    if g.local is not None:
+        sys.exit(
+            "this bench exports the embedding-only denoiser step; the generator reads local geometry"
+        )
     torch.manual_seed(0)
     x = torch.randn(grasps, g.cfg.state_dim)
     obj = torch.randn(1, g.cfg.hidden)
@@ -80,7 +85,8 @@ def main(
     with torch.no_grad(), tempfile.TemporaryDirectory() as tmp:
         ref = step(x, bias).numpy()
         report["eps_mean_abs"] = round(float(np.abs(ref).mean()), 4)
-        report["torch_training_form_ms"] = _median_ms(lambda: g.eps(obj, index, x, tt))
+        ctx = Context(obj, None)
+        report["torch_training_form_ms"] = _median_ms(lambda: g.eps(ctx, index, x, tt))
         report["torch_inference_form_ms"] = _median_ms(lambda: step(x, bias))
         fp32, int8 = Path(tmp) / "step.onnx", Path(tmp) / "step_int8.onnx"
         with warnings.catch_warnings():

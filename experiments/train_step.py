@@ -172,6 +172,7 @@ def main(
         "runs": {},
     }
     default_threads = torch.get_num_threads()
+    net = p.network(gripper.grasp_center, k)
     sizes = [int(g) for g in grasps.split(",")] if grasps else [p.grasps_per_object]
     for n in (int(s) or default_threads for s in threads.split(",")):
         torch.set_num_threads(n)
@@ -179,13 +180,13 @@ def main(
             for half in (False, True) if bf16 else (False,):
                 torch.manual_seed(p.seed)
                 q = dataclasses.replace(p, grasps_per_object=g)
-                ms = time_steps(GraspGenerator(p.model), tobjs, clouds, k, q, steps, half)
+                ms = time_steps(GraspGenerator(net), tobjs, clouds, k, q, steps, half)
                 key = f"threads {n}, {g} grasps" + (", bf16" if half else "")
                 report["runs"][key] = ms
                 typer.echo(f"{key}: {ms}")
     torch.set_num_threads(default_threads)
     if profile:
-        report["top_operators"] = top_operators(GraspGenerator(p.model), tobjs, clouds, k, p)
+        report["top_operators"] = top_operators(GraspGenerator(net), tobjs, clouds, k, p)
         typer.echo("\n".join(report["top_operators"]))
     write_json(out, report)
     typer.echo(f"-> {out}")

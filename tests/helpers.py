@@ -82,11 +82,9 @@ SMALL_LOCAL = LocalGeometryConfig(
 )
 
 
-def save_small_networks(d, local: bool = True, **generator) -> GraspDiscriminator:
-    """Small untrained networks saved as real checkpoints d/gen and d/disc (seeded); `generator`
-    overrides entries of the generator config; `local`: the discriminator reads the local
-    geometry (SMALL_LOCAL). Returns the discriminator."""
-    torch.manual_seed(0)
+def small_generator_config(**over) -> GeneratorConfig:
+    """A small generator's config (SMALL_ENCODER, width 32, one block); `over` replaces keys of
+    its params form (e.g. rotation="6d", local=to_dict(SMALL_LOCAL))."""
     raw = {
         "encoder": SMALL_ENCODER,
         "hidden": 32,
@@ -95,9 +93,20 @@ def save_small_networks(d, local: bool = True, **generator) -> GraspDiscriminato
         "fourier_bands": 2,
         "translation_schedule": SCHED,
         "rotation_schedule": SCHED,
-        **generator,
+        **over,
     }
-    gcfg = from_dict(GeneratorConfig, raw, "t")
+    return from_dict(GeneratorConfig, raw, "t")
+
+
+def save_small_networks(
+    d, local: bool = True, generator_local: bool = False, **generator
+) -> GraspDiscriminator:
+    """Small untrained networks saved as real checkpoints d/gen and d/disc (seeded); `generator`
+    overrides entries of the generator config; `local` / `generator_local`: the discriminator /
+    the generator reads the local geometry (SMALL_LOCAL). Returns the discriminator."""
+    torch.manual_seed(0)
+    over = {"local": to_dict(SMALL_LOCAL)} if generator_local else {}
+    gcfg = small_generator_config(**over, **generator)
     g = GraspGenerator(gcfg)
     dcfg = DiscriminatorConfig(gcfg.encoder, 32, 1, 2, SMALL_LOCAL if local else None)
     disc = GraspDiscriminator(dcfg, encoder=g.encoder)

@@ -27,6 +27,7 @@ from opengraspgen.model.checkpoint import (
 from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.encoders import EncoderConfig
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
+from opengraspgen.model.local_geometry import Context
 from opengraspgen.model.state import poses_to_state, six_d_to_rotation, state_dim, state_to_poses
 from opengraspgen.pointcloud import DEFAULT_CLOUD_PARAMS
 from tests.helpers import SCHED, SMALL_ENCODER
@@ -215,7 +216,7 @@ def test_sample_loop_golden_with_a_fixed_noise_model():
 
     model.eps = eps  # the instance attribute shadows the method sample() calls
     x = model.sample(
-        torch.zeros(1, cfg.hidden),
+        Context(torch.zeros(1, cfg.hidden), None),
         torch.zeros(4, dtype=torch.long),
         torch.Generator().manual_seed(0),
     )
@@ -231,7 +232,7 @@ def test_sample_noise_scale_one_is_the_trained_sampler_and_lower_is_colder():
     cfg = load_section(params, "train_generator", TrainGeneratorParams).model
     model = GraspGenerator(cfg).eval()
     model.eps = lambda obj, index, x, t: 0.5 * x  # a noise model pulling every sample to 0
-    obj, index = torch.zeros(1, cfg.hidden), torch.zeros(2000, dtype=torch.long)
+    obj, index = Context(torch.zeros(1, cfg.hidden), None), torch.zeros(2000, dtype=torch.long)
     draw = lambda **kw: model.sample(obj, index, torch.Generator().manual_seed(0), **kw)
     default, one, half, zero = (
         draw(),

@@ -1,8 +1,9 @@
-"""The discriminator's local geometry (model.local_geometry): the points around a grasp's TCP in
-its own frame, and the discriminator that reads them."""
+"""The local geometry (model.local_geometry): the points around a grasp's TCP in its own frame,
+and the discriminator and generator that read them."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,10 +11,18 @@ import pytest
 import torch
 
 from opengraspgen import se3
+from opengraspgen.config import load_section, to_dict
+from opengraspgen.learning.train_generator import TrainGeneratorParams
 from opengraspgen.model.checkpoint import load_discriminator
-from opengraspgen.model.local_geometry import LocalGeometry, rotation_from_state, thin
-from opengraspgen.model.state import poses_to_state
-from tests.helpers import SMALL_LOCAL, save_small_networks
+from opengraspgen.model.generator import GraspGenerator
+from opengraspgen.model.local_geometry import (
+    LocalGeometry,
+    rotation_from_6d,
+    rotation_from_state,
+    thin,
+)
+from opengraspgen.model.state import poses_to_state, six_d_to_rotation
+from tests.helpers import ROOT, SMALL_LOCAL, save_small_networks, small_generator_config
 
 KAPPA = SMALL_LOCAL.kappa
 
@@ -31,6 +40,46 @@ def test_rotation_from_state_is_rodrigues():
     got = rotation_from_state(torch.from_numpy(w / np.pi))
     assert np.allclose(got.numpy(), se3.so3_exp(w), atol=1e-9)
     assert np.allclose(rotation_from_state(torch.zeros(1, 3)).numpy(), np.eye(3))
+
+
+def test_rotation_from_6d_is_the_states_gram_schmidt():
+    r = np.random.default_rng(0).normal(size=(64, 6))
+    got = rotation_from_6d(torch.from_numpy(r)).numpy()
+    assert np.allclose(got, six_d_to_rotation(r), atol=1e-9)
+
+
+def test_a_generator_reading_local_geometry_learns_through_it():
+    """The generator's loss reaches the local block's weights, and the block sees the noisy
+    grasp: the same grasps near another surface get another noise prediction."""
+    torch.manual_seed(0)
+    g = GraspGenerator(small_generator_config(rotation="6d", local=to_dict(SMALL_LOCAL)))
+    pts = torch.randn(2, 256, 3) * 0.1
+    index = torch.tensor([0, 0, 1, 1])
+    x0, noise = torch.randn(4, 9) * 0.1, torch.randn(4, 9)
+    g.loss(pts, index, x0, torch.tensor([0, 3, 5, 9]), noise).backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in g.local.parameters())
+    with torch.no_grad():
+        ctx = g.encode(pts)
+        given = g.encode(pts, g.encoder(pts))  # the encoder's output handed over
+        assert torch.equal(given.emb, ctx.emb) and torch.equal(given.near, ctx.near)
+        moved = type(ctx)(ctx.emb, ctx.near + 0.05)  # same object embedding, shifted surface
+        t = torch.zeros(4, dtype=torch.long)
+        assert (g.eps(ctx, index, x0, t) - g.eps(moved, index, x0, t)).abs().max() > 1e-4
+
+
+def test_train_generator_takes_local_geometry_from_its_own_key():
+    p = load_section(ROOT / "params.yaml", "train_generator", TrainGeneratorParams)
+    on = dataclasses.replace(p.local_geometry, points=32)
+    cfg = dataclasses.replace(p, local_geometry=on).network((0.0, 0.0, 0.1), 4.0)
+    assert cfg.local.points == 32 and cfg.local.tcp == (0.0, 0.0, 0.1) and cfg.local.kappa == 4.0
+    assert (
+        dataclasses.replace(p, local_geometry=dataclasses.replace(on, points=0))
+        .network((0.0, 0.0, 0.1), 4.0)
+        .local
+        is None
+    )
+    with pytest.raises(ValueError, match="set local_geometry instead"):
+        dataclasses.replace(p, model=cfg).validate()
 
 
 def test_the_feature_moves_with_the_grasp_not_the_frame():

@@ -81,6 +81,25 @@ def test_a_guide_steers_the_samples_and_a_silent_one_changes_nothing(models):
     assert share(guided) > share(base) + 0.2, (share(guided), share(base))
 
 
+def test_a_generator_reading_local_geometry_samples_alike_in_both_forms(tmp_path):
+    save_small_networks(tmp_path, rotation="6d", generator_local=True)
+    p = GraspPredictor.load(tmp_path / "gen", tmp_path / "disc")
+    g = p.generator
+    assert g.local is not None and g.fuse.in_features == 4 * g.cfg.hidden
+    torch.manual_seed(5)
+    with torch.no_grad():  # weights away from their init, so every term matters
+        for w in g.parameters():
+            w.add_(0.05 * torch.randn_like(w))
+        obj = g.encode(torch.randn(1, 256, 3) * 0.1)
+        assert obj.near is not None and obj.near.shape[1] <= g.cfg.local.cloud_points
+        want = g.sample(obj, torch.zeros(300, dtype=torch.long), torch.Generator().manual_seed(7))
+        got = ReverseLoop(g).sample(obj, 300, torch.Generator().manual_seed(7))
+    assert torch.allclose(got, want, atol=1e-4, rtol=0), (got - want).abs().max()
+    p.reverse = ReverseLoop(g)
+    pts = np.random.default_rng(0).normal(0, 0.02, (800, 3))
+    assert len(p.predict(pts, n_samples=40).poses) == 40  # the whole predict path
+
+
 @pytest.mark.parametrize("local", [True, False])
 def test_the_scorer_gives_the_discriminator_logits(tmp_path, local):
     d = save_small_networks(tmp_path, local=local)

@@ -196,13 +196,21 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "TrainDiscriminatorParams.fourier_bands": (0, 32),  # as GeneratorConfig.fourier_bands
     "TrainDiscriminatorParams.n_res_blocks": (0, 1_000),
     "TrainDiscriminatorParams.val_every": STEPS,
-    # LocalGeometryParams (train_discriminator.local_geometry:)
+    "TrainDiscriminatorParams.log_every": STEPS,
+    "TrainDiscriminatorParams.threads": WORKERS,
+    # LocalGeometryParams (train_discriminator.local_geometry:, train_generator.local_geometry:)
     "LocalGeometryParams.points": (0, 4_096),  # neighbours of the TCP; 0 = off
     "LocalGeometryParams.cloud_points": POINTS,  # the thinned cloud
     "LocalGeometryParams.scale": (1e-4, 10.0),  # m: 0.1 mm .. 10 m, a gripper's half opening
     "LocalGeometryParams.widths": WIDTH,
-    "TrainDiscriminatorParams.log_every": STEPS,
-    "TrainDiscriminatorParams.threads": WORKERS,
+    # LocalGeometryConfig (a network's `local`, built from local_geometry: and the gripper; as a
+    # key of train_generator.model it is refused)
+    "LocalGeometryConfig.points": (1, 4_096),
+    "LocalGeometryConfig.cloud_points": POINTS,
+    "LocalGeometryConfig.scale": (1e-4, 10.0),
+    "LocalGeometryConfig.widths": WIDTH,
+    "LocalGeometryConfig.tcp": (-10.0, 10.0),  # m, the grasp centre in the gripper's base frame
+    "LocalGeometryConfig.kappa": (1e-3, 1e6),  # 1/m: objects from a kilometre to a micrometre
     # BatchMix (train_discriminator.mix_on_generator:, mix_offline:), shares summing to 1
     "BatchMix.on_generator_pos": FRACTION,
     "BatchMix.on_generator_neg": FRACTION,

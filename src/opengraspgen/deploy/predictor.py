@@ -376,7 +376,7 @@ class GraspPredictor:
         _check(cancelled, "after encoding the cloud")
         guide = self.guide(guide_steps, ex.to_cloud, pts, cloud_filter, scene)
         x = self.reverse.sample(
-            self.generator.obj_proj(emb), n_samples, g, noise_scale, clock.step, guide
+            self.generator.encode(cloud, emb), n_samples, g, noise_scale, clock.step, guide
         )
         poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa, self.generator.cfg.rotation))
         self._finite(poses, "sampled grasp poses", 0)

@@ -31,8 +31,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from opengraspgen.model.discriminator import Context, GraspDiscriminator
+from opengraspgen.model.discriminator import GraspDiscriminator
 from opengraspgen.model.generator import GraspEmbedding, GraspGenerator, timestep_embedding
+from opengraspgen.model.local_geometry import Context
 
 
 class MergedGraspEmbedding(nn.Module):
@@ -65,7 +66,8 @@ class ReverseLoop(nn.Module):
     def __init__(self, g: GraspGenerator):
         super().__init__()
         self.g = g
-        self.W_obj, self.W_time, w_grasp = fusion_thirds(g.fuse, g.cfg.hidden)
+        self.W_obj, self.W_time, w_grasp, *w_local = fusion_thirds(g.fuse, g.cfg.hidden)
+        self.W_local = w_local[0] if w_local else None  # the local geometry's part, if any
         with torch.no_grad():
             self.grasp = MergedGraspEmbedding(g.grasp_mlp, w_grasp)
             t = torch.arange(g.num_steps, device=w_grasp.device)
@@ -76,21 +78,27 @@ class ReverseLoop(nn.Module):
         """(B, hidden) object features (`GraspGenerator.encode`) -> their fusion term W_o o."""
         return F.linear(obj, self.W_obj)
 
-    def eps(self, x: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
-        """Predicted noise (G, D) of grasps x (G, D), `bias` = W_o o + W_t tau(t) + b, (1 or G, h)."""
-        return self.g.head(self.g.blocks(self.grasp(x) + bias))
+    def eps(
+        self, x: torch.Tensor, bias: torch.Tensor, near: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Predicted noise (G, D) of grasps x (G, D), `bias` = W_o o + W_t tau(t) + b, (1 or G, h);
+        `near` (1, M, 3): the thinned cloud, for a generator with local geometry."""
+        h = self.grasp(x) + bias
+        if self.W_local is not None:
+            h = h + F.linear(self.g.local(near.expand(len(x), -1, -1), x), self.W_local)
+        return self.g.head(self.g.blocks(h))
 
     @torch.no_grad()
     def sample(
         self,
-        obj: torch.Tensor,
+        obj: Context,
         n: int,
         generator: torch.Generator | None = None,
         noise_scale: float = 1.0,
         on_step: Callable[[int, float], None] | None = None,
         guide: Callable[[int, torch.Tensor], torch.Tensor | None] | None = None,
     ) -> torch.Tensor:
-        """n grasp states of ONE object (obj: (1, hidden) features), as
+        """n grasp states of ONE object (obj: `GraspGenerator.encode` of its cloud), as
         `GraspGenerator.sample(obj, zeros(n), generator, noise_scale)` draws them; `on_step(t,
         seconds)` after each reverse step (the per-phase profile of `make bench-infer`).
 
@@ -103,12 +111,12 @@ class ReverseLoop(nn.Module):
         if not 0.0 <= noise_scale <= 1.0:
             raise ValueError(f"noise_scale must be in [0, 1], got {noise_scale}")
         x = torch.randn(
-            (n, g.cfg.state_dim), generator=generator, device=obj.device, dtype=obj.dtype
+            (n, g.cfg.state_dim), generator=generator, device=obj.emb.device, dtype=obj.emb.dtype
         )
-        ob = self.object_bias(obj)  # (1, h)
+        ob = self.object_bias(obj.emb)  # (1, h)
         for t in reversed(range(g.num_steps)):
             t0 = time.perf_counter()
-            e = self.eps(x, ob + self.step_bias[t])
+            e = self.eps(x, ob + self.step_bias[t], obj.near)
             if guide is not None:
                 x, e = resample(x, e, guide(t, self.predict_x0(x, e, t)), generator)
             x = torch.cat(
@@ -167,8 +175,6 @@ class Scorer(nn.Module):
         """(G,) logits of grasps x (G, 6) on the one cloud of ctx (`GraspDiscriminator.context`)."""
         d = self.d
         h = self.grasp(x) + F.linear(d.obj_proj(ctx.emb), self.W_obj, self.b)  # (1, h) broadcast
-        if self.W_local is not None:  # LocalGeometry.forward, pooled by amax (no indices kept)
-            loc = d.local
-            f = loc.mlp(loc.neighbours(ctx.near.expand(len(x), -1, -1), x)).amax(1)
-            h = h + F.linear(loc.out(f), self.W_local)
+        if self.W_local is not None:
+            h = h + F.linear(d.local(ctx.near.expand(len(x), -1, -1), x), self.W_local)
         return d.head(d.blocks(h))[:, 0]

@@ -40,7 +40,7 @@ from opengraspgen.learning.training import LossCurve, cosine_lr, due, finish, op
 from opengraspgen.learning.views import build_views, make_example, validation_example
 from opengraspgen.model.checkpoint import CheckpointInfo, load_generator
 from opengraspgen.model.discriminator import Context, DiscriminatorConfig, GraspDiscriminator
-from opengraspgen.model.local_geometry import LocalGeometryConfig, thin
+from opengraspgen.model.local_geometry import LocalGeometryParams, thin
 from opengraspgen.model.state import poses_to_state
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.se3 import make_pose, random_rotations
@@ -61,25 +61,6 @@ class BatchMix:
         v = [getattr(self, c) for c in CATEGORIES]
         if min(v) < 0 or not math.isclose(sum(v), 1.0, abs_tol=1e-6):
             raise ValueError(f"batch mix shares must be >= 0 and sum to 1, got {v}")
-
-
-@dataclass(frozen=True)
-class LocalGeometryParams:
-    """`train_discriminator.local_geometry:` the points around each grasp's TCP it reads."""
-
-    points: int  # nearest cloud points to the TCP; 0 = no local feature (embedding only)
-    cloud_points: int  # the cloud is thinned to this many points before the search
-    scale: float  # m, grasp-frame coordinates are divided by this (about the half opening)
-    widths: tuple[int, ...]  # the per-point MLP's widths (PointNet), the last pooled
-
-    def config(self, gripper: GripperDescription, kappa: float) -> LocalGeometryConfig | None:
-        """The model's config: centred on the gripper's TCP (its grasp centre); None when off."""
-        if self.points == 0:
-            return None
-        tcp = tuple(float(v) for v in gripper.grasp_center)
-        return LocalGeometryConfig(
-            self.points, self.cloud_points, self.scale, self.widths, tcp, kappa
-        )
 
 
 @dataclass(frozen=True)
@@ -151,7 +132,7 @@ class EmbeddingBank:
 
     def context(self, o: np.ndarray, v: np.ndarray) -> Context:
         """The discriminator's input for cached clouds (o, v) of a batch."""
-        return Context(self.emb[o, v], None if self.near is None else self.near[o, v])
+        return Context(self.emb, self.near)[o, v]
 
 
 @torch.no_grad()
@@ -317,7 +298,7 @@ def train_discriminator(
             f"{generator_dir}: the generator was trained for gripper {gcfg.gripper!r}, the "
             f"params name {gripper.name!r}"
         )
-    local = p.local_geometry.config(gripper, kappa)
+    local = p.local_geometry.config(gripper.grasp_center, kappa)
     dirs = {"offline": offline_dir}
     if variant == "on_generator":
         if on_generator_dir is None:

@@ -20,6 +20,7 @@ the optimiser's own `raw_val_*`. `precision: bf16` computes the loss under bf16 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from collections.abc import Iterator
@@ -57,6 +58,7 @@ from opengraspgen.learning.views import (
 )
 from opengraspgen.model.checkpoint import CheckpointInfo
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
+from opengraspgen.model.local_geometry import LocalGeometryParams
 from opengraspgen.model.state import Rotation, state_dim
 from opengraspgen.pointcloud import CloudParams
 
@@ -84,6 +86,12 @@ class TrainGeneratorParams:
     ema_decay: float  # the sampled weights are an EMA of the trained ones (0 = off: the last ones)
     precision: Precision  # float32 | bf16 (autocast of the loss; weights and AdamW stay float32)
     model: GeneratorConfig
+    local_geometry: LocalGeometryParams  # each grasp reads the cloud around its TCP (0 points: off)
+
+    def network(self, tcp: tuple[float, float, float], kappa: float) -> GeneratorConfig:
+        """The network's config: `model` with the local geometry centred on the gripper's TCP
+        (`tcp`, base frame, m) at this kappa."""
+        return dataclasses.replace(self.model, local=self.local_geometry.config(tcp, kappa))
 
     def validate(self) -> None:
         if self.steps < 1 or self.batch_objects < 1 or self.grasps_per_object < 1:
@@ -92,6 +100,8 @@ class TrainGeneratorParams:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         if not 0 <= self.ema_decay < 1:
             raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
+        if self.model.local is not None:
+            raise ValueError("model.local is not a key: set local_geometry instead")
 
 
 @dataclass
@@ -291,7 +301,8 @@ def train_generator(
     train, val = split_validation(objs, p.val_fraction)
     tobjs = prepare_objects(train, clouds, gripper, p.partial_views, p.seed, progress and d.main)
     torch.manual_seed(p.seed)
-    model = GraspGenerator(p.model).to(d.device)
+    net_cfg = p.network(gripper.grasp_center, kappa)
+    model = GraspGenerator(net_cfg).to(d.device)
     ema = EMA(model, p.ema_decay) if p.ema_decay else None  # a copy of the bare model
     net = ddp.wrap(model, d)
     sampled = ema.model if ema else model  # the weights the checkpoint keeps
@@ -341,10 +352,10 @@ def train_generator(
         clouds.num_points,
         gripper.name,
         to_dict(clouds),
-        {k: v for k, v in to_dict(p).items() if k != "model"},
+        {k: v for k, v in to_dict(p).items() if k not in ("model", "local_geometry")},
         val_objects=tuple(o.id for o in val),
     )
-    if not finish(d, out_dir, "generator", sampled, p.model, info, plots_dir, curve.rows, val_rows):
+    if not finish(d, out_dir, "generator", sampled, net_cfg, info, plots_dir, curve.rows, val_rows):
         return {}, {}  # only rank 0 reports
     timings = {
         "seconds_prepare": round(t_prep, 2),

@@ -103,6 +103,16 @@ class CheckpointInfo:
         )
 
 
+def model_json(model_config) -> dict:
+    """The network's config as config.json keeps it. Without local geometry the `local` key is
+    left out, so such a network's checkpoint is written byte for byte as before the option
+    existed (and loads with its default, None)."""
+    out = to_dict(model_config)
+    if out.get("local", ...) is None:
+        del out["local"]
+    return out
+
+
 def save_checkpoint(
     folder: str | Path, kind: str, model: torch.nn.Module, model_config, info: CheckpointInfo
 ) -> Path:
@@ -122,7 +132,7 @@ def save_checkpoint(
         {
             "format_version": FORMAT_VERSION,
             "kind": kind,
-            "model": to_dict(model_config),
+            "model": model_json(model_config),
             **info.to_json(),
             HASH_KEY: hashlib.sha256(data).hexdigest(),
         },

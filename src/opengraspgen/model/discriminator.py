@@ -20,7 +20,7 @@ from torch import nn
 
 from opengraspgen.model.encoders import EncoderConfig, build_encoder
 from opengraspgen.model.generator import GraspEmbedding, ResBlock, mlp_head
-from opengraspgen.model.local_geometry import LocalGeometry, LocalGeometryConfig, thin
+from opengraspgen.model.local_geometry import Context, LocalGeometry, LocalGeometryConfig, thin
 
 
 @dataclass(frozen=True)
@@ -30,18 +30,6 @@ class DiscriminatorConfig:
     fourier_bands: int  # Fourier features of the grasp state (see generator.GraspEmbedding)
     n_res_blocks: int  # residual blocks after fusing object and grasp embeddings
     local: LocalGeometryConfig | None = None  # the grasp's local geometry; None: not read
-
-
-@dataclass
-class Context:
-    """What the discriminator reads of B clouds: the encoder embeddings (B, D) and, with local
-    geometry, the thinned clouds (B, M, 3) (else None). Built by `GraspDiscriminator.context`."""
-
-    emb: torch.Tensor
-    near: torch.Tensor | None
-
-    def __getitem__(self, i) -> Context:
-        return Context(self.emb[i], None if self.near is None else self.near[i])
 
 
 class GraspDiscriminator(nn.Module):

@@ -7,6 +7,12 @@ one embedding per object, computed once and shared by all that object's grasps; 
 timestep embedding and an MLP grasp embedding; concatenation -> residual MLP blocks -> a head
 predicting the noise epsilon (hidden -> hidden/2 -> hidden/4 -> state size: 6 or 9).
 
+With a `local` config (`train_generator.local_geometry`) each grasp also reads, at every
+denoising step, the cloud points nearest its current TCP in its current frame
+(`model.local_geometry`, as the discriminator does): the condition is then the embedding and
+the thinned cloud (`context`). Without one (checkpoints written before it) the network is the
+embedding-only one.
+
 Translation and rotation have separate noise schedules (`NoiseSchedule`) that share the timestep
 index. The reverse loop is explicit in `sample`; `denoising_score` is a cheap likelihood proxy (the
 negative denoising error averaged over timesteps, i.e. a Monte-Carlo ELBO up to constants) used as
@@ -22,6 +28,7 @@ import torch
 from torch import nn
 
 from opengraspgen.model.encoders import EncoderConfig, build_encoder
+from opengraspgen.model.local_geometry import Context, LocalGeometry, LocalGeometryConfig, thin
 from opengraspgen.model.schedule import NoiseSchedule, ScheduleConfig
 from opengraspgen.model.state import Rotation, state_dim
 
@@ -38,6 +45,7 @@ class GeneratorConfig:
     translation_schedule: ScheduleConfig
     rotation_schedule: ScheduleConfig
     rotation: Rotation = "axis_angle"  # the state's rotation part: omega / pi, or "6d" (no cut)
+    local: LocalGeometryConfig | None = None  # the grasp's local geometry; None: not read
 
     @property
     def state_dim(self) -> int:
@@ -115,7 +123,8 @@ class GraspGenerator(nn.Module):
         self.obj_proj = nn.Linear(self.encoder.out_dim, h)
         self.time_mlp = nn.Sequential(nn.Linear(cfg.time_embed_dim, h), nn.SiLU(), nn.Linear(h, h))
         self.grasp_mlp = GraspEmbedding(cfg.fourier_bands, h, cfg.state_dim)
-        self.fuse = nn.Linear(3 * h, h)
+        self.local = None if cfg.local is None else LocalGeometry(cfg.local, h, cfg.rotation)
+        self.fuse = nn.Linear((3 if self.local is None else 4) * h, h)
         self.blocks = nn.Sequential(*[ResBlock(h) for _ in range(cfg.n_res_blocks)])
         self.head = mlp_head(h, cfg.state_dim)
         self.sched_t = NoiseSchedule(cfg.translation_schedule)
@@ -125,23 +134,27 @@ class GraspGenerator(nn.Module):
     def num_steps(self) -> int:
         return self.sched_t.num_steps
 
-    def encode(self, points: torch.Tensor) -> torch.Tensor:
-        """(B, N, 3) clouds (centred, times kappa) -> (B, hidden) object features."""
-        return self.obj_proj(self.encoder(points))
+    def encode(self, points: torch.Tensor, emb: torch.Tensor | None = None) -> Context:
+        """(B, N, 3) clouds (centred, times kappa) -> what the grasps are conditioned on: the
+        (B, hidden) object features and, with local geometry, the thinned clouds. `emb`: the
+        clouds' encoder outputs when already computed."""
+        emb = self.encoder(points) if emb is None else emb
+        near = None if self.local is None else thin(points, self.cfg.local.cloud_points)
+        return Context(self.obj_proj(emb), near)
 
     def eps(
-        self, obj: torch.Tensor, index: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor
+        self, obj: Context, index: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor
     ) -> torch.Tensor:
-        """Predicted noise (G, D) for grasps x_t (G, D) of objects obj[index] at timesteps t (G,)."""
-        f = torch.cat(
-            [
-                obj[index],
-                self.time_mlp(timestep_embedding(t, self.cfg.time_embed_dim)),
-                self.grasp_mlp(x_t),
-            ],
-            1,
-        )
-        return self.head(self.blocks(self.fuse(f)))
+        """Predicted noise (G, D) for grasps x_t (G, D) of objects obj[index] (`encode`) at
+        timesteps t (G,)."""
+        parts = [
+            obj.emb[index],
+            self.time_mlp(timestep_embedding(t, self.cfg.time_embed_dim)),
+            self.grasp_mlp(x_t),
+        ]
+        if self.local is not None:
+            parts.append(self.local(obj.near[index], x_t))
+        return self.head(self.blocks(self.fuse(torch.cat(parts, 1))))
 
     def noised(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         return torch.cat(
@@ -176,7 +189,7 @@ class GraspGenerator(nn.Module):
     @torch.no_grad()
     def sample(
         self,
-        obj: torch.Tensor,
+        obj: Context,
         index: torch.Tensor,
         generator: torch.Generator | None = None,
         noise_scale: float = 1.0,
@@ -189,8 +202,8 @@ class GraspGenerator(nn.Module):
         x = torch.randn(
             (index.shape[0], self.cfg.state_dim),
             generator=generator,
-            device=obj.device,
-            dtype=obj.dtype,
+            device=obj.emb.device,
+            dtype=obj.emb.dtype,
         )
         for t in reversed(range(self.num_steps)):
             tt = torch.full((x.shape[0],), t, dtype=torch.long, device=x.device)
@@ -207,7 +220,7 @@ class GraspGenerator(nn.Module):
     @torch.no_grad()
     def denoising_score(
         self,
-        obj: torch.Tensor,
+        obj: Context,
         index: torch.Tensor,
         x0: torch.Tensor,
         draws: int = 2,

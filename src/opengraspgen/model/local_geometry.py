@@ -1,5 +1,6 @@
 """What a grasp's fingers would touch: the cloud points nearest its TCP, in the grasp's own frame,
-as one feature vector (docs/design.md §13, "Local geometry").
+as one feature vector (docs/design.md §13, "Local geometry"); read by the discriminator and, as
+an option, by the generator at each reverse step (§12).
 
 The object encoder gives one embedding per cloud; a discriminator that sees only that embedding
 and the grasp's 6 numbers has to work out from them which surface lies between the fingers, and
@@ -27,6 +28,29 @@ from dataclasses import dataclass
 
 import torch
 from torch import nn
+
+from opengraspgen.model.state import Rotation
+
+
+@dataclass(frozen=True)
+class LocalGeometryParams:
+    """`local_geometry:` of `train_discriminator` or `train_generator`: the points around each
+    grasp's TCP the network reads."""
+
+    points: int  # nearest cloud points to the TCP; 0 = no local feature (embedding only)
+    cloud_points: int  # the cloud is thinned to this many points before the search
+    scale: float  # m, grasp-frame coordinates are divided by this (about the half opening)
+    widths: tuple[int, ...]  # the per-point MLP's widths (PointNet), the last pooled
+
+    def config(self, tcp: tuple[float, float, float], kappa: float) -> LocalGeometryConfig | None:
+        """The model's config, centred on `tcp` (the gripper's grasp centre, base frame, m);
+        None when off."""
+        if self.points == 0:
+            return None
+        tcp = tuple(float(v) for v in tcp)
+        return LocalGeometryConfig(
+            self.points, self.cloud_points, self.scale, self.widths, tcp, kappa
+        )
 
 
 @dataclass(frozen=True)
@@ -69,18 +93,44 @@ def rotation_from_state(r: torch.Tensor) -> torch.Tensor:
     return eye + s * K + (1.0 - c) * (K @ K)
 
 
+def rotation_from_6d(r: torch.Tensor) -> torch.Tensor:
+    """(G, 6) 6-D states [closing axis, approach axis] (any scale) -> (G, 3, 3) rotations, by
+    Gram-Schmidt from the approach axis as `model.state.six_d_to_rotation` (differentiable)."""
+    z = nn.functional.normalize(r[:, 3:], dim=1, eps=1e-12)
+    x = r[:, :3] - (r[:, :3] * z).sum(1, keepdim=True) * z
+    x = nn.functional.normalize(x, dim=1, eps=1e-12)
+    return torch.stack([x, torch.cross(z, x, dim=1), z], 2)
+
+
+ROTATIONS = {"axis_angle": rotation_from_state, "6d": rotation_from_6d}
+
+
 def thin(points: torch.Tensor, n: int) -> torch.Tensor:
     """(B, N, 3) -> (B, <= n, 3): every ceil(N / n)-th point."""
     return points[:, :: max(1, math.ceil(points.shape[1] / n))]
 
 
-class LocalGeometry(nn.Module):
-    """(thinned clouds (G, M, 3), grasp states (G, 6)) -> (G, out) features; kappa-scaled units."""
+@dataclass
+class Context:
+    """What a network reads of B clouds: their embeddings (B, D) and, with local geometry, the
+    thinned clouds (B, M, 3) (else None). Built by the networks' `context`."""
 
-    def __init__(self, cfg: LocalGeometryConfig, out: int):
+    emb: torch.Tensor
+    near: torch.Tensor | None
+
+    def __getitem__(self, i) -> Context:
+        return Context(self.emb[i], None if self.near is None else self.near[i])
+
+
+class LocalGeometry(nn.Module):
+    """(thinned clouds (G, M, 3), grasp states (G, 3 + rotation)) -> (G, out) features;
+    kappa-scaled units. `rotation` is the states' rotation form (model.state)."""
+
+    def __init__(self, cfg: LocalGeometryConfig, out: int, rotation: Rotation = "axis_angle"):
         super().__init__()
         cfg.validate()
         self.cfg = cfg
+        self.rotation = ROTATIONS[rotation]
         self.k = cfg.points
         self.inv_scale = 1.0 / (cfg.scale * cfg.kappa)
         self.register_buffer(
@@ -97,11 +147,14 @@ class LocalGeometry(nn.Module):
 
     def neighbours(self, cloud: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """(G, k, 3) the k points of each grasp's cloud nearest its TCP, in its frame, scaled."""
-        R = rotation_from_state(x[:, 3:6])
+        R = self.rotation(x[:, 3:])
         q = torch.bmm(cloud - x[:, None, :3], R) - self.tcp  # rows (p - t) R = (R^T (p - t))^T
         k = min(self.k, q.shape[1])
         idx = torch.topk(q.detach().square().sum(-1), k, dim=1, largest=False).indices
         return torch.gather(q, 1, idx[..., None].expand(-1, -1, 3)) * self.inv_scale
 
     def forward(self, cloud: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        return self.out(self.mlp(self.neighbours(cloud, x)).max(1).values)
+        f = self.mlp(self.neighbours(cloud, x))
+        # the pool: max with its indices where a gradient flows (training, as it was trained);
+        # amax, the same values without them, in inference (a third faster in the scorer)
+        return self.out(f.max(1).values if torch.is_grad_enabled() else f.amax(1))
