@@ -11,7 +11,7 @@ export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := help
-.PHONY: help install lock lint test test-all smoke-test smoke-test-suction smoke-test-distributed repro dag bench bench-label bench-infer bench-train bench-curve bench-floors bench-coverage bench-filter bench-align bench-sampling-noise bench-seeds bench-scene bench-scene-guide bench-torsion bench-label-profile bench-paper-protocol gpu-check infer validate-labels label-sanity clean
+.PHONY: help install lock lint test test-all smoke-test smoke-test-suction smoke-test-distributed repro dag bench bench-label bench-infer bench-train bench-curve bench-floors bench-coverage bench-filter bench-align bench-sampling-noise bench-seeds bench-generator-screen bench-scene bench-scene-guide bench-torsion bench-label-profile bench-paper-protocol gpu-check infer validate-labels label-sanity clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
@@ -109,6 +109,10 @@ bench-sampling-noise: install ## the evaluation's grasps sampled at noise scales
 bench-seeds: install ## the seed replicate: the DAG's learning half rerun per training seed as DVC experiments (seeds 1, 2: ~75 min each; SEEDS=0,1,2 ARGS="--set train_generator.steps=1500") -> reports/bench/seeds.json
 	source $(BIN)/activate && dvc repro evaluate && \
 	python -m experiments.seeds --seeds "$(or $(SEEDS),0,1,2)" --out reports/bench/seeds.json $(ARGS)
+
+bench-generator-screen: install ## a generator lever screened on a reduced run: each arm trained 2000 steps, the evaluation's grasps simulated, paired against the first arm (~20-30 min per arm; reproduces both discriminators first; ARGS="--arm base= --arm wide=model.hidden=768") -> reports/bench/generator_screen.json
+	source $(BIN)/activate && dvc repro train_discriminator_on_generator && \
+	python -m experiments.generator_screen --params params.yaml --out reports/bench/generator_screen.json $(or $(ARGS),--arm base= --arm local=local_geometry.points=64)
 
 bench-scene: install ## the trained models on the test objects resting on a table, with and without the table in the collision check (infer --scene; ~1 min; reproduces both discriminators first) -> reports/bench/scene.json
 	source $(BIN)/activate && dvc repro train_discriminator_on_generator train_discriminator_offline && \

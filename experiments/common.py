@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 
 from opengraspgen.config import load_sections
 from opengraspgen.distributed import resolve_device
 from opengraspgen.evaluation.evaluate import EvaluateParams, fit_sample
+from opengraspgen.evaluation.intervals import paired_ratio_difference
 from opengraspgen.grippers import GripperDescription, GripperParams
 from opengraspgen.labels.sampler import SamplerParams
 from opengraspgen.learning.dataset import load_objects
 from opengraspgen.learning.resimulate import Simulation
+from opengraspgen.learning.sample_on_generator import SampleParams, run_sampling
 from opengraspgen.model.checkpoint import load_discriminator
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.sim import SimParams
@@ -72,3 +76,49 @@ def evaluation_setup(
         kappa=model[1].kappa,
         groups={"test": test, "fit": fit},
     )
+
+
+TOP = 10  # the grasps handed over: the top-10 precision's 10
+
+
+def top_k(success: np.ndarray, scores: np.ndarray, keep: np.ndarray) -> float:
+    """Success of the TOP best-scored grasps among those kept (NaN when none is kept)."""
+    idx = np.flatnonzero(keep)
+    if not len(idx):
+        return math.nan
+    best = idx[np.argsort(-scores[idx], kind="stable")[:TOP]]
+    return float(success[best].mean())
+
+
+def paired(a: np.ndarray, b: np.ndarray, bootstrap: int, seed: int) -> dict:
+    """a - b of the mean over units where both are defined, 95 % bootstrap interval."""
+    ok = np.isfinite(a) & np.isfinite(b)
+    ones = np.ones(int(ok.sum()))
+    d = paired_ratio_difference((a[ok], ones), (b[ok], ones), bootstrap, seed)
+    return {"units": int(ok.sum()), **{k: round(v, 4) for k, v in d.items()}}
+
+
+def sample_and_simulate(
+    S: EvaluationSetup,
+    objs: dict,
+    objects: Path,
+    generator: Path,
+    work: Path,
+    p: SampleParams,
+    label: str,
+) -> Path:
+    """The clouds of `objs` sampled from the generator checkpoint `generator` as the evaluation
+    samples them (`p`) into work/generated, simulated with its simulator into work/simulated
+    (returned); both folders are owned by the caller's bench."""
+    run_sampling(
+        records=[o.record for o in objs.values()],
+        objects_dir=objects,
+        generator_dir=generator,
+        out_dir=work / "generated",
+        clouds=S.clouds,
+        gripper=S.gripper,
+        sim=S.sim,
+        p=p,
+    )
+    S.simulation.run(work / "generated", work / "simulated", label)
+    return work / "simulated"

@@ -17,41 +17,21 @@ the mean top-10 success over the units with its 95 % bootstrap interval. ~1 min 
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Annotated
 
 import numpy as np
 import typer
 
-from experiments.common import EVALUATION, EvaluationDir, evaluation_setup
+from experiments.common import EVALUATION, EvaluationDir, evaluation_setup, paired, top_k
 from opengraspgen.cli import dag_paths, user_errors
 from opengraspgen.evaluation.evaluate import load_units, set_metrics
-from opengraspgen.evaluation.intervals import paired_ratio_difference
 from opengraspgen.io import write_json
 from opengraspgen.model.checkpoint import load_discriminator
 
 app = typer.Typer(add_completion=False, help=__doc__)
-TOP = 10
 # rank_units ranks with two discriminators named so: the workspace's, then --other
 WORKSPACE, OTHER = "on_generator", "offline"
-
-
-def top_k(success: np.ndarray, scores: np.ndarray, keep: np.ndarray) -> float:
-    """Success of the TOP best-scored grasps among those kept (NaN when none is kept)."""
-    idx = np.flatnonzero(keep)
-    if not len(idx):
-        return math.nan
-    best = idx[np.argsort(-scores[idx], kind="stable")[:TOP]]
-    return float(success[best].mean())
-
-
-def paired(a: np.ndarray, b: np.ndarray, bootstrap: int, seed: int) -> dict:
-    """a - b of the mean over units where both are defined, 95 % bootstrap interval."""
-    ok = np.isfinite(a) & np.isfinite(b)
-    ones = np.ones(int(ok.sum()))
-    d = paired_ratio_difference((a[ok], ones), (b[ok], ones), bootstrap, seed)
-    return {"units": int(ok.sum()), **{k: round(v, 4) for k, v in d.items()}}
 
 
 @app.command()

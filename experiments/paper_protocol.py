@@ -23,11 +23,11 @@ from typing import Annotated
 
 import typer
 
-from experiments.common import evaluation_setup
+from experiments.common import evaluation_setup, sample_and_simulate
 from opengraspgen.cli import dag_paths, user_errors
 from opengraspgen.evaluation.evaluate import load_units, set_metrics
 from opengraspgen.io import write_json
-from opengraspgen.learning.sample_on_generator import SampleParams, run_sampling
+from opengraspgen.learning.sample_on_generator import SampleParams
 from opengraspgen.model.checkpoint import load_discriminator
 
 app = typer.Typer(add_completion=False, help=__doc__)
@@ -61,18 +61,10 @@ def main(
         sample = SampleParams(
             ep.seed, grasps, ("complete",), ep.score_draws, ep.threads, ep.device, ep.noise_scale
         )
-        run_sampling(
-            records=[o.record for o in test.values()],
-            objects_dir=objects,
-            generator_dir=generator,
-            out_dir=work / "generated",
-            clouds=S.clouds,
-            gripper=S.gripper,
-            sim=S.sim,
-            p=sample,
+        simulated = sample_and_simulate(
+            S, test, objects, generator, work, sample, "simulate (paper protocol)"
         )
-        S.simulation.run(work / "generated", work / "simulated", "simulate (paper protocol)")
-        units = load_units(work / "simulated", test, S.clouds, S.kappa, ep.seed)
+        units = load_units(simulated, test, S.clouds, S.kappa, ep.seed)
         p = replace(ep, cloud_kinds=("complete",), grasps_per_cloud=grasps)
         m, _, _, _ = set_metrics(units, discs, S.kappa, S.device, p, S.gripper, True, False)
         keys = [f"auc/{r}" for r in RANKINGS] + [f"coverage/{r}" for r in ("on_generator",)]
