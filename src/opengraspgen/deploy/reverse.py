@@ -59,6 +59,14 @@ def fusion_thirds(fuse: nn.Linear, width: int) -> list[torch.Tensor]:
     return [W[:, i : i + width] for i in range(0, W.shape[1], width)]
 
 
+def local_term(
+    block: nn.Module, W: torch.Tensor, near: torch.Tensor, x: torch.Tensor
+) -> torch.Tensor:
+    """The local geometry's part of a fusion, W @ block(cloud, x), for grasps x (G, D) on ONE
+    thinned cloud `near` (1, M, 3)."""
+    return F.linear(block(near.expand(len(x), -1, -1), x), W)
+
+
 class ReverseLoop(nn.Module):
     """`GraspGenerator.sample` and `GraspGenerator.eps` with the per-cloud and per-step terms
     computed once."""
@@ -85,7 +93,7 @@ class ReverseLoop(nn.Module):
         `near` (1, M, 3): the thinned cloud, for a generator with local geometry."""
         h = self.grasp(x) + bias
         if self.W_local is not None:
-            h = h + F.linear(self.g.local(near.expand(len(x), -1, -1), x), self.W_local)
+            h = h + local_term(self.g.local, self.W_local, near, x)
         return self.g.head(self.g.blocks(h))
 
     @torch.no_grad()
@@ -176,5 +184,5 @@ class Scorer(nn.Module):
         d = self.d
         h = self.grasp(x) + F.linear(d.obj_proj(ctx.emb), self.W_obj, self.b)  # (1, h) broadcast
         if self.W_local is not None:
-            h = h + F.linear(d.local(ctx.near.expand(len(x), -1, -1), x), self.W_local)
+            h = h + local_term(d.local, self.W_local, ctx.near, x)
         return d.head(d.blocks(h))[:, 0]

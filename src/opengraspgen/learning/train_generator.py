@@ -352,6 +352,7 @@ def train_generator(
         clouds.num_points,
         gripper.name,
         to_dict(clouds),
+        # the network's config goes in as the checkpoint's model (local geometry included)
         {k: v for k, v in to_dict(p).items() if k not in ("model", "local_geometry")},
         val_objects=tuple(o.id for o in val),
     )

@@ -20,7 +20,7 @@ from torch import nn
 
 from opengraspgen.model.encoders import EncoderConfig, build_encoder
 from opengraspgen.model.generator import GraspEmbedding, ResBlock, mlp_head
-from opengraspgen.model.local_geometry import Context, LocalGeometry, LocalGeometryConfig, thin
+from opengraspgen.model.local_geometry import Context, LocalGeometry, LocalGeometryConfig, context
 
 
 @dataclass(frozen=True)
@@ -53,9 +53,7 @@ class GraspDiscriminator(nn.Module):
 
     def context(self, points: torch.Tensor, emb: torch.Tensor | None = None) -> Context:
         """(B, N, 3) clouds -> their Context (emb: their embeddings when already computed)."""
-        emb = self.embed(points) if emb is None else emb
-        near = None if self.local is None else thin(points, self.cfg.local.cloud_points)
-        return Context(emb, near)
+        return context(self.embed(points) if emb is None else emb, points, self.local)
 
     def logits(self, ctx: Context, index: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """(G,) logits of grasps x (G, 6) on clouds ctx[index] (ctx from `context`)."""

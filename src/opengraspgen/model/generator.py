@@ -10,7 +10,7 @@ predicting the noise epsilon (hidden -> hidden/2 -> hidden/4 -> state size: 6 or
 With a `local` config (`train_generator.local_geometry`) each grasp also reads, at every
 denoising step, the cloud points nearest its current TCP in its current frame
 (`model.local_geometry`, as the discriminator does): the condition is then the embedding and
-the thinned cloud (`context`). Without one (checkpoints written before it) the network is the
+the thinned cloud (`encode`). Without one (checkpoints written before it) the network is the
 embedding-only one.
 
 Translation and rotation have separate noise schedules (`NoiseSchedule`) that share the timestep
@@ -28,7 +28,7 @@ import torch
 from torch import nn
 
 from opengraspgen.model.encoders import EncoderConfig, build_encoder
-from opengraspgen.model.local_geometry import Context, LocalGeometry, LocalGeometryConfig, thin
+from opengraspgen.model.local_geometry import Context, LocalGeometry, LocalGeometryConfig, context
 from opengraspgen.model.schedule import NoiseSchedule, ScheduleConfig
 from opengraspgen.model.state import Rotation, state_dim
 
@@ -139,8 +139,7 @@ class GraspGenerator(nn.Module):
         (B, hidden) object features and, with local geometry, the thinned clouds. `emb`: the
         clouds' encoder outputs when already computed."""
         emb = self.encoder(points) if emb is None else emb
-        near = None if self.local is None else thin(points, self.cfg.local.cloud_points)
-        return Context(self.obj_proj(emb), near)
+        return context(self.obj_proj(emb), points, self.local)
 
     def eps(
         self, obj: Context, index: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor

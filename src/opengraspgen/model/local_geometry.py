@@ -113,13 +113,20 @@ def thin(points: torch.Tensor, n: int) -> torch.Tensor:
 @dataclass
 class Context:
     """What a network reads of B clouds: their embeddings (B, D) and, with local geometry, the
-    thinned clouds (B, M, 3) (else None). Built by the networks' `context`."""
+    thinned clouds (B, M, 3) (else None). Built by `context` (`GraspGenerator.encode`,
+    `GraspDiscriminator.context`)."""
 
     emb: torch.Tensor
     near: torch.Tensor | None
 
     def __getitem__(self, i) -> Context:
         return Context(self.emb[i], None if self.near is None else self.near[i])
+
+
+def context(emb: torch.Tensor, points: torch.Tensor, local: LocalGeometry | None) -> Context:
+    """The Context of clouds `points` (B, N, 3) with embeddings `emb`: the clouds thinned to the
+    local block's `cloud_points` when the network has one (`local`), else none."""
+    return Context(emb, None if local is None else thin(points, local.cfg.cloud_points))
 
 
 class LocalGeometry(nn.Module):
