@@ -144,7 +144,15 @@ stages:
       - src/opengraspgen/learning/training.py
       - src/opengraspgen/learning/views.py
       - src/opengraspgen/metrics
-      - src/opengraspgen/model
+      - src/opengraspgen/model/__init__.py
+      - src/opengraspgen/model/checkpoint.py
+      - src/opengraspgen/model/encoders.py
+      - src/opengraspgen/model/generator.py
+      - src/opengraspgen/model/local_geometry.py
+      - src/opengraspgen/model/pointnet2.py
+      - src/opengraspgen/model/ptv3.py
+      - src/opengraspgen/model/schedule.py
+      - src/opengraspgen/model/state.py
       - src/opengraspgen/objects/__init__.py
       - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py
@@ -193,7 +201,15 @@ stages:
       - src/opengraspgen/learning/sample_on_generator.py
       - src/opengraspgen/learning/sampling.py
       - src/opengraspgen/learning/views.py
-      - src/opengraspgen/model
+      - src/opengraspgen/model/__init__.py
+      - src/opengraspgen/model/checkpoint.py
+      - src/opengraspgen/model/encoders.py
+      - src/opengraspgen/model/generator.py
+      - src/opengraspgen/model/local_geometry.py
+      - src/opengraspgen/model/pointnet2.py
+      - src/opengraspgen/model/ptv3.py
+      - src/opengraspgen/model/schedule.py
+      - src/opengraspgen/model/state.py
       - src/opengraspgen/objects/__init__.py
       - src/opengraspgen/objects/manifest.py
       - src/opengraspgen/outcomes.py

@@ -19,7 +19,7 @@ from opengraspgen.labels.sampler import SamplerParams
 from opengraspgen.learning.dataset import load_objects
 from opengraspgen.learning.resimulate import Simulation
 from opengraspgen.learning.sample_on_generator import SampleParams, run_sampling
-from opengraspgen.model.checkpoint import load_discriminator
+from opengraspgen.model.discriminator import load_discriminator
 from opengraspgen.pointcloud import CloudParams
 from opengraspgen.sim import SimParams
 

@@ -27,7 +27,7 @@ from experiments.common import EVALUATION, EvaluationDir, evaluation_setup, pair
 from opengraspgen.cli import dag_paths, user_errors
 from opengraspgen.evaluation.evaluate import load_units, set_metrics
 from opengraspgen.io import write_json
-from opengraspgen.model.checkpoint import load_discriminator
+from opengraspgen.model.discriminator import load_discriminator
 
 app = typer.Typer(add_completion=False, help=__doc__)
 # rank_units ranks with two discriminators named so: the workspace's, then --other

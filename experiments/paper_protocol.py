@@ -28,7 +28,7 @@ from opengraspgen.cli import dag_paths, user_errors
 from opengraspgen.evaluation.evaluate import load_units, set_metrics
 from opengraspgen.io import write_json
 from opengraspgen.learning.sample_on_generator import SampleParams
-from opengraspgen.model.checkpoint import load_discriminator
+from opengraspgen.model.discriminator import load_discriminator
 
 app = typer.Typer(add_completion=False, help=__doc__)
 RANKINGS = ("on_generator", "offline", "no_discriminator", "random", "oracle")

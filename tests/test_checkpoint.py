@@ -23,12 +23,15 @@ from opengraspgen.model.checkpoint import (
     WEIGHTS,
     CheckpointError,
     CheckpointInfo,
-    load_discriminator,
     load_generator,
     save_checkpoint,
     verify_checkpoint,
 )
-from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
+from opengraspgen.model.discriminator import (
+    DiscriminatorConfig,
+    GraspDiscriminator,
+    load_discriminator,
+)
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 from tests.helpers import SCHED, SMALL_ENCODER, cli_args, infer_args
 

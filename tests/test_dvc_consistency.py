@@ -224,3 +224,13 @@ def test_the_stage_cli_defaults_are_the_paths_dvc_yaml_passes(name):
             assert value == str(default), (
                 f"{name}: --{option} {value} in dvc.yaml, default {default}"
             )
+
+
+@pytest.mark.parametrize("name", ["train_generator", "sample_on_generator"])
+def test_a_discriminator_edit_does_not_rerun_the_generator(name):
+    """The generator's stages do not depend on the discriminator's file: an edit to it reruns the
+    discriminators and the evaluation (~15 min), not the whole learning half (~60 min)."""
+    f = Path("src/opengraspgen/model/discriminator.py")
+    assert f not in closure_files(_stage_module(STAGES[name]))
+    deps = [Path(d) for d in _paths(STAGES[name]["deps"])]
+    assert not any(f == d or d in f.parents for d in deps), f"{name} lists {f} among its deps"

@@ -32,7 +32,8 @@ from opengraspgen.deploy.grasp_service import GraspService, Limits, parse_infer
 from opengraspgen.deploy.predictor import GraspPredictor
 from opengraspgen.deploy.serve import GraspServer, ServerConfig
 from opengraspgen.grippers import GripperParams, load_description
-from opengraspgen.model.checkpoint import CheckpointError, load_discriminator, load_generator
+from opengraspgen.model.checkpoint import CheckpointError, load_generator
+from opengraspgen.model.discriminator import load_discriminator
 from tests.helpers import (
     ProtocolClient,
     box_cloud,

@@ -20,11 +20,14 @@ from opengraspgen.metrics import coverage_matrix
 from opengraspgen.model.checkpoint import (
     CheckpointError,
     CheckpointInfo,
-    load_discriminator,
     load_generator,
     save_checkpoint,
 )
-from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
+from opengraspgen.model.discriminator import (
+    DiscriminatorConfig,
+    GraspDiscriminator,
+    load_discriminator,
+)
 from opengraspgen.model.encoders import EncoderConfig
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 from opengraspgen.model.local_geometry import Context

@@ -13,7 +13,7 @@ import torch
 from opengraspgen import se3
 from opengraspgen.config import load_section, to_dict
 from opengraspgen.learning.train_generator import TrainGeneratorParams
-from opengraspgen.model.checkpoint import load_discriminator
+from opengraspgen.model.discriminator import load_discriminator
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.model.local_geometry import (
     LocalGeometry,

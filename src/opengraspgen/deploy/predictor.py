@@ -47,10 +47,9 @@ from opengraspgen.learning.views import cloud_example, from_cloud
 from opengraspgen.model.checkpoint import (
     CheckpointError,
     CheckpointInfo,
-    load_discriminator,
     load_generator,
 )
-from opengraspgen.model.discriminator import GraspDiscriminator
+from opengraspgen.model.discriminator import GraspDiscriminator, load_discriminator
 from opengraspgen.model.generator import GraspGenerator
 from opengraspgen.model.state import poses_to_state, state_to_poses
 

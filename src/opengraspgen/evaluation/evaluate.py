@@ -99,7 +99,8 @@ from opengraspgen.learning.sample_on_generator import (
     run_sampling,
     unsimulated_table,
 )
-from opengraspgen.model.checkpoint import load_discriminator, read_info
+from opengraspgen.model.checkpoint import read_info
+from opengraspgen.model.discriminator import load_discriminator
 from opengraspgen.model.state import poses_to_state
 from opengraspgen.objects.manifest import read_manifest
 from opengraspgen.outcomes import Outcome

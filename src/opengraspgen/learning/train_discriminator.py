@@ -256,10 +256,10 @@ def validate(
     scores, labels, sources = [], [], []
     for o in val:
         ex = validation_example(o.mesh, o.id, clouds, kappa, seed)
-        points = torch.from_numpy(ex.points)[None].to(device)
+        ctx = model.context(torch.from_numpy(ex.points)[None].to(device))  # once per object
         for src in sorted(o.poses):
             x = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ o.poses[src], kappa)).to(device)
-            scores.append(model.score(points, x).cpu().numpy())
+            scores.append(model.score(ctx, x).cpu().numpy())
             labels.append(o.labels[src])
             sources += [src] * len(x)
     if not scores:

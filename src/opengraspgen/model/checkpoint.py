@@ -23,7 +23,6 @@ import torch
 
 from opengraspgen.config import ParamsError, from_dict, to_dict
 from opengraspgen.io import write_bytes, write_json
-from opengraspgen.model.discriminator import DiscriminatorConfig, GraspDiscriminator
 from opengraspgen.model.generator import GeneratorConfig, GraspGenerator
 
 WEIGHTS, CONFIG = "weights.pt", "config.json"
@@ -284,7 +283,9 @@ def _weights(folder: Path, model: torch.nn.Module, device: str | torch.device, c
         ) from None
 
 
-def _load(folder: str | Path, kind: str, config_cls, model_cls, device: str | torch.device):
+def load_network(folder: str | Path, kind: str, config_cls, model_cls, device: str | torch.device):
+    """The network of a checkpoint of `kind`: `model_cls(config_cls(...))` from its config.json,
+    with its verified weights, in eval mode; and its CheckpointInfo."""
     folder = Path(folder)
     cfg = read_config(folder, kind)
     try:
@@ -300,10 +301,5 @@ def _load(folder: str | Path, kind: str, config_cls, model_cls, device: str | to
 def load_generator(
     folder: str | Path, device: str | torch.device = "cpu"
 ) -> tuple[GraspGenerator, CheckpointInfo]:
-    return _load(folder, "generator", GeneratorConfig, GraspGenerator, device)
+    return load_network(folder, "generator", GeneratorConfig, GraspGenerator, device)
 
-
-def load_discriminator(
-    folder: str | Path, device: str | torch.device = "cpu"
-) -> tuple[GraspDiscriminator, CheckpointInfo]:
-    return _load(folder, "discriminator", DiscriminatorConfig, GraspDiscriminator, device)

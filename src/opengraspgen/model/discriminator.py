@@ -14,10 +14,12 @@ one (checkpoints written before it) the model is the embedding-only one.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 from torch import nn
 
+from opengraspgen.model.checkpoint import CheckpointInfo, load_network
 from opengraspgen.model.encoders import EncoderConfig, build_encoder
 from opengraspgen.model.generator import GraspEmbedding, ResBlock, mlp_head
 from opengraspgen.model.local_geometry import Context, LocalGeometry, LocalGeometryConfig, context
@@ -67,7 +69,18 @@ class GraspDiscriminator(nn.Module):
         return self.logits(ctx, index, x)
 
     @torch.no_grad()
-    def score(self, points: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        """Success probabilities (G,) of grasps x (G, 6) on ONE cloud points (1, N, 3)."""
+    def score(self, cloud: torch.Tensor | Context, x: torch.Tensor) -> torch.Tensor:
+        """Success probabilities (G,) of grasps x (G, 6) on ONE cloud: its points (1, N, 3), or
+        its `context` when several sets of grasps are scored on it (encoded once)."""
+        ctx = cloud if isinstance(cloud, Context) else self.context(cloud)
         zeros = torch.zeros(x.shape[0], dtype=torch.long, device=x.device)
-        return torch.sigmoid(self.logits(self.context(points), zeros, x))
+        return torch.sigmoid(self.logits(ctx, zeros, x))
+
+
+def load_discriminator(
+    folder: str | Path, device: str | torch.device = "cpu"
+) -> tuple[GraspDiscriminator, CheckpointInfo]:
+    """A discriminator checkpoint (model.checkpoint's format). It lives here, not in checkpoint.py,
+    so that the generator's code (which imports checkpoint.py) does not include this file: an
+    edit here reruns the discriminators, not the generator."""
+    return load_network(folder, "discriminator", DiscriminatorConfig, GraspDiscriminator, device)
