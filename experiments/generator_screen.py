@@ -13,6 +13,12 @@ Each arm is the params' `train_generator` section with some keys overridden (`--
    (`evaluate.set_metrics`; the ranking and the filtered top-10 use the DAG's on-generator
    discriminator, the same for every arm, so only the generator differs).
 
+An arm may also set `sample_steps=S` (default: the evaluate section's): its grasps are drawn
+in at most S reverse steps, the trained
+T timesteps evenly spaced (`NoiseSchedule.respaced`). Arms with the same training keys share one
+trained generator (`--arm t50=model.translation_schedule.num_steps=50,... --arm
+t50s10=<the same>,sample_steps=10`).
+
 Every arm after the first is compared with it, paired by unit (object x cloud kind): raw success
 the collision share and the filtered top-10 (the hand-over), with 95 % bootstrap intervals. A trained and simulated arm is kept in
 `<work>`, so a rerun (or an interrupted screen) reuses it; delete its folder to redo it.
@@ -44,6 +50,7 @@ from opengraspgen.outcomes import Outcome
 from opengraspgen.pipeline.overrides import deep_merge
 
 app = typer.Typer(add_completion=False, help=__doc__)
+SAMPLE_STEPS = "sample_steps"  # an arm key that is not train_generator's: its reverse steps
 
 
 def parse_arm(spec: str) -> tuple[str, dict]:
@@ -137,14 +144,21 @@ def main(
             ep.threads,
             ep.device,
             ep.noise_scale,
+            ep.sample_steps,
         )
         report: dict = {"steps": steps, "arms": {}, "groups": {}}
         units: dict[str, dict[str, list]] = {"test": {}, "fit": {}}
+        trained: dict[str, Path] = {}  # training overrides (JSON) -> the arm folder that has them
         for name, over in arms:
+            arm_sample = dataclasses.replace(
+                sample, sample_steps=int(over.pop(SAMPLE_STEPS, sample.sample_steps))
+            )
             p = arm_params(params, over, steps)
             adir = work / name
-            ckpt = adir / "generator"
-            meta = adir / "arm.json"
+            key = json.dumps(over, sort_keys=True)
+            tdir = trained.setdefault(key, adir)  # an earlier arm trained the same: share it
+            ckpt = tdir / "generator"
+            meta = tdir / "arm.json"
             if not (meta.is_file() and json.loads(meta.read_text())["overrides"] == over):
                 result, timings = tg.train_generator(
                     objects_dir=objects,
@@ -157,16 +171,24 @@ def main(
                     plots_dir=adir / "plots",
                 )
                 write_json(meta, {"overrides": over, "metrics": result, "timings": timings})
-            report["arms"][name] = json.loads(meta.read_text())
+            report["arms"][name] = {
+                **json.loads(meta.read_text()),
+                SAMPLE_STEPS: arm_sample.sample_steps,
+            }
             for group in ("test", "fit"):
                 objs = S.groups[group]
                 gdir = adir / group
                 done = gdir / "simulated.done"  # written once its grasps are all simulated
-                if not done.is_file():
+                if not (
+                    done.is_file()
+                    and json.loads(done.read_text()).get(SAMPLE_STEPS, 0) == arm_sample.sample_steps
+                ):
                     sample_and_simulate(
-                        S, objs, objects, ckpt, gdir, sample, f"simulate {name}: {group} grasps"
+                        S, objs, objects, ckpt, gdir, arm_sample, f"simulate {name}: {group} grasps"
                     )
-                    write_json(done, {"arm": name, "group": group})
+                    write_json(
+                        done, {"arm": name, "group": group, SAMPLE_STEPS: arm_sample.sample_steps}
+                    )
                 units[group][name] = load_units(
                     gdir / "simulated", objs, S.clouds, S.kappa, ep.seed
                 )

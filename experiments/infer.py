@@ -1,6 +1,6 @@
 """`make bench-infer`: inference latency and discriminator memory -> reports/bench/infer.json.
 
-- infer_ms_median (and p90): one object, a 2048-point cloud, 200 grasps, 10 diffusion steps, plus
+- infer_ms_median (and p90): one object, a 2048-point cloud, 200 grasps, the default reverse steps (25 of the trained 50), plus
   discriminator scoring - `GraspPredictor.predict` end to end without outlier removal - wall
   milliseconds over `--repeats` runs after warm-up, in this process with torch's default threads.
 - infer_refined_ms_median (and p90): the same with every grasp refined against the cloud before
@@ -15,7 +15,7 @@
   form (`TrainingForm`), run by run interleaved with the default, and `infer_interleaved_ms_median`
   (the default of those same runs): this VM's speed drifts by a third within minutes, so only
   interleaved runs compare two forms.
-- reverse_loop_ms: the 10 reverse steps alone, in the form inference runs them
+- reverse_loop_ms: the reverse steps alone, in the form inference runs them
   (`deploy.reverse.ReverseLoop`: the per-cloud and per-step terms once) and in the training form
   (`GraspGenerator.sample`), interleaved in the same sitting, with the share saved; and the
   arithmetic: multiply-adds per grasp and step of each form and the GFLOP/s the machine reached.
@@ -48,7 +48,7 @@ from opengraspgen.cli import dag_paths
 from opengraspgen.config import load_sections, to_dict
 from opengraspgen.deploy import options as opt
 from opengraspgen.deploy.align import DEFAULT as ALIGN_DEFAULT
-from opengraspgen.deploy.predictor import GraspPredictor
+from opengraspgen.deploy.predictor import SAMPLE_STEPS, GraspPredictor
 from opengraspgen.deploy.refine import DEFAULT as REFINE_DEFAULT
 from opengraspgen.grippers import GripperParams
 from opengraspgen.io import write_json
@@ -131,17 +131,26 @@ def macs_per_grasp_step(g: GraspGenerator, inference_form: bool) -> int:
     return macs(g.grasp_mlp, g.fuse, g.time_mlp) + after + local
 
 
+def reverse_steps(pred: GraspPredictor) -> int:
+    """The reverse steps `predict` runs by default (SAMPLE_STEPS of the trained timesteps)."""
+    return pred.generator.reverse_steps(SAMPLE_STEPS) or pred.generator.num_steps
+
+
 def reverse_loop_ab(pred: GraspPredictor, points: np.ndarray, grasps: int, repeats: int) -> dict:
     """The reverse loop in inference's form and in the training form, interleaved run by run."""
     g = pred.generator
+    n_steps = reverse_steps(pred)
+    steps = g.reverse_steps(SAMPLE_STEPS)
     with torch.no_grad():
         obj = g.encode(torch.from_numpy(points * pred.kappa)[None].float())
         index = torch.zeros(grasps, dtype=torch.long)
         forms = {
             "inference_form": lambda i: pred.reverse.sample(
-                obj, grasps, torch.Generator().manual_seed(i), 0.5
+                obj, grasps, torch.Generator().manual_seed(i), 0.5, steps=steps
             ),
-            "training_form": lambda i: g.sample(obj, index, torch.Generator().manual_seed(i), 0.5),
+            "training_form": lambda i: g.sample(
+                obj, index, torch.Generator().manual_seed(i), 0.5, steps
+            ),
         }
         ms: dict[str, list[float]] = {k: [] for k in forms}
         for i in range(repeats + 3):
@@ -156,7 +165,7 @@ def reverse_loop_ab(pred: GraspPredictor, points: np.ndarray, grasps: int, repea
     for name, hoisted in (("inference_form", True), ("training_form", False)):
         macs = macs_per_grasp_step(g, hoisted)
         out[f"{name}_macs_per_grasp_step"] = macs
-        out[f"{name}_gflops"] = round(2 * macs * grasps * g.num_steps / med[name] / 1e6, 1)
+        out[f"{name}_gflops"] = round(2 * macs * grasps * n_steps / med[name] / 1e6, 1)
     return out
 
 
@@ -167,10 +176,10 @@ class TrainingForm:
     def __init__(self, pred: GraspPredictor):
         self.g, self.d = pred.generator, pred.disc
 
-    def sample(self, obj, n, generator, noise_scale, on_step=None, guide=None):
+    def sample(self, obj, n, generator, noise_scale, on_step=None, guide=None, steps=None):
         if guide is not None:
             raise ValueError("the training form has no guided sampling (plain inference only)")
-        return self.g.sample(obj, torch.zeros(n, dtype=torch.long), generator, noise_scale)
+        return self.g.sample(obj, torch.zeros(n, dtype=torch.long), generator, noise_scale, steps)
 
     def logits(self, ctx, x):
         return self.d.logits(ctx, torch.zeros(len(x), dtype=torch.long), x)
@@ -270,7 +279,7 @@ def main(
     repeats: Annotated[int, typer.Option(help="Timed runs (after 3 warm-up runs).")] = 30,
     device: Annotated[str, typer.Option(help="cpu | cuda")] = "cpu",
 ) -> None:
-    """Time one inference (2048 points, 200 grasps, 10 steps, scoring) and measure scoring memory."""
+    """Time one inference (2048 points, 200 grasps, the default reverse steps, scoring) and measure scoring memory."""
     pred, weights = predictor(params, generator, discriminator, device)
     points = test_cloud(2048)
     pred.num_points = 2048
@@ -293,7 +302,8 @@ def main(
     result |= {
         "points": 2048,
         "grasps": 200,
-        "diffusion_steps": pred.generator.num_steps,
+        "diffusion_steps": reverse_steps(pred),
+        "trained_timesteps": pred.generator.num_steps,
         "repeats": repeats,
         "weights": weights,
         "encoder": pred.generator.cfg.encoder.kind,

@@ -59,7 +59,14 @@ def main(
             "offline": load_discriminator(disc_offline, S.device),
         }
         sample = SampleParams(
-            ep.seed, grasps, ("complete",), ep.score_draws, ep.threads, ep.device, ep.noise_scale
+            ep.seed,
+            grasps,
+            ("complete",),
+            ep.score_draws,
+            ep.threads,
+            ep.device,
+            ep.noise_scale,
+            ep.sample_steps,
         )
         simulated = sample_and_simulate(
             S, test, objects, generator, work, sample, "simulate (paper protocol)"

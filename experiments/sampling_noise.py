@@ -69,7 +69,13 @@ def main(
         device, simulation, test, fit = S.device, S.simulation, S.groups["test"], S.groups["fit"]
         values = sorted({1.0, *(float(s) for s in scales.split(",") if s.strip())}, reverse=True)
         sample = SampleParams(
-            ep.seed, ep.grasps_per_cloud, ep.cloud_kinds, ep.score_draws, ep.threads, ep.device
+            ep.seed,
+            ep.grasps_per_cloud,
+            ep.cloud_kinds,
+            ep.score_draws,
+            ep.threads,
+            ep.device,
+            sample_steps=ep.sample_steps,
         )
         for v in values:
             replace(sample, noise_scale=v).validate()

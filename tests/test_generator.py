@@ -205,10 +205,16 @@ GOLDEN_SAMPLE = [
 def test_sample_loop_golden_with_a_fixed_noise_model():
     """The real reverse loop (GraspGenerator.sample) end to end, diffusers-style: a fixed dummy
     noise model in place of the network, pinned final sample (of the axis-angle state; the
-    schedules are params.yaml's)."""
+    schedules are params.yaml's kinds at T = 10)."""
     params = Path(__file__).resolve().parents[1] / "params.yaml"
     cfg = load_section(params, "train_generator", TrainGeneratorParams).model
-    cfg = dataclasses.replace(cfg, rotation="axis_angle")
+    ten = lambda s: dataclasses.replace(s, num_steps=10)
+    cfg = dataclasses.replace(
+        cfg,
+        rotation="axis_angle",
+        translation_schedule=ten(cfg.translation_schedule),
+        rotation_schedule=ten(cfg.rotation_schedule),
+    )
     model = GraspGenerator(cfg)
     seen = []
 
@@ -248,6 +254,38 @@ def test_sample_noise_scale_one_is_the_trained_sampler_and_lower_is_colder():
     assert spread[0] > spread[1] > spread[2]
     with pytest.raises(ValueError, match="noise_scale"):
         draw(noise_scale=1.5)
+
+
+def test_sample_in_fewer_steps_visits_the_respaced_timesteps():
+    """steps=T is the default loop bit for bit; steps < T calls the network at the respaced
+    timesteps, last to first, and the denoising score averages over the same ones."""
+    params = Path(__file__).resolve().parents[1] / "params.yaml"
+    cfg = load_section(params, "train_generator", TrainGeneratorParams).model
+    ten = lambda s: dataclasses.replace(s, num_steps=10)
+    cfg = dataclasses.replace(
+        cfg,
+        translation_schedule=ten(cfg.translation_schedule),
+        rotation_schedule=ten(cfg.rotation_schedule),
+    )
+    model = GraspGenerator(cfg).eval()
+    seen = []
+
+    def eps(obj, index, x, t):
+        seen.append(int(t[0]))
+        return 0.5 * x
+
+    model.eps = eps
+    obj, index = Context(torch.zeros(1, cfg.hidden), None), torch.zeros(8, dtype=torch.long)
+    draw = lambda **kw: model.sample(obj, index, torch.Generator().manual_seed(0), **kw)
+    torch.testing.assert_close(draw(steps=10), draw(), rtol=0, atol=0)
+    seen.clear()
+    draw(steps=4)
+    assert seen == [9, 6, 3, 0]
+    seen.clear()
+    model.denoising_score(obj, index, torch.zeros(8, cfg.state_dim), draws=1, steps=4)
+    assert seen == [0, 3, 6, 9]
+    with pytest.raises(ValueError, match="steps must be in"):
+        draw(steps=11)
 
 
 @pytest.mark.slow

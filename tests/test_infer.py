@@ -204,6 +204,41 @@ def test_inference_samples_as_the_evaluation_does(ckpt):
     assert not np.allclose(np.sort(trained.scores), np.sort(cold.scores))
 
 
+def test_predict_samples_in_the_evaluations_steps(ckpt):
+    """make infer samples in at most the evaluate stage's `sample_steps` reverse steps (what the
+    evaluation measured), the same for sample_on_generator; a checkpoint trained at fewer
+    timesteps is sampled at all of them, and fewer steps draw other grasps."""
+    from pathlib import Path
+
+    from opengraspgen.config import load_section
+    from opengraspgen.deploy.predictor import SAMPLE_STEPS
+    from opengraspgen.evaluation.evaluate import EvaluateParams
+    from opengraspgen.learning.sample_on_generator import SampleParams
+
+    params = Path(__file__).resolve().parents[1] / "params.yaml"
+    assert load_section(params, "evaluate", EvaluateParams).sample_steps == SAMPLE_STEPS > 0
+    assert load_section(params, "sample_on_generator", SampleParams).sample_steps == SAMPLE_STEPS
+    pred = GraspPredictor.load(ckpt / "gen", ckpt / "disc")
+    T = pred.generator.num_steps
+    assert pred.generator.reverse_steps(SAMPLE_STEPS) is None or SAMPLE_STEPS < T
+    pts = trimesh.sample.sample_surface(trimesh.creation.box((0.04, 0.04, 0.04)), 600, seed=0)[
+        0
+    ].astype(np.float32)
+    kw = {"n_samples": 64, "remove_outliers": False, "seed": 3}
+    steps = []
+    every = pred.predict(pts, sample_steps=0, timings=None, **kw)
+    assert np.array_equal(pred.predict(pts, sample_steps=T, **kw).poses, every.poses)
+    fewer = pred.predict(pts, sample_steps=max(1, T // 2), **kw)
+    assert not np.allclose(fewer.poses, every.poses)
+    pred.reverse.sample(
+        pred.generator.encode(torch.zeros(1, pred.num_points, 3)),
+        4,
+        on_step=lambda t, s: steps.append(t),
+        steps=max(1, T // 2),
+    )
+    assert steps == list(range(max(1, T // 2) - 1, -1, -1))
+
+
 def test_bench_infer_runs_without_checkpoints(tmp_path):
     """`make bench-infer` on a fresh clone (no trained checkpoints) times randomly initialised
     networks of the params' size: the untrained predictor must be a working GraspPredictor."""

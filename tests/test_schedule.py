@@ -180,3 +180,32 @@ def test_log_snr_schedule_starts_near_x0_and_ends_at_noise():
     assert (1 - ab[0]).sqrt() < 0.1 * (1 - cos.alphas_cumprod[0]).sqrt()
     with pytest.raises(ValueError, match="logsnr_min < logsnr_max"):
         NoiseSchedule(ScheduleConfig("log_snr_linear", 10, 1e-4, 0.02, 0.008, 0.999, -1.0, 1.0))
+
+
+LOG_SNR_50 = ScheduleConfig("log_snr_linear", 50)
+
+
+def test_respaced_schedule_visits_the_trained_timesteps_with_their_noise_levels():
+    """A T = 50 chain seen at 10 steps: the first and last timesteps kept, each step's alpha_bar
+    the trained one at its timestep, and betas that multiply back to those alpha_bars."""
+    s = NoiseSchedule(LOG_SNR_50)
+    r = s.respaced(10)
+    assert r.num_steps == 10 and s.num_steps == 50
+    assert r.timesteps.tolist() == [0, 5, 11, 16, 22, 27, 33, 38, 44, 49]
+    assert torch.allclose(r.alphas_cumprod, s.alphas_cumprod[r.timesteps], rtol=1e-12, atol=0)
+    assert torch.allclose(torch.cumprod(1 - r.betas, 0), r.alphas_cumprod, rtol=1e-12)
+    assert r.posterior_variance[0].item() == 0.0
+    assert s.respaced(50) is s
+    with pytest.raises(ValueError, match="steps must be in"):
+        s.respaced(51)
+
+
+def test_a_respaced_reverse_loop_with_an_oracle_recovers_x0():
+    """The respaced chain is a DDPM of its own: with the exact noise it lands on x0."""
+    s = NoiseSchedule(LOG_SNR_50).respaced(7)
+    g = torch.Generator().manual_seed(2)
+    x0 = (torch.rand(32, 6, generator=g) * 1.8 - 0.9).to(torch.float64)
+    x = torch.randn(32, 6, generator=g, dtype=torch.float64)
+    for i in reversed(range(s.num_steps)):
+        x = s.step(consistent_eps(s, x, x0, i), i, x, generator=g)
+    assert torch.allclose(x, x0, atol=1e-9)

@@ -178,6 +178,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "SampleParams.score_draws": (1, 10_000),  # noise draws per timestep
     "SampleParams.threads": WORKERS,
     "SampleParams.noise_scale": FRACTION,  # validate: [0, 1]
+    "SampleParams.sample_steps": (0, 100_000),  # reverse steps, at most; 0 = all T
     # ResimulateParams (resimulate:)
     "ResimulateParams.workers": WORKERS,
     # TrainDiscriminatorParams (train_discriminator:)
@@ -229,6 +230,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "EvaluateParams.fit_objects": (0, 100_000),  # training objects also evaluated; 0 = none
     "EvaluateParams.near_pi": (1e-6, PI),  # rad, validate: (0, pi)
     "EvaluateParams.noise_scale": FRACTION,  # validate: [0, 1]
+    "EvaluateParams.sample_steps": (0, 100_000),  # reverse steps, at most; 0 = all T
     # CloudFilterParams (evaluate.cloud_filter:)
     "CloudFilterParams.margin": (0.0, 0.1),  # m, inside depth (sensor noise ~1.5 mm)
     "CloudFilterParams.max_points_inside": (0, 1_000_000),  # cloud points

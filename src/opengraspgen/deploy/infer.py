@@ -43,7 +43,13 @@ from opengraspgen.deploy import options as opt
 from opengraspgen.deploy.align import DEFAULT as ALIGN_DEFAULT
 from opengraspgen.deploy.cloud_filter import DEFAULT
 from opengraspgen.deploy.cloud_io import check_output_dir, load_points, output_set
-from opengraspgen.deploy.predictor import MAX_POINTS_FACTOR, NOISE_SCALE, GraspPredictor, Prediction
+from opengraspgen.deploy.predictor import (
+    MAX_POINTS_FACTOR,
+    NOISE_SCALE,
+    SAMPLE_STEPS,
+    GraspPredictor,
+    Prediction,
+)
 from opengraspgen.deploy.refine import DEFAULT as REFINE_DEFAULT
 from opengraspgen.deploy.scene import DEFAULT as SCENE_DEFAULT
 from opengraspgen.deploy.scene import crop_scene
@@ -148,6 +154,7 @@ def check_options(
     seed: int,
     filter_margin: float,
     noise_scale: float = NOISE_SCALE,
+    sample_steps: int = SAMPLE_STEPS,
 ) -> None:
     """Refuse option values that cannot work, one line naming the option (OptionError)."""
     checks = [
@@ -170,6 +177,7 @@ def check_options(
             0 <= noise_scale <= 1,
             f"--noise-scale must be in [0, 1] (1 = the DDPM sampler as trained), got {noise_scale}",
         ),
+        (sample_steps >= 0, f"--sample-steps must be >= 0 (0 = all), got {sample_steps}"),
     ]
     for ok, message in checks:
         if not ok:
@@ -199,6 +207,7 @@ def main(
     align: opt.AlignOpt = ALIGN_BY_DEFAULT,
     filter_margin: opt.FilterMarginOpt = DEFAULT.margin,
     noise_scale: opt.NoiseScaleOpt = NOISE_SCALE,
+    sample_steps: opt.SampleStepsOpt = SAMPLE_STEPS,
     drop_nan: opt.DropNanOpt = False,
     scene: opt.SceneOpt = None,
     guide_steps: opt.GuideStepsOpt = None,
@@ -213,6 +222,7 @@ def main(
             seed=seed,
             filter_margin=filter_margin,
             noise_scale=noise_scale,
+            sample_steps=sample_steps,
         )
         check_out_dir(out)
         check_output_dir(out)  # refused before any work, nothing touched
@@ -258,6 +268,7 @@ def main(
             noise_scale=noise_scale,
             scene=None if surroundings is None else (surroundings, gripper_desc, SCENE_DEFAULT),
             guide_steps=guide_steps,
+            sample_steps=sample_steps,
         )
         ms = (time.perf_counter() - t0) * 1000
         with output_set(out) as staging:  # the whole set, or the old one untouched

@@ -87,6 +87,14 @@ NoiseScaleOpt = Annotated[
         "objects: make bench-sampling-noise)."
     ),
 ]
+SampleStepsOpt = Annotated[
+    int,
+    typer.Option(
+        help="At most this many diffusion steps, the trained ones evenly spaced (0 = all). Fewer "
+        "is faster; the default generator is trained at 50 and held best from 25 (docs/learning.md "
+        "Lever 8)."
+    ),
+]
 GuideStepsOpt = Annotated[
     int | None,
     typer.Option(

@@ -57,6 +57,9 @@ from opengraspgen.model.state import poses_to_state, state_to_poses
 # `noise_scale` in params.yaml (a test holds them equal). 0.5 was chosen on the training objects
 # (`make bench-sampling-noise`, docs/learning.md Lever 7); 1 is the DDPM sampler as trained.
 NOISE_SCALE = 0.5
+# At most this many reverse steps unless told otherwise (the trained T's timesteps evenly
+# spaced): the evaluate stage's `sample_steps` (a test holds them equal).
+SAMPLE_STEPS = 25
 # A cloud is down-sampled to at most this many times the encoder's point count (32768 for
 # 2048) before anything else. A segmented depth-camera view of an object (a few thousand to
 # ~30 000 points) is left as it is; denser clouds keep enough points for the outlier filter (20
@@ -240,6 +243,7 @@ class GraspPredictor:
         scene: tuple[np.ndarray, GripperDescription, SceneParams] | None = None,
         timings: dict | None = None,
         guide_steps: int | None = None,
+        sample_steps: int = SAMPLE_STEPS,
     ) -> Prediction:
         """Grasps for one cloud, best first. `align` = (the gripper, align params) turns the
         sampled grasps onto the (outlier-free) cloud's normals, then `refine` = (the gripper,
@@ -254,7 +258,8 @@ class GraspPredictor:
         dict, receives each phase's wall milliseconds (`Phases`: `make bench-infer`'s profile).
         `guide_steps`: at the last this many reverse steps (before the final one), grasps whose
         predicted end pose the scene check or the cloud filter would drop are re-drawn from
-        those they keep (`guide`); default SCENE_GUIDE_STEPS with a scene, 0 without."""
+        those they keep (`guide`); default SCENE_GUIDE_STEPS with a scene, 0 without.
+        `sample_steps`: at most this many reverse steps (0: all the trained T)."""
         with _cancellable(cancelled):
             return self._predict(
                 points,
@@ -271,6 +276,7 @@ class GraspPredictor:
                 scene,
                 Phases(timings),
                 guide_steps,
+                sample_steps,
             )
 
     def predict_tries(
@@ -346,14 +352,15 @@ class GraspPredictor:
         scene: tuple[np.ndarray, GripperDescription, SceneParams] | None,
         clock: Phases,
         guide_steps: int | None,
+        sample_steps: int,
     ) -> Prediction:
         _check(cancelled, "before the start")
         if guide_steps is None:
             guide_steps = 0 if scene is None else SCENE_GUIDE_STEPS
-        if not 0 <= guide_steps < self.generator.num_steps:
-            raise ValueError(
-                f"guide_steps must be in [0, {self.generator.num_steps - 1}], got {guide_steps}"
-            )
+        steps = self.generator.reverse_steps(sample_steps)
+        n_steps = steps or self.generator.num_steps
+        if not 0 <= guide_steps < n_steps:
+            raise ValueError(f"guide_steps must be in [0, {n_steps - 1}], got {guide_steps}")
         pts = check_points(np.asarray(points, dtype=np.float64), "input cloud")
         if scene is not None:  # checked before any work: the guide reads it while sampling
             scene = (check_points(scene[0], "scene cloud"), *scene[1:])
@@ -375,7 +382,7 @@ class GraspPredictor:
         _check(cancelled, "after encoding the cloud")
         guide = self.guide(guide_steps, ex.to_cloud, pts, cloud_filter, scene)
         x = self.reverse.sample(
-            self.generator.encode(cloud, emb), n_samples, g, noise_scale, clock.step, guide
+            self.generator.encode(cloud, emb), n_samples, g, noise_scale, clock.step, guide, steps
         )
         poses = from_cloud(ex.to_cloud, state_to_poses(x, self.kappa, self.generator.cfg.rotation))
         self._finite(poses, "sampled grasp poses", 0)

@@ -34,6 +34,7 @@ from torch.nn import functional as F
 from opengraspgen.model.discriminator import GraspDiscriminator
 from opengraspgen.model.generator import GraspEmbedding, GraspGenerator, timestep_embedding
 from opengraspgen.model.local_geometry import Context
+from opengraspgen.model.schedule import NoiseSchedule
 
 
 class MergedGraspEmbedding(nn.Module):
@@ -105,10 +106,12 @@ class ReverseLoop(nn.Module):
         noise_scale: float = 1.0,
         on_step: Callable[[int, float], None] | None = None,
         guide: Callable[[int, torch.Tensor], torch.Tensor | None] | None = None,
+        steps: int | None = None,
     ) -> torch.Tensor:
         """n grasp states of ONE object (obj: `GraspGenerator.encode` of its cloud), as
-        `GraspGenerator.sample(obj, zeros(n), generator, noise_scale)` draws them; `on_step(t,
-        seconds)` after each reverse step (the per-phase profile of `make bench-infer`).
+        `GraspGenerator.sample(obj, zeros(n), generator, noise_scale, steps)` draws them;
+        `on_step(t, seconds)` after each reverse step t (the per-phase profile of `make
+        bench-infer`); t counts the reverse steps, S - 1 down to 0.
 
         `guide(t, x0)`, given each grasp's predicted end state x0 (n, D) at step t, returns a
         (n,) bool mask of the grasps to keep, or None to keep all; the others are replaced by
@@ -122,15 +125,16 @@ class ReverseLoop(nn.Module):
             (n, g.cfg.state_dim), generator=generator, device=obj.emb.device, dtype=obj.emb.dtype
         )
         ob = self.object_bias(obj.emb)  # (1, h)
-        for t in reversed(range(g.num_steps)):
+        sched = g.schedules(steps)
+        for t in reversed(range(sched[0].num_steps)):
             t0 = time.perf_counter()
-            e = self.eps(x, ob + self.step_bias[t], obj.near)
+            e = self.eps(x, ob + self.step_bias[int(sched[0].timesteps[t])], obj.near)
             if guide is not None:
-                x, e = resample(x, e, guide(t, self.predict_x0(x, e, t)), generator)
+                x, e = resample(x, e, guide(t, predict_x0(sched, x, e, t)), generator)
             x = torch.cat(
                 [
-                    g.sched_t.step(e[:, :3], t, x[:, :3], generator, noise_scale),
-                    g.sched_r.step(e[:, 3:], t, x[:, 3:], generator, noise_scale),
+                    sched[0].step(e[:, :3], t, x[:, :3], generator, noise_scale),
+                    sched[1].step(e[:, 3:], t, x[:, 3:], generator, noise_scale),
                 ],
                 1,
             )
@@ -138,17 +142,17 @@ class ReverseLoop(nn.Module):
                 on_step(t, time.perf_counter() - t0)
         return x
 
-    def predict_x0(self, x: torch.Tensor, e: torch.Tensor, t: int) -> torch.Tensor:
-        """(n, D) the end states the noise prediction e implies from x at step t (clipped as
-        the reverse step clips them)."""
-        g, tt = self.g, torch.full((len(x),), t, dtype=torch.long, device=x.device)
-        return torch.cat(
-            [
-                g.sched_t.predict_x0(x[:, :3], e[:, :3], tt),
-                g.sched_r.predict_x0(x[:, 3:], e[:, 3:], tt),
-            ],
-            1,
-        )
+
+def predict_x0(
+    sched: tuple[NoiseSchedule, NoiseSchedule], x: torch.Tensor, e: torch.Tensor, t: int
+) -> torch.Tensor:
+    """(n, D) the end states the noise prediction e implies from x at reverse step t of the
+    (translation, rotation) schedules `sched` (clipped as the reverse step clips them)."""
+    tt = torch.full((len(x),), t, dtype=torch.long, device=x.device)
+    return torch.cat(
+        [sched[0].predict_x0(x[:, :3], e[:, :3], tt), sched[1].predict_x0(x[:, 3:], e[:, 3:], tt)],
+        1,
+    )
 
 
 def resample(

@@ -168,6 +168,9 @@ class EvaluateParams:
     near_pi: float  # rad: axis errors of grasps whose generator state has |omega| > pi - near_pi
     refine: RefineParams  # the correction behind the refined/... keys (opengraspgen.deploy.refine)
     noise_scale: float = 1.0  # the generator's reverse-step noise x this (GraspGenerator.sample)
+    sample_steps: int = (
+        0  # at most this many reverse steps, the trained T's evenly spaced (0 = all)
+    )
 
     def validate(self) -> None:
         if self.workers < 0:
@@ -178,6 +181,8 @@ class EvaluateParams:
             raise ValueError(f"near_pi must be in (0, pi) rad, got {self.near_pi}")
         if not 0.0 <= self.noise_scale <= 1.0:
             raise ValueError(f"noise_scale must be in [0, 1], got {self.noise_scale}")
+        if self.sample_steps < 0:
+            raise ValueError(f"sample_steps must be >= 0 (0 = all T), got {self.sample_steps}")
 
 
 @dataclass
@@ -477,7 +482,14 @@ def sample_group(
     p.validate()
     objs = evaluation_objects(objects_dir, offline_dir, generator_dir, p)[group]
     sp = SampleParams(
-        p.seed, p.grasps_per_cloud, p.cloud_kinds, p.score_draws, p.threads, p.device, p.noise_scale
+        p.seed,
+        p.grasps_per_cloud,
+        p.cloud_kinds,
+        p.score_draws,
+        p.threads,
+        p.device,
+        p.noise_scale,
+        p.sample_steps,
     )
     return run_sampling(
         records=[o.record for o in objs.values()],

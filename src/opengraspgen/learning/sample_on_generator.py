@@ -56,12 +56,17 @@ class SampleParams:
     threads: int  # torch CPU threads; 0 = all cores
     device: Device  # cpu | cuda | auto (a GPU when there is one)
     noise_scale: float = 1.0  # reverse steps' noise x this (1 = DDPM; GraspGenerator.sample)
+    sample_steps: int = (
+        0  # at most this many reverse steps, the trained T's evenly spaced (0 = all)
+    )
 
     def validate(self) -> None:
         if self.grasps_per_cloud < 1 or not self.cloud_kinds:
             raise ValueError("grasps_per_cloud must be >= 1 and cloud_kinds non-empty")
         if not 0.0 <= self.noise_scale <= 1.0:
             raise ValueError(f"noise_scale must be in [0, 1], got {self.noise_scale}")
+        if self.sample_steps < 0:
+            raise ValueError(f"sample_steps must be >= 0 (0 = all T), got {self.sample_steps}")
 
 
 def object_cloud(mesh, kind: CloudKind, clouds: CloudParams, kappa: float, seed: int):
@@ -97,6 +102,7 @@ def sample_object(
     device: torch.device | str = "cpu",
     noise_scale: float = 1.0,
     cloud: Callable = object_cloud,
+    steps: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """(poses (K*n, 4, 4) mesh frame, generator scores (K*n,), layout strings) for one object.
     `cloud(mesh, kind, clouds, kappa, seed)` makes each input (the evaluation's table units
@@ -116,6 +122,7 @@ def sample_object(
             derive_seed(seed, "sample", kind),
             device,
             noise_scale,
+            steps,
         )
         x0 = torch.from_numpy(poses_to_state(ex.to_cloud[None] @ p, kappa, model.cfg.rotation)).to(
             device
@@ -123,7 +130,7 @@ def sample_object(
         obj = model.encode(torch.from_numpy(ex.points)[None].to(device))
         g = torch.Generator(device=device).manual_seed(derive_seed(seed, "score", kind))
         s = model.denoising_score(
-            obj, torch.zeros(n, dtype=torch.long, device=device), x0, score_draws, g
+            obj, torch.zeros(n, dtype=torch.long, device=device), x0, score_draws, g, steps
         )
         start = sum(len(q) for q in poses)
         layout.append(f"{kind}:{start}-{start + n - 1}")
@@ -191,6 +198,7 @@ def run_sampling(
                 device,
                 p.noise_scale,
                 cloud,
+                model.reverse_steps(p.sample_steps),
             )
             if len(layout) < len(p.cloud_kinds):
                 report["objects_without_partial_view"].append(rec.id)

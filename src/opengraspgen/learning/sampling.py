@@ -24,10 +24,12 @@ def generate(
     seed: int,
     device: torch.device | str = "cpu",
     noise_scale: float = 1.0,
+    steps: int | None = None,
 ) -> np.ndarray:
     """n grasps (n, 4, 4) in the original frame for one prepared cloud (N, 3) (cloud frame x kappa),
-    sampled with the reverse steps' noise scaled by noise_scale (`GraspGenerator.sample`)."""
+    sampled with the reverse steps' noise scaled by noise_scale, in `steps` reverse steps (None:
+    the model's T; `GraspGenerator.sample`)."""
     g = torch.Generator(device=device).manual_seed(seed)
     obj = model.encode(torch.from_numpy(points)[None].to(device))
-    x = model.sample(obj, torch.zeros(n, dtype=torch.long, device=device), g, noise_scale)
+    x = model.sample(obj, torch.zeros(n, dtype=torch.long, device=device), g, noise_scale, steps)
     return from_cloud(to_cloud, state_to_poses(x, kappa, model.cfg.rotation))

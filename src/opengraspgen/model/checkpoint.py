@@ -302,4 +302,3 @@ def load_generator(
     folder: str | Path, device: str | torch.device = "cpu"
 ) -> tuple[GraspGenerator, CheckpointInfo]:
     return load_network(folder, "generator", GeneratorConfig, GraspGenerator, device)
-

@@ -192,29 +192,46 @@ class GraspGenerator(nn.Module):
         index: torch.Tensor,
         generator: torch.Generator | None = None,
         noise_scale: float = 1.0,
+        steps: int | None = None,
     ) -> torch.Tensor:
         """The reverse loop: x_T ~ N(0, I) -> x_0 in T steps, for grasps of objects obj[index];
         each step's fresh noise is scaled by `noise_scale` (1 = the DDPM sampler it was trained
-        for, 0 = the posterior means; `NoiseSchedule.step`)."""
+        for, 0 = the posterior means; `NoiseSchedule.step`). `steps` < T visits T's timesteps
+        evenly spaced (`NoiseSchedule.respaced`); None: all T."""
         if not 0.0 <= noise_scale <= 1.0:
             raise ValueError(f"noise_scale must be in [0, 1], got {noise_scale}")
+        sched_t, sched_r = self.schedules(steps)
         x = torch.randn(
             (index.shape[0], self.cfg.state_dim),
             generator=generator,
             device=obj.emb.device,
             dtype=obj.emb.dtype,
         )
-        for t in reversed(range(self.num_steps)):
-            tt = torch.full((x.shape[0],), t, dtype=torch.long, device=x.device)
+        for i in reversed(range(sched_t.num_steps)):
+            tt = torch.full(
+                (x.shape[0],), int(sched_t.timesteps[i]), dtype=torch.long, device=x.device
+            )
             e = self.eps(obj, index, x, tt)
             x = torch.cat(
                 [
-                    self.sched_t.step(e[:, :3], t, x[:, :3], generator, noise_scale),
-                    self.sched_r.step(e[:, 3:], t, x[:, 3:], generator, noise_scale),
+                    sched_t.step(e[:, :3], i, x[:, :3], generator, noise_scale),
+                    sched_r.step(e[:, 3:], i, x[:, 3:], generator, noise_scale),
                 ],
                 1,
             )
         return x
+
+    def reverse_steps(self, at_most: int) -> int | None:
+        """`steps` for a reverse loop of at most `at_most` steps (0: all T; the params'
+        `sample_steps`): None where that is all T, so a checkpoint trained at fewer timesteps
+        is sampled at all of them."""
+        return None if at_most <= 0 or at_most >= self.num_steps else at_most
+
+    def schedules(self, steps: int | None = None) -> tuple[NoiseSchedule, NoiseSchedule]:
+        """The translation and rotation schedules of a reverse loop of `steps` (None: all T)."""
+        if steps is None:
+            return self.sched_t, self.sched_r
+        return self.sched_t.respaced(steps), self.sched_r.respaced(steps)
 
     @torch.no_grad()
     def denoising_score(
@@ -224,15 +241,18 @@ class GraspGenerator(nn.Module):
         x0: torch.Tensor,
         draws: int = 2,
         generator: torch.Generator | None = None,
+        steps: int | None = None,
     ) -> torch.Tensor:
-        """(G,) negative mean squared denoising error over all timesteps and `draws` noise draws:
-        higher = more likely under the model (a Monte-Carlo ELBO proxy, uniform timestep weights)."""
+        """(G,) negative mean squared denoising error over the timesteps and `draws` noise draws:
+        higher = more likely under the model (a Monte-Carlo ELBO proxy, uniform timestep weights).
+        The timesteps are all T, or the `steps` evenly spaced ones a respaced sampler visits."""
+        timesteps = self.schedules(steps)[0].timesteps.tolist()
         total = torch.zeros(x0.shape[0], device=x0.device)
-        for t in range(self.num_steps):
+        for t in timesteps:
             tt = torch.full((x0.shape[0],), t, dtype=torch.long, device=x0.device)
             for _ in range(draws):
                 noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
                 total += (
                     (self.eps(obj, index, self.noised(x0, noise, tt), tt) - noise).pow(2).sum(1)
                 )
-        return -total / (self.num_steps * draws)
+        return -total / (len(timesteps) * draws)

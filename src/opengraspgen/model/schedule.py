@@ -84,12 +84,36 @@ def _betas(c: ScheduleConfig) -> torch.Tensor:
 
 
 class NoiseSchedule:
-    """Precomputed schedule tensors (float64 for the constants, cast to the data's dtype)."""
+    """Precomputed schedule tensors (float64 for the constants, cast to the data's dtype).
+
+    Every tensor is indexed by the reverse loop's step i; `timesteps[i]` is the timestep the
+    network was trained at for that step (i itself, unless `respaced`)."""
 
     def __init__(self, config: ScheduleConfig):
         config.validate()
         self.config = config
-        self.betas = _betas(config)  # (T,)
+        self._set(_betas(config), torch.arange(config.num_steps))
+
+    def respaced(self, steps: int) -> NoiseSchedule:
+        """The same forward process visited at `steps` of its T timesteps, evenly spaced from the
+        first to the last (Nichol & Dhariwal 2021, "improved DDPM", §4): a network trained at T
+        timesteps sampled in fewer reverse steps. Its betas are those of the coarser chain,
+        1 - abar[t_i] / abar[t_(i-1)]."""
+        T = self.num_steps
+        if not 1 <= steps <= T:
+            raise ValueError(f"steps must be in [1, {T}] (the trained timesteps), got {steps}")
+        if steps == T:
+            return self
+        ts = torch.linspace(0, T - 1, steps, dtype=torch.float64).round().long()
+        ab = self.alphas_cumprod[ts]
+        out = object.__new__(NoiseSchedule)
+        out.config = self.config
+        out._set(1 - ab / torch.cat([torch.ones(1, dtype=torch.float64), ab[:-1]]), ts)
+        return out
+
+    def _set(self, betas: torch.Tensor, timesteps: torch.Tensor) -> None:
+        self.timesteps = timesteps  # (S,) long: the network's timestep of each step
+        self.betas = betas  # (S,)
         self.alphas = 1.0 - self.betas
         self.alphas_cumprod = torch.cumprod(self.alphas, 0)  # alpha_bar_t, t = 0..T-1
         prev = torch.cat([torch.ones(1, dtype=torch.float64), self.alphas_cumprod[:-1]])
@@ -99,7 +123,8 @@ class NoiseSchedule:
 
     @property
     def num_steps(self) -> int:
-        return self.config.num_steps
+        """Reverse steps (T, or fewer when `respaced`)."""
+        return len(self.betas)
 
     def to_dict(self) -> dict:
         return asdict(self.config)
