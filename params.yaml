@@ -171,7 +171,7 @@ train_generator:              # DDPM generator (docs/design.md §12); CPU defaul
     rotation: 6d              # state's rotation: 6d (closing + approach axes, no cut; Zhou et al. 2019) | axis_angle (omega / pi)
     translation_schedule:     # docs/learning.md: why log_snr_linear, not cosine, at T = 10
       kind: log_snr_linear    # cosine | linear | scaled_linear (+ 1e-4..0.02 = the official one, ends at alpha_bar 0.93) | log_snr_linear
-      num_steps: 10           # T (GraspGen: 10)
+      num_steps: 50           # T (GraspGen: 10; 50 here: docs/learning.md "Lever 8", sampled in 25 steps)
       beta_start: 0.0001      # linear kinds only
       beta_end: 0.02          # linear kinds only
       cosine_s: 0.008         # cosine only
@@ -180,7 +180,7 @@ train_generator:              # DDPM generator (docs/design.md §12); CPU defaul
       logsnr_min: -9.0        # log_snr_linear: log SNR at t = T-1 (alpha_bar 1.2e-4: pure noise)
     rotation_schedule:
       kind: log_snr_linear
-      num_steps: 10
+      num_steps: 50
       beta_start: 0.0001
       beta_end: 0.02
       cosine_s: 0.008
@@ -221,6 +221,7 @@ sample_on_generator:          # the generator on the training objects (docs/desi
   threads: 0
   device: cpu
   noise_scale: 1.0            # the trained DDPM sampler: the discriminator learns from its wider spread
+  sample_steps: 25            # at most 25 reverse steps of the trained T = 50, evenly spaced (0 = all): as evaluate
 
 resimulate:
   workers: 0                  # simulation processes; 0 = all cores
@@ -268,6 +269,7 @@ evaluate:                     # docs/design.md §14, on the test split, simulate
   cloud_kinds: [complete, partial]
   score_draws: 2
   noise_scale: 0.5            # reverse steps' noise x 0.5, "colder" (make bench-sampling-noise; docs/learning.md Lever 7), as make infer
+  sample_steps: 25            # at most 25 reverse steps of the trained T = 50, evenly spaced (0 = all; docs/learning.md "Lever 8"), as make infer
   trans_radius: 0.01          # m, coverage radius
   rot_radius: 0.5             # rad, extra bound of the rotation-aware coverage
   bootstrap: 1000             # resamples over evaluation units
