@@ -76,7 +76,7 @@ bench-paper-protocol: install ## the GraspGen paper's protocol: 2000 grasps per 
 	source $(BIN)/activate && dvc repro train_discriminator_on_generator train_discriminator_offline && \
 	python -m experiments.paper_protocol --params params.yaml --out reports/bench/paper_protocol.json
 
-bench-infer: install ## inference latency (2048 points, 200 grasps, 10 steps + scoring) and scoring memory -> reports/bench/infer.json
+bench-infer: install ## inference latency (2048 points, 200 grasps, the default 25 reverse steps + scoring) and scoring memory -> reports/bench/infer.json
 	$(BIN)/python -m experiments.infer run --params params.yaml --out reports/bench/infer.json
 
 bench-train: install ## a generator training step timed by phase, 2 vs 1 threads, 64/128 grasps, bf16 (needs dvc repro kappa) -> reports/bench/train_step.json
